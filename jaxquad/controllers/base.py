@@ -1,0 +1,47 @@
+"""The controller interface: a pair of pure functions, like optax's ``GradientTransformation``.
+
+A controller factory closes over static options and the controller's *nominal* model (never the
+true ``m(t)``, ``J(t)``) and returns ``Controller(init, step)``:
+
+* ``init(gains) -> state``: the controller's internal state (adaptive estimates) at t = 0.
+* ``step(gains, state, plant_state, reference, t) -> (command, state_rate, diagnostics)``: the
+  command to apply, the time derivative of the internal state (continuous-time adaptation laws),
+  and a ``Diagnostics`` record of what the controller computed.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax.numpy as jnp
+
+__all__ = ["Controller", "Diagnostics"]
+
+
+class Controller(NamedTuple):
+    """``init(gains) -> state`` and ``step(gains, state, x, ref, t) -> (command, state_rate, diagnostics)``."""
+
+    init: Callable
+    step: Callable
+
+
+class Diagnostics(NamedTuple):
+    """What a controller reports at one evaluation (all at time t).
+
+    Attributes:
+        pos_des: (3,) desired position p_d in {I} [m].
+        pos_err: (3,) position error p − p_d in {I} [m].
+        quat_des: (4,) desired attitude Q_d, body to inertial [-].
+        omega_des: (3,) desired angular velocity ω_d in the desired body frame [rad/s].
+        s_bar: (3,) sliding variable s̄ [rad/s].
+        att_err: () attitude error angle 2 arccos|q̃0| [rad].
+        guard: () 1.0 where the singularity guard limited the command, else 0.0.
+    """
+
+    pos_des: jnp.ndarray
+    pos_err: jnp.ndarray
+    quat_des: jnp.ndarray
+    omega_des: jnp.ndarray
+    s_bar: jnp.ndarray
+    att_err: jnp.ndarray
+    guard: jnp.ndarray

@@ -1,0 +1,137 @@
+"""The paper's closed loop: QABC position control cascaded into QASMC attitude control.
+
+The attitude loop needs ω_d and ω̇_d of the desired attitude Q_d, which the position loop makes
+from (p, v, ψ̂, t). Both come exactly by forward-mode AD (section 3) along the controller's nominal
+vector field on ``y = (p, v, ψ̂, Q, ω)``:
+
+    ṗ = v,   v̇ = g e3 − (ℑ/m0) R(Q) e3,   ψ̂̇ = η ∘ ṽ²,   Q̇ = ½ Q ⊗ [0, ω],   ω̇ = 0
+
+    Q̇_d = jvp(Q_d, f),   ω_d = 2 vec(Q_d* ⊗ Q̇_d),   ω̇_d = jvp(ω_d, f)
+
+Q̈_d needs v̈, hence Ṙ = R[ω]× (the state ω) but never ω̇, so the ω̇ entry of f does not matter
+and there is no algebraic loop with τ. Reference derivatives p_d^(k) are jvps of p_d(t) itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad import quaternion as quat
+from jaxquad import trajectories
+from jaxquad.controllers import qabc, qasmc
+from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.dynamics import Command
+
+__all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "qabc_qasmc"]
+
+
+class CascadeGains(NamedTuple):
+    """Gains of the cascade: ``position`` (PositionGains) and ``attitude`` (AttitudeGains)."""
+
+    position: qabc.PositionGains
+    attitude: qasmc.AttitudeGains
+
+
+class CascadeState(NamedTuple):
+    """Adaptive estimates: ``psi_hat`` (3,) ψ̂ [1/s] and ``Lambda_hat`` (3,) Λ̂ [N m]."""
+
+    psi_hat: jnp.ndarray
+    Lambda_hat: jnp.ndarray
+
+
+@dataclass(frozen=True)
+class CascadeOptions:
+    """Static options: ``position`` (PositionOptions) and ``attitude`` (AttitudeOptions)."""
+
+    position: qabc.PositionOptions = field(default_factory=qabc.PositionOptions)
+    attitude: qasmc.AttitudeOptions = field(default_factory=qasmc.AttitudeOptions)
+
+
+class DesiredAttitude(NamedTuple):
+    """Output of the position loop with its exact time derivatives (module docstring).
+
+    Attributes:
+        quat_des: (4,) Q_d; omega_des: (3,) ω_d [rad/s]; omega_des_dot: (3,) ω̇_d [rad/s²].
+        thrust: () ℑ [N]; vel_err: (3,) ṽ [m/s]; pos_des: (3,) p_d [m]; guard: () flag.
+    """
+
+    quat_des: jnp.ndarray
+    omega_des: jnp.ndarray
+    omega_des_dot: jnp.ndarray
+    thrust: jnp.ndarray
+    vel_err: jnp.ndarray
+    pos_des: jnp.ndarray
+    guard: jnp.ndarray
+
+
+def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controller:
+    """QABC + QASMC for the nominal ``vehicle`` (a Vehicle; only m0, J0 and g are used).
+
+    Returns ``Controller(init, step)``; ``step`` also exposes ``step.desired`` (the position loop
+    with exact ω_d, ω̇_d) for tests and analyses.
+    """
+    mass, inertia, gravity = vehicle.mass, vehicle.inertia, vehicle.gravity
+    pos_opts, att_opts = options.position, options.attitude
+
+    def init(gains: CascadeGains) -> CascadeState:
+        return CascadeState(psi_hat=gains.position.psi_hat0, Lambda_hat=gains.attitude.Lambda_hat0)
+
+    def outer(gains, y, ref, t):
+        pos, vel, psi_hat, _, _ = y
+        pos_des, ref_vel, ref_acc = trajectories.time_derivatives(
+            lambda s: trajectories.position(ref, s), t, 2)
+        accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel,
+                                              ref_acc, pos_opts.law)
+        accel, guard = qabc.limit_virtual_control(accel, gravity, pos_opts.max_tilt,
+                                                  pos_opts.vertical_margin)
+        thrust, q_tilt = qabc.attitude_command(accel, mass, gravity, pos_opts.attitude_command)
+        q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
+        return q_des, (thrust, vel_err, pos_des, guard)
+
+    def desired(gains, y, ref, t, omega_dot=None) -> DesiredAttitude:
+        """Position loop at ``y = (p, v, ψ̂, Q, ω)``; ``omega_dot`` is the (unused) ω̇ entry of f."""
+
+        def nominal_field(y, t):
+            _, vel, _, q, omega = y
+            _, (thrust, vel_err, _, _) = outer(gains, y, ref, t)
+            e3 = jnp.zeros_like(vel).at[2].set(1.0)
+            accel = gravity * e3 - (thrust / mass) * quat.thrust_direction(q)
+            rate = jnp.zeros_like(omega) if omega_dot is None else omega_dot
+            return (vel, accel, qabc.psi_hat_rate(gains.position, vel_err), quat.kinematics(q, omega), rate)
+
+        one = jnp.ones_like(t)
+
+        def omega_des_of(y, t):
+            (q_des, aux), (q_des_dot, _) = jax.jvp(lambda y, t: outer(gains, y, ref, t), (y, t),
+                                                   (nominal_field(y, t), one))
+            omega_des = 2.0 * quat.multiply(quat.conjugate(q_des), q_des_dot)[1:]
+            return omega_des, (q_des, aux)
+
+        omega_des, omega_des_dot, (q_des, (thrust, vel_err, pos_des, guard)) = jax.jvp(
+            omega_des_of, (y, t), (nominal_field(y, t), one), has_aux=True)
+        return DesiredAttitude(q_des, omega_des, omega_des_dot, thrust, vel_err, pos_des, guard)
+
+    def step(gains: CascadeGains, state: CascadeState, x, ref, t):
+        y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
+        des = desired(gains, y, ref, t)
+        torque, Lambda_rate, s_bar, q_err = qasmc.attitude_torque(
+            gains.attitude, att_opts, inertia, state.Lambda_hat, x.quat, x.omega, des.quat_des,
+            des.omega_des, des.omega_des_dot)
+        rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)
+        diagnostics = Diagnostics(
+            pos_des=des.pos_des,
+            pos_err=x.pos - des.pos_des,
+            quat_des=des.quat_des,
+            omega_des=des.omega_des,
+            s_bar=s_bar,
+            att_err=quat.angle(q_err),
+            guard=des.guard,
+        )
+        return Command(thrust=des.thrust, torque=torque), rate, diagnostics
+
+    step.desired = desired
+    return Controller(init=init, step=step)

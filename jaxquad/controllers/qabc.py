@@ -1,0 +1,137 @@
+"""QABC: quaternion adaptive backstepping position control (outer loop, section 2).
+
+Element-wise per axis, with Θ = diag θ and Ψ̂ = diag ψ̂:
+
+    p̃ = p − p_d,   v_d = −Θ p̃ + ṗ_d,   ṽ = v − v_d                       (eq9, eq13, eq15)
+    F = (Θ² − I) p̃ − (Θ + Ψ̂) ṽ + p̈_d                                   (erratum 5; eq19 as printed:
+                                                                          F = Θ² p̃ − Ψ̂ ṽ + p̈_d)
+    ψ̂̇ = η ∘ ṽ²                                                           (eqad1p)
+
+The virtual acceleration F becomes a thrust and a desired attitude (erratum 10, 11):
+
+    ℑ = m0 ‖g e3 − F‖,  q0d = √(½ + m0 (g − Fz)/(2ℑ)),  q1d = m0 Fy/(2ℑ q0d),  q2d = −m0 Fx/(2ℑ q0d)
+
+so that ``g e3 − (ℑ/m0) R(Q_d) e3 = F`` exactly. Singularity guard (erratum 12): before the map, Fz
+is capped at g − δ and the commanded tilt at ``max_tilt``, so ℑ ≥ m0 δ > 0 and q0d ≥ cos(max_tilt/2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from jaxquad.smooth import safe_norm, safe_sqrt
+
+__all__ = [
+    "PositionGains",
+    "PositionOptions",
+    "virtual_control",
+    "limit_virtual_control",
+    "attitude_command",
+    "psi_hat_rate",
+    "OUTER_LAWS",
+    "ATTITUDE_COMMANDS",
+]
+
+OUTER_LAWS = ("backstepping", "paper")
+ATTITUDE_COMMANDS = ("corrected", "paper")
+
+
+class PositionGains(NamedTuple):
+    """Gains of the position loop.
+
+    Attributes:
+        theta: (3,) backstepping gains θ per inertial axis [1/s].
+        eta: (3,) adaptation rates η of ψ̂ [1/m²·s].
+        psi_hat0: (3,) initial adaptive gain ψ̂(0) [1/s].
+    """
+
+    theta: jnp.ndarray
+    eta: jnp.ndarray
+    psi_hat0: jnp.ndarray
+
+
+@dataclass(frozen=True)
+class PositionOptions:
+    """Static options of the position loop.
+
+    Attributes:
+        law: ``"backstepping"`` (exact, erratum 5) or ``"paper"`` (eq19 as printed).
+        attitude_command: ``"corrected"`` (erratum 10, 11) or ``"paper"`` (eq23/24 as printed).
+        max_tilt: largest commanded tilt of −z_B from −e3 [rad].
+        vertical_margin: δ, F_z is kept below g − δ [m/s²].
+    """
+
+    law: str = "backstepping"
+    attitude_command: str = "corrected"
+    max_tilt: float = 1.3962634015954636  # 80 deg
+    vertical_margin: float = 0.5
+
+
+def virtual_control(gains: PositionGains, psi_hat, pos_err, vel, ref_vel, ref_acc, law):
+    """Virtual acceleration F (3,) [m/s²] and velocity error ṽ (3,) [m/s] in {I} (module docstring).
+
+    Args:
+        gains: PositionGains.
+        psi_hat: (3,) adaptive gain ψ̂ [1/s].
+        pos_err: (3,) p − p_d [m].
+        vel: (3,) v [m/s].
+        ref_vel: (3,) ṗ_d [m/s].
+        ref_acc: (3,) p̈_d [m/s²].
+        law: one of ``OUTER_LAWS`` (static).
+    """
+    theta = gains.theta
+    vel_err = vel - (-theta * pos_err + ref_vel)
+    if law == "backstepping":
+        accel = (theta * theta - 1.0) * pos_err - (theta + psi_hat) * vel_err + ref_acc
+    elif law == "paper":
+        accel = theta * theta * pos_err - psi_hat * vel_err + ref_acc
+    else:
+        raise ValueError(f"law = {law!r}: accepted values are {', '.join(OUTER_LAWS)}")
+    return accel, vel_err
+
+
+def limit_virtual_control(accel, gravity, max_tilt, vertical_margin):
+    """Singularity guard (erratum 12): ``F_z ≤ g − δ`` and tilt ``atan(‖F_xy‖/(g − F_z)) ≤ max_tilt``.
+
+    Returns the limited F (3,) [m/s²] and a flag () that is 1.0 where either limit acted.
+    """
+    ceiling = gravity - vertical_margin
+    vertical = jnp.minimum(accel[2], ceiling)
+    horizontal = accel[:2]
+    horizontal_norm = safe_norm(horizontal)
+    allowed = jnp.tan(max_tilt) * (gravity - vertical)
+    tilted = horizontal_norm > allowed
+    scale = jnp.where(tilted, allowed / jnp.where(tilted, horizontal_norm, 1.0), 1.0)
+    limited = jnp.concatenate([horizontal * scale, vertical[None]])
+    active = jnp.logical_or(tilted, accel[2] > ceiling).astype(accel.dtype)
+    return limited, active
+
+
+def attitude_command(accel, mass, gravity, kind):
+    """Thrust ℑ () [N] and yaw-free desired attitude Q_d (4,) from F (3,) [m/s²] (module docstring).
+
+    ``kind="paper"`` uses eq23/24 as printed: ``(F_z + g)`` and the signs of q1d, q2d of a z-up
+    model, which with this NED plant gives positive feedback (the loop diverges).
+    """
+    fx, fy, fz = accel[0], accel[1], accel[2]
+    if kind == "corrected":
+        vertical, sign = gravity - fz, 1.0
+    elif kind == "paper":
+        vertical, sign = gravity + fz, -1.0
+    else:
+        raise ValueError(f"attitude_command = {kind!r}: accepted values are {', '.join(ATTITUDE_COMMANDS)}")
+    specific = safe_norm(jnp.stack([fx, fy, vertical]))  # ℑ/m0 [m/s²]
+    safe_specific = jnp.where(specific > 0.0, specific, 1.0)
+    q0 = safe_sqrt(0.5 + 0.5 * vertical / safe_specific)
+    denom = 2.0 * safe_specific * jnp.where(q0 > 0.0, q0, 1.0)
+    q1 = sign * fy / denom
+    q2 = -sign * fx / denom
+    return mass * specific, jnp.stack([q0, q1, q2, jnp.zeros_like(q0)])
+
+
+def psi_hat_rate(gains: PositionGains, vel_err):
+    """Adaptation law ``ψ̂̇ = η ∘ ṽ²`` (eqad1p); (3,) [1/s²]."""
+    return gains.eta * vel_err * vel_err

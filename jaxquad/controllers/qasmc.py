@@ -1,0 +1,125 @@
+"""QASMC: quaternion adaptive non-singular sliding-mode attitude control (inner loop, section 2).
+
+Corrected law (errata 13–22), element-wise with c = c1/c2:
+
+    Q̃ = Q_d* ⊗ Q  (taken with q̃0 ≥ 0),   R̃ = R(Q̃) = R_dᵀ R,   ω̃ = ω − R̃ᵀ ω_d
+    q̃̇ = ½ (q̃0 ω̃ + q̃ × ω̃)
+    s̄ = γ1 ϱ(q̃) + ω̃                                                           (eq32)
+    τ = −(J0ω)×ω − J0 (ω × R̃ᵀω_d − R̃ᵀω̇_d) − γ1 J0 (ϱ'(q̃) ∘ q̃̇) − μ1 s̄ − Λ̂ ∘ sw(s̄)   (eq34)
+    Λ̂̇ = λ |s̄|                                                                 (ad1, erratum 22)
+
+which gives ``J0 s̄̇ = −μ1 s̄ − Λ̂ ∘ sw(s̄)`` on the nominal plant.
+
+Printed variant (``surface="paper"``, eq25–34 and ad1 as printed): R̃ = R R_dᵀ, ω̃ = ω − R̃ ω_d,
+the linear surface s = γ1 q̃ + ω̃ fed back, Δ = q̃ ∘ q̃̇ scaled by c1/c2, the cross term
+[ω̃]× R̃ ω_d, and Λ̂̇_i = λ‖s‖; no short-way flip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from jaxquad import quaternion as quat
+from jaxquad.smooth import fractional_power, safe_norm, switch
+
+__all__ = ["AttitudeGains", "AttitudeOptions", "attitude_error", "attitude_torque", "SURFACES", "RHO_PATCHES"]
+
+SURFACES = ("corrected", "paper")
+RHO_PATCHES = ("c1", "paper")
+
+
+class AttitudeGains(NamedTuple):
+    """Gains of the attitude loop (all scalars).
+
+    Attributes:
+        gamma1: γ1 > 0, weight of the attitude error in s̄ [rad/s].
+        mu1: μ1 > 0, linear feedback gain on s̄ [N m s/rad].
+        lam: λ > 0, adaptation rate of Λ̂ [N m/rad].
+        Lambda_hat0: (3,) initial switching gain Λ̂(0) [N m].
+        eps: ε > 0, threshold of the fractional power [-].
+        phi: φ > 0, boundary-layer width of the switching surrogate [rad/s].
+        power: c = c1/c2 in (0, 1) [-].
+    """
+
+    gamma1: jnp.ndarray
+    mu1: jnp.ndarray
+    lam: jnp.ndarray
+    Lambda_hat0: jnp.ndarray
+    eps: jnp.ndarray
+    phi: jnp.ndarray
+    power: jnp.ndarray
+
+
+@dataclass(frozen=True)
+class AttitudeOptions:
+    """Static options of the attitude loop.
+
+    Attributes:
+        surface: ``"corrected"`` (errata 13–22) or ``"paper"`` (eq25–34, ad1 as printed).
+        rho_patch: ``"c1"`` (erratum 19) or ``"paper"`` (eq33: ϱ(x) = x inside ε).
+        switching: ``"boundary_layer"`` (clip(s/φ)), ``"tanh"`` or ``"sign"`` (the paper's).
+    """
+
+    surface: str = "corrected"
+    rho_patch: str = "c1"
+    switching: str = "boundary_layer"
+
+
+def attitude_error(q, q_des, short_way=True):
+    """``Q̃ = Q_d* ⊗ Q`` (4,), negated where q̃0 < 0 when ``short_way`` (the same rotation)."""
+    q_err = quat.multiply(quat.conjugate(q_des), q)
+    if short_way:
+        q_err = jnp.where(q_err[0] < 0.0, -q_err, q_err)
+    return q_err
+
+
+def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lambda_hat, q, omega,
+                    q_des, omega_des, omega_des_dot):
+    """Body torque of the attitude loop (module docstring).
+
+    Args:
+        gains: AttitudeGains.
+        options: AttitudeOptions (static).
+        inertia: (3,) nominal diag J0 in {B} [kg m²].
+        Lambda_hat: (3,) adaptive switching gain Λ̂ [N m].
+        q: (4,) attitude Q; omega: (3,) ω in {B} [rad/s].
+        q_des: (4,) Q_d; omega_des: (3,) ω_d [rad/s]; omega_des_dot: (3,) ω̇_d [rad/s²].
+
+    Returns:
+        torque (3,) in {B} [N m], Λ̂̇ (3,) [N m/s], s̄ (3,) [rad/s], Q̃ (4,).
+    """
+    paper = options.surface == "paper"
+    if options.surface not in SURFACES:
+        raise ValueError(f"surface = {options.surface!r}: accepted values are {', '.join(SURFACES)}")
+    q_err = attitude_error(q, q_des, short_way=not paper)
+    q0_err, qv_err = q_err[0], q_err[1:]
+    if paper:  # eq25/eq27 as printed: ω̃ = ω − R R_dᵀ ω_d
+        transport = lambda v: quat.rotate(q, quat.rotate(quat.conjugate(q_des), v))  # noqa: E731
+    else:  # erratum 14, 15: ω̃ = ω − R̃ᵀ ω_d with R̃ = R_dᵀ R = R(Q̃)
+        transport = lambda v: quat.rotate(quat.conjugate(q_err), v)  # noqa: E731
+    omega_des_body = transport(omega_des)
+    omega_err = omega - omega_des_body
+    qv_err_dot = 0.5 * (q0_err * omega_err + jnp.cross(qv_err, omega_err))
+    rho, rho_slope = fractional_power(qv_err, gains.power, gains.eps, options.rho_patch)
+    gyro = jnp.cross(inertia * omega, omega)
+    if paper:
+        surface = gains.gamma1 * qv_err + omega_err  # eq30, fed back by eq34 as printed
+        feedforward = jnp.cross(omega_err, omega_des_body) - transport(omega_des_dot)
+        surface_term = gains.gamma1 * gains.power * inertia * (qv_err * qv_err_dot)
+        Lambda_rate = gains.lam * safe_norm(surface) * jnp.ones_like(Lambda_hat)
+    else:
+        surface = gains.gamma1 * rho + omega_err
+        feedforward = jnp.cross(omega, omega_des_body) - transport(omega_des_dot)
+        surface_term = gains.gamma1 * inertia * (rho_slope * qv_err_dot)
+        Lambda_rate = gains.lam * jnp.abs(surface)
+    torque = (
+        -gyro
+        - inertia * feedforward
+        - surface_term
+        - gains.mu1 * surface
+        - Lambda_hat * switch(surface, options.switching, gains.phi)
+    )
+    return torque, Lambda_rate, surface, q_err

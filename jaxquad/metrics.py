@@ -1,0 +1,171 @@
+"""Closed-loop performance metrics, accumulated step by step inside the rollout's scan.
+
+Every metric is a running sum, maximum or count over the values logged at the start of each
+step, so a rollout needs no stored trajectory to score it (Monte Carlo and tuning runs keep only
+these). With step index k, step length h and N steps:
+
+* whole run: all k; evaluation window: the last ``window`` seconds, ``k ≥ N − window/h``
+  (for the paper's scenario t_k ∈ [90, 100) s); settled: ``k ≥ settle_time/h``.
+* position RMS ``√(mean ‖p̃_k‖²)``, per axis ``√(mean p̃_{k,i}²)``; attitude error
+  ``2 arccos|q̃0|`` in degrees.
+* chattering over the window: torque total variation per second ``Σ|τ_k − τ_{k−1}| / window``
+  [N m/s] and sign flips of s̄ per second (summed over the three axes) [1/s].
+* steps after a divergence are not counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from jaxquad.smooth import safe_norm, safe_sqrt
+
+__all__ = ["MetricsWindow", "Sample", "Accumulator", "Metrics", "init_accumulator", "accumulate", "finalize"]
+
+
+@dataclass(frozen=True)
+class MetricsWindow:
+    """Static step indices: ``n_steps`` in the run, ``window_start`` and ``settle_start``; ``step`` h [s]."""
+
+    n_steps: int
+    window_start: int
+    settle_start: int
+    step: float
+
+
+class Sample(NamedTuple):
+    """Values logged at the start of step ``index``: p̃ (3,) [m], attitude error () [rad],
+    thrust () [N], torque (3,) [N m], s̄ (3,) [rad/s], guard flag ()."""
+
+    index: jnp.ndarray
+    pos_err: jnp.ndarray
+    att_err: jnp.ndarray
+    thrust: jnp.ndarray
+    torque: jnp.ndarray
+    s_bar: jnp.ndarray
+    guard: jnp.ndarray
+
+
+class Accumulator(NamedTuple):
+    """Running sums (``sq_*``), maxima (``max_*``, ``*_peak``) and counts of the metrics."""
+
+    count_all: jnp.ndarray
+    count_window: jnp.ndarray
+    sq_pos_all: jnp.ndarray
+    sq_pos_window: jnp.ndarray
+    max_pos_settled: jnp.ndarray
+    sq_att_all: jnp.ndarray
+    sq_att_window: jnp.ndarray
+    max_att_all: jnp.ndarray
+    max_att_window: jnp.ndarray
+    thrust_peak: jnp.ndarray
+    sq_thrust: jnp.ndarray
+    torque_peak: jnp.ndarray
+    sq_torque: jnp.ndarray
+    torque_variation: jnp.ndarray
+    s_bar_flips: jnp.ndarray
+    guard_count: jnp.ndarray
+    prev_torque: jnp.ndarray
+    prev_s_bar: jnp.ndarray
+
+
+class Metrics(NamedTuple):
+    """Scores of one rollout (units: m, deg, N, N m, s). See the module docstring."""
+
+    pos_rms: jnp.ndarray
+    pos_rms_axis: jnp.ndarray
+    pos_rms_window: jnp.ndarray
+    pos_rms_window_axis: jnp.ndarray
+    pos_err_max_settled: jnp.ndarray
+    att_rms_deg: jnp.ndarray
+    att_rms_window_deg: jnp.ndarray
+    att_max_deg: jnp.ndarray
+    att_max_window_deg: jnp.ndarray
+    thrust_peak: jnp.ndarray
+    thrust_rms: jnp.ndarray
+    torque_peak: jnp.ndarray
+    torque_rms: jnp.ndarray
+    torque_variation_rate: jnp.ndarray
+    s_bar_flip_rate: jnp.ndarray
+    guard_fraction: jnp.ndarray
+    psi_hat_final: jnp.ndarray
+    Lambda_hat_final: jnp.ndarray
+    diverged: jnp.ndarray
+    diverge_time: jnp.ndarray
+
+
+def init_accumulator(dtype) -> Accumulator:
+    """All-zero accumulator of the given float dtype."""
+    zero = jnp.zeros((), dtype)
+    three = jnp.zeros((3,), dtype)
+    return Accumulator(zero, zero, three, three, zero, zero, zero, zero, zero, zero, zero, three, three,
+                       three, zero, zero, three, three)
+
+
+def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -> Accumulator:
+    """Add one step's sample; ``valid`` () bool is False after a divergence (nothing is added)."""
+    dtype = acc.count_all.dtype
+    use = valid.astype(dtype)
+    in_window = (sample.index >= window.window_start).astype(dtype) * use
+    pair = (sample.index > window.window_start).astype(dtype) * use  # both k−1 and k in the window
+    settled = jnp.logical_and(sample.index >= window.settle_start, valid)
+    sq_pos = sample.pos_err * sample.pos_err
+    sq_att = sample.att_err * sample.att_err
+    flips = jnp.sum((sample.s_bar * acc.prev_s_bar < 0.0).astype(dtype))
+    keep = lambda new, old: jnp.where(valid, new, old)  # noqa: E731
+    return Accumulator(
+        count_all=acc.count_all + use,
+        count_window=acc.count_window + in_window,
+        sq_pos_all=acc.sq_pos_all + use * sq_pos,
+        sq_pos_window=acc.sq_pos_window + in_window * sq_pos,
+        max_pos_settled=jnp.where(settled, jnp.maximum(acc.max_pos_settled, safe_norm(sample.pos_err)),
+                                  acc.max_pos_settled),
+        sq_att_all=acc.sq_att_all + use * sq_att,
+        sq_att_window=acc.sq_att_window + in_window * sq_att,
+        max_att_all=keep(jnp.maximum(acc.max_att_all, sample.att_err), acc.max_att_all),
+        max_att_window=jnp.where(in_window > 0, jnp.maximum(acc.max_att_window, sample.att_err),
+                                 acc.max_att_window),
+        thrust_peak=keep(jnp.maximum(acc.thrust_peak, jnp.abs(sample.thrust)), acc.thrust_peak),
+        sq_thrust=acc.sq_thrust + use * sample.thrust * sample.thrust,
+        torque_peak=keep(jnp.maximum(acc.torque_peak, jnp.abs(sample.torque)), acc.torque_peak),
+        sq_torque=acc.sq_torque + use * sample.torque * sample.torque,
+        torque_variation=acc.torque_variation + pair * jnp.abs(sample.torque - acc.prev_torque),
+        s_bar_flips=acc.s_bar_flips + pair * flips,
+        guard_count=acc.guard_count + use * sample.guard,
+        prev_torque=keep(sample.torque, acc.prev_torque),
+        prev_s_bar=keep(sample.s_bar, acc.prev_s_bar),
+    )
+
+
+def _rms(total, count):
+    return safe_sqrt(total / jnp.maximum(count, 1.0))
+
+
+def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diverged, diverge_time) -> Metrics:
+    """Turn the sums into metrics; ``psi_hat``, ``Lambda_hat`` (3,) are the final estimates."""
+    degrees = 180.0 / jnp.pi
+    window_seconds = (window.n_steps - window.window_start) * window.step
+    return Metrics(
+        pos_rms=_rms(jnp.sum(acc.sq_pos_all), acc.count_all),
+        pos_rms_axis=_rms(acc.sq_pos_all, acc.count_all),
+        pos_rms_window=_rms(jnp.sum(acc.sq_pos_window), acc.count_window),
+        pos_rms_window_axis=_rms(acc.sq_pos_window, acc.count_window),
+        pos_err_max_settled=acc.max_pos_settled,
+        att_rms_deg=degrees * _rms(acc.sq_att_all, acc.count_all),
+        att_rms_window_deg=degrees * _rms(acc.sq_att_window, acc.count_window),
+        att_max_deg=degrees * acc.max_att_all,
+        att_max_window_deg=degrees * acc.max_att_window,
+        thrust_peak=acc.thrust_peak,
+        thrust_rms=_rms(acc.sq_thrust, acc.count_all),
+        torque_peak=acc.torque_peak,
+        torque_rms=_rms(acc.sq_torque, acc.count_all),
+        torque_variation_rate=acc.torque_variation / window_seconds,
+        s_bar_flip_rate=acc.s_bar_flips / window_seconds,
+        guard_fraction=acc.guard_count / jnp.maximum(acc.count_all, 1.0),
+        psi_hat_final=psi_hat,
+        Lambda_hat_final=Lambda_hat,
+        diverged=diverged,
+        diverge_time=diverge_time,
+    )

@@ -1,0 +1,119 @@
+"""Figures of one rollout, with the information of the paper's Fig. 4.
+
+Each function takes a trajectory as a dict of NumPy arrays (the names of ``rollout.Trajectory``)
+and returns a matplotlib Figure; ``save_simulation_figures`` writes them all as PNG files.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxquad.io import atomic_path  # noqa: E402
+
+__all__ = ["tracking_figure", "error_figure", "input_figure", "adaptation_figure", "save_simulation_figures"]
+
+AXES = ("x (north)", "y (east)", "z (down)")
+
+
+def tracking_figure(traj: dict, title: str = ""):
+    """3-D path against the reference, and each inertial axis against time."""
+    fig = plt.figure(figsize=(12, 6.5), constrained_layout=True)
+    grid = fig.add_gridspec(3, 2, width_ratios=(1.2, 1))
+    ax3d = fig.add_subplot(grid[:, 0], projection="3d")
+    pos, ref = traj["pos"], traj["pos_des"]
+    ax3d.plot(ref[:, 0], ref[:, 1], -ref[:, 2], "k--", lw=1.2, label="reference p_d")
+    ax3d.plot(pos[:, 0], pos[:, 1], -pos[:, 2], "C0", lw=1.2, label="vehicle p")
+    ax3d.scatter(*pos[0, :2], -pos[0, 2], color="C3", label="start")
+    ax3d.set_xlabel("x north [m]")
+    ax3d.set_ylabel("y east [m]")
+    ax3d.set_zlabel("altitude -z [m]")
+    ax3d.legend(loc="upper left")
+    for i in range(3):
+        ax = fig.add_subplot(grid[i, 1])
+        ax.plot(traj["t"], ref[:, i], "k--", lw=1.2, label="p_d")
+        ax.plot(traj["t"], pos[:, i], "C0", lw=1.2, label="p")
+        ax.set_ylabel(f"{AXES[i]} [m]")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(loc="upper right")
+    ax.set_xlabel("t [s]")
+    fig.suptitle(f"Position tracking {title}".strip())
+    return fig
+
+
+def error_figure(traj: dict, title: str = ""):
+    """Position error per axis (linear), its norm and the attitude error angle (log scales)."""
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, constrained_layout=True)
+    t, err = traj["t"], traj["pos"] - traj["pos_des"]
+    for i in range(3):
+        axes[0].plot(t, err[:, i], label=AXES[i])
+    axes[0].set_ylabel("p - p_d [m]")
+    axes[0].legend(loc="upper right")
+    axes[1].semilogy(t, np.linalg.norm(err, axis=1), "C0")
+    axes[1].set_ylabel("||p - p_d|| [m]")
+    axes[2].semilogy(t, np.degrees(np.maximum(traj["att_err"], 1e-12)), "C1")
+    axes[2].set_ylabel("attitude error [deg]")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle(f"Tracking errors {title}".strip())
+    return fig
+
+
+def input_figure(traj: dict, title: str = ""):
+    """Thrust and body torques."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    axes[0].plot(traj["t"], traj["thrust"], "C0")
+    axes[0].set_ylabel("thrust [N]")
+    for i, name in enumerate(("tau_1 (roll)", "tau_2 (pitch)", "tau_3 (yaw)")):
+        axes[1].plot(traj["t"], traj["torque"][:, i], label=name, lw=1)
+    axes[1].set_ylabel("torque [N m]")
+    axes[1].set_xlabel("t [s]")
+    axes[1].legend(loc="upper right")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Control inputs {title}".strip())
+    return fig
+
+
+def adaptation_figure(traj: dict, title: str = ""):
+    """Adaptive estimates psi_hat (position loop) and Lambda_hat (attitude loop)."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    for i, name in enumerate("xyz"):
+        axes[0].plot(traj["t"], traj["psi_hat"][:, i], label=f"psi_hat_{name}")
+        axes[1].plot(traj["t"], traj["Lambda_hat"][:, i], label=f"Lambda_hat_{i + 1}")
+    axes[0].set_ylabel("psi_hat [1/s]")
+    axes[1].set_ylabel("Lambda_hat [N m]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.legend(loc="lower right")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Adaptive estimates {title}".strip())
+    return fig
+
+
+FIGURES = {
+    "tracking.png": tracking_figure,
+    "errors.png": error_figure,
+    "inputs.png": input_figure,
+    "adaptation.png": adaptation_figure,
+}
+
+
+def save_simulation_figures(traj: dict, out_dir, title: str = "") -> list:
+    """Write every figure of this module to ``out_dir``; returns the paths written."""
+    paths = []
+    for name, make in FIGURES.items():
+        fig = make(traj, title)
+        path = Path(out_dir) / name
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+        paths.append(path)
+    return paths

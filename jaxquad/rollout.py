@@ -1,0 +1,283 @@
+"""Closed-loop rollouts: one ``lax.scan`` over time, one ``vmap`` over samples.
+
+Two loops, chosen by ``SimConfig.mode``:
+
+* ``"continuous"`` (the paper's): plant and controller state form one ODE, integrated with the
+  chosen method; the controller is evaluated at every stage.
+* ``"sampled"``: the controller runs every ``control_substeps`` plant steps; its command is held
+  (zero-order hold) over those sub-steps and its internal state advances by forward Euler over
+  the control period.
+
+A step is one control period (= dt in continuous mode). Values are logged at the start of each
+step. The quaternion is renormalised after each step.
+
+Divergence: a sample whose next state is non-finite, or whose logged values leave the bounds of
+``SimConfig`` (position error, speed, body rate), is flagged with the time of that step. From then
+on its state is frozen, its integrator is fed the initial state (so no NaN can arise, not even in
+a gradient), its metrics stop accumulating and its logged values are NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad import metrics as metrics_lib
+from jaxquad import quaternion as quat
+from jaxquad.dynamics import PlantState, plant_derivative, saturate
+from jaxquad.integrators import INTEGRATORS
+from jaxquad.smooth import safe_norm
+from jaxquad.uncertainty import TruthModel, true_parameters
+from jaxquad.vehicle import Vehicle
+
+__all__ = ["Plant", "SimConfig", "Trajectory", "Result", "Simulator", "rollout", "MODES"]
+
+MODES = ("continuous", "sampled")
+
+
+class Plant(NamedTuple):
+    """The true vehicle: nominal parameters and limits (Vehicle) and their variation (TruthModel)."""
+
+    vehicle: Vehicle
+    truth: TruthModel
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Static settings of a rollout.
+
+    Attributes:
+        dt: plant integration step [s].
+        duration: simulated time [s]; a multiple of the step.
+        integrator: ``"rk4"`` or ``"euler"``.
+        mode: ``"continuous"`` or ``"sampled"``.
+        control_substeps: plant steps per control period in sampled mode.
+        log_every: record every k-th step in the trajectory; 0 records none (metrics only).
+        metrics_window: length of the final evaluation window [s].
+        settle_time: start of the settled phase for the max position error [s].
+        max_position_error: divergence bound on ‖p − p_d‖ [m].
+        max_speed: divergence bound on ‖v‖ [m/s].
+        max_rate: divergence bound on ‖ω‖ [rad/s].
+    """
+
+    dt: float = 1e-3
+    duration: float = 100.0
+    integrator: str = "rk4"
+    mode: str = "continuous"
+    control_substeps: int = 1
+    log_every: int = 1
+    metrics_window: float = 10.0
+    settle_time: float = 20.0
+    max_position_error: float = 1e3
+    max_speed: float = 1e3
+    max_rate: float = 1e3
+
+    @property
+    def step(self) -> float:
+        """Length of one logged step (the control period in sampled mode) [s]."""
+        return self.dt * (self.control_substeps if self.mode == "sampled" else 1)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps in the run."""
+        return int(round(self.duration / self.step))
+
+    @property
+    def window(self) -> metrics_lib.MetricsWindow:
+        n = self.n_steps
+        return metrics_lib.MetricsWindow(
+            n_steps=n,
+            window_start=max(0, n - int(round(self.metrics_window / self.step))),
+            settle_start=min(n, int(round(self.settle_time / self.step))),
+            step=self.step,
+        )
+
+
+class Trajectory(NamedTuple):
+    """Logged values, leading axis time (R records); frames and units as in their sources.
+
+    t (R,) [s]; pos, vel (R, 3) {I}; quat (R, 4); omega (R, 3) {B}; pos_des (R, 3); quat_des (R, 4);
+    omega_des (R, 3); thrust (R,) [N]; torque (R, 3) [N m]; psi_hat, Lambda_hat (R, 3); s_bar (R, 3);
+    att_err (R,) [rad]; guard (R,) flag.
+    """
+
+    t: jnp.ndarray
+    pos: jnp.ndarray
+    vel: jnp.ndarray
+    quat: jnp.ndarray
+    omega: jnp.ndarray
+    pos_des: jnp.ndarray
+    quat_des: jnp.ndarray
+    omega_des: jnp.ndarray
+    thrust: jnp.ndarray
+    torque: jnp.ndarray
+    psi_hat: jnp.ndarray
+    Lambda_hat: jnp.ndarray
+    s_bar: jnp.ndarray
+    att_err: jnp.ndarray
+    guard: jnp.ndarray
+
+
+class Result(NamedTuple):
+    """``trajectory`` (Trajectory or None when nothing is logged) and ``metrics`` (Metrics)."""
+
+    trajectory: Optional[Trajectory]
+    metrics: metrics_lib.Metrics
+
+
+class _Carry(NamedTuple):
+    y: tuple
+    acc: metrics_lib.Accumulator
+    diverged: jnp.ndarray
+    diverge_time: jnp.ndarray
+
+
+def _where(cond, a, b):
+    return jax.tree.map(lambda u, v: jnp.where(cond, u, v), a, b)
+
+
+def _all_finite(tree):
+    leaves = jax.tree.leaves(tree)
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+def _renormalize(y):
+    x, c = y
+    return (x._replace(quat=quat.normalize(x.quat)), c)
+
+
+def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantState,
+            progress: Optional[Callable] = None) -> Result:
+    """Simulate one sample of the closed loop (module docstring); pure and jit/vmap/grad-able.
+
+    Args:
+        controller: Controller(init, step).
+        config: SimConfig (static).
+        gains: the controller's gains pytree.
+        plant: Plant, the truth.
+        ref: the reference pytree (trajectories.Reference).
+        x0: PlantState at t = 0.
+        progress: optional host function ``progress(step_index)``, called every ~1% of the run.
+
+    Returns:
+        Result(trajectory, metrics).
+    """
+    dtype = x0.pos.dtype
+    integrate = INTEGRATORS[config.integrator]
+    vehicle, truth = plant.vehicle, plant.truth
+    window = config.window
+    h = config.step
+
+    def apply(command):
+        return saturate(command, vehicle.max_thrust, vehicle.max_torque)
+
+    def plant_field(x, command, t):
+        mass, inertia, inertia_rate = true_parameters(truth, vehicle.mass, vehicle.inertia, t)
+        return plant_derivative(x, command, mass, inertia, inertia_rate, vehicle.gravity)
+
+    def closed_loop(y, t):
+        x, c = y
+        command, c_rate, diag = controller.step(gains, c, x, ref, t)
+        command = apply(command)
+        return (plant_field(x, command, t), c_rate), (command, diag)
+
+    def advance(y, t):
+        if config.mode == "continuous":
+            return integrate(closed_loop, y, t, config.dt)
+        x, c = y
+        command, c_rate, diag = controller.step(gains, c, x, ref, t)
+        command = apply(command)
+
+        def substep(i, x):
+            held = lambda x, s: (plant_field(x, command, s), None)  # noqa: E731
+            return integrate(held, x, t + i.astype(dtype) * config.dt, config.dt)[0]
+
+        x = jax.lax.fori_loop(0, config.control_substeps, substep, x)
+        c = jax.tree.map(lambda a, b: a + h * b, c, c_rate)
+        return (x, c), (command, diag)
+
+    y0 = (x0, controller.init(gains))
+
+    def one_step(carry: _Carry, k):
+        t = k.astype(dtype) * h
+        y_in = _where(carry.diverged, y0, carry.y)
+        y_next, (command, diag) = advance(y_in, t)
+        y_next = _renormalize(y_next)
+        x_next = y_next[0]
+        bad = jnp.logical_not(_all_finite((y_next, command, diag)))
+        bad = bad | (safe_norm(diag.pos_err) > config.max_position_error)
+        bad = bad | (safe_norm(x_next.vel) > config.max_speed) | (safe_norm(x_next.omega) > config.max_rate)
+        valid = jnp.logical_not(carry.diverged)
+        newly = valid & bad
+        sample = metrics_lib.Sample(k, diag.pos_err, diag.att_err, command.thrust, command.torque,
+                                    diag.s_bar, diag.guard)
+        acc = metrics_lib.accumulate(carry.acc, sample, window, valid)
+        x_in, c_in = y_in
+        record = Trajectory(t, x_in.pos, x_in.vel, x_in.quat, x_in.omega, diag.pos_des, diag.quat_des,
+                            diag.omega_des, command.thrust, command.torque, c_in.psi_hat, c_in.Lambda_hat,
+                            diag.s_bar, diag.att_err, diag.guard)
+        record = jax.tree.map(lambda r: jnp.where(valid, r, jnp.nan), record)
+        carry = _Carry(
+            y=_where(carry.diverged | bad, carry.y, y_next),
+            acc=acc,
+            diverged=carry.diverged | bad,
+            diverge_time=jnp.where(newly, t, carry.diverge_time),
+        )
+        return carry, record
+
+    n = config.n_steps
+    block = config.log_every if config.log_every > 0 else n
+    n_blocks = n // block
+    stride = max(1, n_blocks // 100)
+
+    def one_block(carry, b):
+        if progress is not None:
+            jax.lax.cond(b % stride == 0, lambda: jax.debug.callback(progress, b * block), lambda: None)
+        ks = b * block + jnp.arange(block)
+        first, record = one_step(carry, ks[0])
+        carry, _ = jax.lax.scan(lambda c, k: (one_step(c, k)[0], None), first, ks[1:])
+        return carry, record
+
+    carry0 = _Carry(y0, metrics_lib.init_accumulator(dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
+    carry, records = jax.lax.scan(one_block, carry0, jnp.arange(n_blocks))
+    final_x, final_c = carry.y
+    metrics = metrics_lib.finalize(carry.acc, window, final_c.psi_hat, final_c.Lambda_hat,
+                                   carry.diverged, carry.diverge_time)
+    return Result(trajectory=records if config.log_every > 0 else None, metrics=metrics)
+
+
+class Simulator:
+    """Jitted rollouts of one controller and one SimConfig, traced once per input structure.
+
+    ``run(gains, plant, ref, x0)`` simulates one sample; ``run_batch`` the same with a leading
+    sample axis on the arguments named in ``batch_axes`` (default: ``plant`` and ``x0``), as one
+    ``vmap``. New gains, samples or initial states reuse the compiled code.
+    """
+
+    def __init__(self, controller, config: SimConfig, batch_axes=("plant", "x0")):
+        self.controller = controller
+        self.config = config
+        self.trace_count = 0
+        names = ("gains", "plant", "ref", "x0")
+        unknown = set(batch_axes) - set(names)
+        if unknown:
+            raise ValueError(f"batch_axes = {sorted(unknown)}: accepted names are {', '.join(names)}")
+        in_axes = tuple(0 if name in batch_axes else None for name in names)
+
+        def single(gains, plant, ref, x0):
+            self.trace_count += 1
+            return rollout(controller, config, gains, plant, ref, x0)
+
+        self._single = jax.jit(single)
+        self._batch = jax.jit(jax.vmap(single, in_axes=in_axes))
+
+    def run(self, gains, plant, ref, x0) -> Result:
+        """One sample."""
+        return self._single(gains, plant, ref, x0)
+
+    def run_batch(self, gains, plant, ref, x0) -> Result:
+        """A batch: leading axis on the arguments of ``batch_axes``."""
+        return self._batch(gains, plant, ref, x0)

@@ -1,0 +1,317 @@
+"""Scenario files: TOML in, validated plain dicts, then the pytrees a rollout takes.
+
+A scenario is the built-in "paper" scenario (``jaxquad/scenarios/paper.toml``) overlaid with a
+user's file and ``--set key=value`` overrides. ``validate`` checks every key against
+``jaxquad.schema`` and raises ``ScenarioError`` with a one-line message naming the key, the value
+and what is accepted, before anything is traced or compiled. ``build`` turns a valid scenario into
+``Setup(controller, config, gains, plant, reference, x0)`` for a chosen float dtype.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from importlib import resources
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxquad import quaternion as quat
+from jaxquad import trajectories, uncertainty
+from jaxquad.controllers import cascade, qabc, qasmc
+from jaxquad.controllers.base import Controller
+from jaxquad.dynamics import PlantState
+from jaxquad.rollout import Plant, SimConfig
+from jaxquad.schema import KINDED, SECTIONS, Key
+from jaxquad.vehicle import Vehicle
+
+__all__ = ["ScenarioError", "Setup", "default_scenario", "load", "apply_overrides", "validate", "build"]
+
+
+class ScenarioError(ValueError):
+    """A scenario key has a value that is not accepted; the message is one line."""
+
+
+class Setup(NamedTuple):
+    """Everything a rollout takes: ``controller``, ``config`` (SimConfig), ``gains``, ``plant``,
+    ``reference`` and ``x0`` (PlantState)."""
+
+    controller: Controller
+    config: SimConfig
+    gains: Any
+    plant: Plant
+    reference: trajectories.Reference
+    x0: PlantState
+
+
+def default_scenario() -> dict:
+    """The built-in "paper" scenario as a dict."""
+    text = resources.files("jaxquad").joinpath("scenarios/paper.toml").read_text()
+    return tomllib.loads(text)
+
+
+def _section(doc: dict, path: str, create=False):
+    node = doc
+    for part in [p for p in path.split(".") if p]:
+        if create:
+            node = node.setdefault(part, {})
+        else:
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+    return node
+
+
+def _overlay(base: dict, update: dict, path="") -> dict:
+    """Deep-merge ``update`` into a copy of ``base``; a section whose ``kind`` changes restarts empty."""
+    out = copy.deepcopy(base)
+    for key, value in update.items():
+        full = f"{path}.{key}" if path else key
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            if full in KINDED and "kind" in value and value["kind"] != out[key].get("kind"):
+                out[key] = copy.deepcopy(value)
+            else:
+                out[key] = _overlay(out[key], value, full)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def load(path=None, overrides=()) -> dict:
+    """Read a scenario: the built-in default, overlaid with the TOML file at ``path`` (if any) and
+    with ``overrides`` (strings ``"section.key=value"``, the value in TOML syntax). Validated."""
+    doc = default_scenario()
+    if path is not None:
+        try:
+            with open(path, "rb") as handle:
+                user = tomllib.load(handle)
+        except FileNotFoundError:
+            raise ScenarioError(f"--config = {str(path)!r}: no such file") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ScenarioError(f"--config = {str(path)!r}: not valid TOML ({err})") from None
+        doc = _overlay(doc, user)
+    doc = apply_overrides(doc, overrides)
+    validate(doc)
+    return doc
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word is a string
+
+
+def apply_overrides(doc: dict, overrides) -> dict:
+    """Apply ``"section.key=value"`` strings to a scenario dict (returns a new dict)."""
+    for item in overrides:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item!r}: expected section.key=value")
+        dotted, text = item.split("=", 1)
+        dotted = dotted.strip()
+        section, _, key = dotted.rpartition(".")
+        update: dict = {}
+        _section(update, section, create=True)[key] = _parse_value(text.strip())
+        doc = _overlay(doc, update)
+    return doc
+
+
+def _fail(name, value, key: Key):
+    raise ScenarioError(f"{name} = {value!r}: expected {key.accepted()}")
+
+
+def _check_number(name, value, key: Key, shown):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(name, shown, key)
+    if math.isnan(value) or (math.isinf(value) and not (key.allow_inf and value > 0)):
+        _fail(name, shown, key)
+    if key.low is not None and (value <= key.low if key.open_low else value < key.low):
+        _fail(name, shown, key)
+    if key.high is not None and value > key.high:
+        _fail(name, shown, key)
+
+
+def _check(name: str, value, key: Key):
+    if key.type == "choice":
+        if value not in key.choices:
+            _fail(name, value, key)
+    elif key.type == "str":
+        if not isinstance(value, str):
+            _fail(name, value, key)
+    elif key.type == "bool":
+        if not isinstance(value, bool):
+            _fail(name, value, key)
+    elif key.type == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(name, value, key)
+        _check_number(name, value, key, value)
+    elif key.type == "float":
+        _check_number(name, value, key, value)
+    else:  # vec2, vec3, vec4
+        size = int(key.type[-1])
+        if key.type == "vec3" and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value] * 3
+        if not isinstance(value, list) or len(value) != size:
+            _fail(name, value, key)
+        for item in value:
+            _check_number(name, item, key, value)
+
+
+def _check_section(doc: dict, path: str, keys: dict):
+    node = _section(doc, path)
+    if not isinstance(node, dict):
+        raise ScenarioError(f"{path} = {node!r}: expected a table")
+    allowed = set(keys) | ({"kind"} if path in KINDED else set())
+    nested = {s.split(".")[-1] for s in list(SECTIONS) + list(KINDED)
+              if s.startswith(path + ".") and s.count(".") == path.count(".") + 1} if path else \
+        {s.split(".")[0] for s in list(SECTIONS) + list(KINDED) if s}
+    for name, value in node.items():
+        full = f"{path}.{name}" if path else name
+        if name in nested:
+            continue
+        if name not in allowed:
+            accepted = ", ".join(sorted(allowed | nested)) or "none"
+            raise ScenarioError(f"{full} = {value!r}: unknown key; accepted keys here: {accepted}")
+        if name != "kind":
+            _check(full, value, keys[name])
+
+
+def validate(doc: dict) -> None:
+    """Raise ScenarioError at the first key whose value is not accepted (module docstring)."""
+    for path, keys in SECTIONS.items():
+        _check_section(doc, path, keys)
+    for path, kinds in KINDED.items():
+        node = _section(doc, path)
+        kind = node.get("kind") if isinstance(node, dict) else None
+        if kind not in kinds:
+            raise ScenarioError(f"{path}.kind = {kind!r}: expected one of {', '.join(repr(k) for k in kinds)}")
+        _check_section(doc, path, kinds[kind])
+    # Relations between keys.
+    integ = {**_defaults("integration"), **doc.get("integration", {})}
+    dt, duration = integ["dt"], integ["duration"]
+    if abs(duration / dt - round(duration / dt)) > 1e-6 * max(1.0, duration / dt):
+        raise ScenarioError(f"integration.dt = {dt!r}: must divide integration.duration = {duration!r} "
+                            "into a whole number of steps")
+    if integ["mode"] == "sampled":
+        ratio = integ["control_dt"] / dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ScenarioError(f"integration.control_dt = {integ['control_dt']!r}: must be a whole multiple of "
+                                f"integration.dt = {dt!r}")
+        steps = duration / integ["control_dt"]
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ScenarioError(f"integration.control_dt = {integ['control_dt']!r}: must divide "
+                                f"integration.duration = {duration!r}")
+    window = {**_defaults("metrics"), **doc.get("metrics", {})}["window"]
+    if window > duration:
+        raise ScenarioError(f"metrics.window = {window!r}: expected a number > 0 and <= integration.duration "
+                            f"= {duration!r}")
+    att = {**_defaults("controller.attitude"), **_section(doc, "controller.attitude")}
+    if not att["c1"] < att["c2"]:
+        raise ScenarioError(f"controller.attitude.c1 = {att['c1']!r}: expected c1 < c2 = {att['c2']!r} "
+                            "(the power c1/c2 must lie in (0, 1))")
+    q = _section(doc, "initial").get("quaternion")
+    if q is not None and math.sqrt(sum(x * x for x in q)) < 1e-12:
+        raise ScenarioError(f"initial.quaternion = {q!r}: expected a quaternion of non-zero norm")
+    axis = {**_defaults("initial"), **_section(doc, "initial")}["attitude_axis"]
+    axis = [axis] * 3 if isinstance(axis, (int, float)) else axis
+    if q is None and math.sqrt(sum(x * x for x in axis)) < 1e-12:
+        raise ScenarioError(f"initial.attitude_axis = {axis!r}: expected a non-zero axis")
+    log_every = {**_defaults("output"), **doc.get("output", {})}["log_every"]
+    n_steps = round(duration / (integ["control_dt"] if integ["mode"] == "sampled" else dt))
+    if n_steps % log_every:
+        raise ScenarioError(f"output.log_every = {log_every!r}: must divide the {n_steps} steps of the run")
+
+
+def _defaults(path, kind=None) -> dict:
+    keys = KINDED[path][kind] if kind is not None else SECTIONS[path]
+    return {name: key.default for name, key in keys.items()}
+
+
+def _values(doc, path) -> dict:
+    node = _section(doc, path)
+    kind = node.get("kind") if path in KINDED else None
+    return {**_defaults(path, kind), **node}
+
+
+def _vec(value, dtype, size=3):
+    return jnp.asarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (size,)), dtype)
+
+
+def _profile(values: dict, shape, dtype):
+    kind = values["kind"]
+    arr = (lambda v: _vec(v, dtype)) if shape else (lambda v: jnp.asarray(v, dtype))
+    if kind == "constant":
+        return uncertainty.constant_profile(shape, dtype)
+    if kind == "sinusoid":
+        return uncertainty.sinusoid_profile(arr(values["amplitude"]), arr(values["frequency"]),
+                                            arr(values["phase"]), shape, dtype)
+    if kind == "step":
+        return uncertainty.step_profile(arr(values["time"]), arr(values["size"]), arr(values["rise"]), shape, dtype)
+    import jax  # noqa: PLC0415  (only the random walk needs a key)
+    key = jax.random.PRNGKey(values["seed"])
+    return uncertainty.random_walk_profile(key, arr(values["sigma"]), values["horizon"], shape, dtype)
+
+
+def _reference(values: dict, dtype) -> trajectories.Reference:
+    yaw = (values["yaw"], values["yaw_rate"], values["yaw_amplitude"], values["yaw_frequency"], values["yaw_phase"])
+    kind = values["kind"]
+    if kind == "paper":
+        return trajectories.paper_reference(dtype)._replace(yaw=jnp.asarray(yaw, dtype))
+    if kind == "setpoint":
+        return trajectories.setpoint(values["position"], yaw, dtype)
+    if kind == "circle":
+        return trajectories.circle(values["center"], values["radius"], values["angular_rate"], yaw, dtype)
+    if kind == "helix":
+        return trajectories.helix(values["center"], values["radius"], values["angular_rate"], values["climb_rate"],
+                                  yaw, dtype)
+    if kind == "figure8":
+        return trajectories.figure8(values["center"], values["size"], values["angular_rate"], yaw, dtype)
+    return trajectories.lissajous(values["center"], values["amplitude"], values["frequency"], values["phase"],
+                                  yaw, dtype)
+
+
+def build(doc: dict, dtype=jnp.float64) -> Setup:
+    """The pytrees of a validated scenario, in ``dtype``."""
+    f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    veh = _values(doc, "vehicle")
+    vehicle = Vehicle(mass=f(veh["mass"]), inertia=_vec(veh["inertia"], dtype), gravity=f(veh["gravity"]),
+                      max_thrust=f(veh["max_thrust"]), max_torque=_vec(veh["max_torque"], dtype))
+    truth = uncertainty.TruthModel(mass=_profile(_values(doc, "truth.mass"), (), dtype),
+                                   inertia=_profile(_values(doc, "truth.inertia"), (3,), dtype))
+    reference = _reference(_values(doc, "reference"), dtype)
+
+    pos = _values(doc, "controller.position")
+    att = _values(doc, "controller.attitude")
+    gains = cascade.CascadeGains(
+        position=qabc.PositionGains(theta=_vec(pos["theta"], dtype), eta=_vec(pos["eta"], dtype),
+                                    psi_hat0=_vec(pos["psi_hat0"], dtype)),
+        attitude=qasmc.AttitudeGains(gamma1=f(att["gamma1"]), mu1=f(att["mu1"]), lam=f(att["lambda"]),
+                                     Lambda_hat0=_vec(att["Lambda_hat0"], dtype), eps=f(att["eps"]),
+                                     phi=f(att["phi"]), power=f(att["c1"] / att["c2"])),
+    )
+    options = cascade.CascadeOptions(
+        position=qabc.PositionOptions(law=pos["law"], attitude_command=pos["attitude_command"],
+                                      max_tilt=math.radians(pos["max_tilt_deg"]),
+                                      vertical_margin=pos["vertical_margin"]),
+        attitude=qasmc.AttitudeOptions(surface=att["surface"], rho_patch=att["rho_patch"],
+                                       switching=att["switching"]),
+    )
+    controller = cascade.qabc_qasmc(vehicle, options)
+
+    integ, div, met, out = (_values(doc, s) for s in ("integration", "divergence", "metrics", "output"))
+    substeps = int(round(integ["control_dt"] / integ["dt"])) if integ["mode"] == "sampled" else 1
+    config = SimConfig(dt=integ["dt"], duration=integ["duration"], integrator=integ["method"], mode=integ["mode"],
+                       control_substeps=substeps, log_every=out["log_every"] if out["trajectory"] else 0,
+                       metrics_window=met["window"], settle_time=met["settle_time"],
+                       max_position_error=div["max_position_error"], max_speed=div["max_speed"],
+                       max_rate=div["max_rate"])
+
+    init = _values(doc, "initial")
+    if init["quaternion"] is not None:
+        q0 = quat.normalize(_vec(init["quaternion"], dtype, 4))
+    else:
+        q0 = quat.from_axis_angle(_vec(init["attitude_axis"], dtype), f(math.radians(init["attitude_angle_deg"])))
+    start = trajectories.position(reference, f(0.0))
+    x0 = PlantState(pos=start + _vec(init["position_error"], dtype), vel=_vec(init["velocity"], dtype),
+                    quat=q0, omega=_vec(init["omega"], dtype))
+    return Setup(controller, config, gains, Plant(vehicle, truth), reference, x0)

@@ -1,0 +1,120 @@
+"""Reference trajectories ``p_d(t)`` and ``ψ_d(t)``, with exact derivatives by ``jax.jvp``.
+
+Every curve of the library is one member of a single family (a pytree of arrays, so references
+batch and differentiate like any other parameter):
+
+    p_d(t) = c + A ∘ sin(Ω t + Φ) + r t          (3,) in {I} (NED) [m]
+    ψ_d(t) = ψ0 + ψ̇ t + a_ψ sin(ω_ψ t + φ_ψ)     yaw about e3 [rad]
+
+The named constructors (setpoint, circle, helix, figure-8, Lissajous and the paper's curve) only
+choose the coefficients. Derivatives ``p_d^(k)`` are nested ``jvp``s of ``p_d`` itself, in the
+vocabulary of RotorPy (``x, x_dot, x_ddot, ...``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+__all__ = [
+    "Reference",
+    "position",
+    "yaw",
+    "time_derivatives",
+    "setpoint",
+    "circle",
+    "helix",
+    "figure8",
+    "lissajous",
+    "paper_reference",
+    "REFERENCE_KINDS",
+]
+
+REFERENCE_KINDS = ("setpoint", "circle", "helix", "figure8", "lissajous", "paper")
+
+
+class Reference(NamedTuple):
+    """Coefficients of the reference family (module docstring).
+
+    Attributes:
+        center: (3,) offset c in {I} [m].
+        amplitude: (3,) A [m].
+        frequency: (3,) Ω [rad/s].
+        phase: (3,) Φ [rad].
+        velocity: (3,) constant drift r [m/s].
+        yaw: (5,) yaw coefficients (ψ0 [rad], ψ̇ [rad/s], a_ψ [rad], ω_ψ [rad/s], φ_ψ [rad]).
+    """
+
+    center: jnp.ndarray
+    amplitude: jnp.ndarray
+    frequency: jnp.ndarray
+    phase: jnp.ndarray
+    velocity: jnp.ndarray
+    yaw: jnp.ndarray
+
+
+def position(ref: Reference, t):
+    """``p_d(t)``; t: () [s] -> (3,) in {I} [m]."""
+    return ref.center + ref.amplitude * jnp.sin(ref.frequency * t + ref.phase) + ref.velocity * t
+
+
+def yaw(ref: Reference, t):
+    """``ψ_d(t)``; t: () [s] -> () [rad]."""
+    yaw0, rate, amp, freq, phase = ref.yaw
+    return yaw0 + rate * t + amp * jnp.sin(freq * t + phase)
+
+
+def time_derivatives(fn, t, order):
+    """``[f(t), f'(t), ..., f^(order)(t)]`` of a function of time, by nested ``jax.jvp``."""
+
+    def derivs(time, n):
+        if n == 0:
+            return (fn(time),)
+        primal, tangent = jax.jvp(lambda s: derivs(s, n - 1), (time,), (jnp.ones_like(time),))
+        return primal + (tangent[-1],)
+
+    return list(derivs(t, order))
+
+
+def _make(dtype, center=(0.0, 0.0, 0.0), amplitude=(0.0, 0.0, 0.0), frequency=(0.0, 0.0, 0.0),
+          phase=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), yaw_coeffs=(0.0, 0.0, 0.0, 0.0, 0.0)):
+    arr = lambda x, n: jnp.broadcast_to(jnp.asarray(x, dtype), (n,))  # noqa: E731
+    return Reference(arr(center, 3), arr(amplitude, 3), arr(frequency, 3), arr(phase, 3),
+                     arr(velocity, 3), arr(yaw_coeffs, 5))
+
+
+def setpoint(point, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
+    """Hover at ``point`` (3,) [m]."""
+    return _make(dtype, center=point, yaw_coeffs=yaw_coeffs)
+
+
+def circle(center, radius, angular_rate, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
+    """Horizontal circle ``c + R[cos ωt, sin ωt, 0]`` of radius R [m] at ω [rad/s]."""
+    return helix(center, radius, angular_rate, 0.0, yaw_coeffs, dtype)
+
+
+def helix(center, radius, angular_rate, climb_rate, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
+    """Circle plus vertical drift ``climb_rate`` along +z (NED: negative climbs) [m/s]."""
+    return _make(dtype, center=center, amplitude=(radius, radius, 0.0),
+                 frequency=(angular_rate, angular_rate, 0.0), phase=(jnp.pi / 2, 0.0, 0.0),
+                 velocity=(0.0, 0.0, climb_rate), yaw_coeffs=yaw_coeffs)
+
+
+def figure8(center, size, angular_rate, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
+    """Horizontal figure-8 ``c + [a sin ωt, b sin 2ωt, 0]``; size = (a, b) [m], ω [rad/s]."""
+    return _make(dtype, center=center, amplitude=(size[0], size[1], 0.0),
+                 frequency=(angular_rate, 2.0 * angular_rate, 0.0), yaw_coeffs=yaw_coeffs)
+
+
+def lissajous(center, amplitude, frequency, phase=(0.0, 0.0, 0.0), yaw_coeffs=(0.0,) * 5,
+              dtype=jnp.float64) -> Reference:
+    """General Lissajous curve ``c + A ∘ sin(Ω t + Φ)``."""
+    return _make(dtype, center=center, amplitude=amplitude, frequency=frequency, phase=phase,
+                 yaw_coeffs=yaw_coeffs)
+
+
+def paper_reference(dtype=jnp.float64) -> Reference:
+    """Default scenario (section 5): ``p_d(t) = [3 sin 0.3t, 1.5 sin 0.6t, −3 − sin 0.15t]``, yaw 0."""
+    return lissajous((0.0, 0.0, -3.0), (3.0, 1.5, -1.0), (0.3, 0.6, 0.15), dtype=dtype)
