@@ -1,8 +1,8 @@
 """Plant vector field: the rigid quadrotor with unknown time-varying mass and inertia (section 1).
 
     ṗ = v
-    v̇ = g e3 − (ℑ / m(t)) R(Q) e3                    (eq1 with erratum 1)
-    Q̇ = ½ Q ⊗ [0, ω]                                 (eqExRotate; erratum 2)
+    v̇ = g e3 − (ℑ / m(t)) R(Q) e3                    (eq1 with D1)
+    Q̇ = ½ Q ⊗ [0, ω]                                 (eqExRotate; D2)
     J(t) ω̇ = (J(t) ω) × ω + τ − J̇(t) ω               (eqRotate plus the −J̇ω term the paper omits)
 
 Frames: p, v in {I} (NED, z down); ω, τ, J in {B} (FRD); thrust ℑ acts along −z_B.

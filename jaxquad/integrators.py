@@ -11,6 +11,7 @@ the values at the start of the step.
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 
 __all__ = ["euler_step", "rk4_step", "INTEGRATORS"]
 
@@ -26,13 +27,25 @@ def euler_step(field, y, t, dt):
 
 
 def rk4_step(field, y, t, dt):
-    """One classical RK4 step of size ``dt`` [s] from ``(y, t)``; the field is evaluated 4 times."""
-    k1, aux = field(y, t)
-    k2, _ = field(_axpy(y, 0.5 * dt, k1), t + 0.5 * dt)
-    k3, _ = field(_axpy(y, 0.5 * dt, k2), t + 0.5 * dt)
-    k4, _ = field(_axpy(y, dt, k3), t + dt)
-    increment = jax.tree.map(lambda a, b, c, d: (a + 2.0 * (b + c) + d) / 6.0, k1, k2, k3, k4)
-    return _axpy(y, dt, increment), aux
+    """One classical RK4 step of size ``dt`` [s] from ``(y, t)``; the field is evaluated 4 times.
+
+    The four stages run as a ``lax.scan`` over their Butcher coefficients (nodes ``0, ½, ½, 1``,
+    weights ``1, 2, 2, 1``; stage i starts from ``y + c_i dt k_(i−1)``), so the field, which
+    dominates the cost, is compiled once rather than four times.
+    """
+    dtype = jax.tree.leaves(y)[0].dtype
+    nodes = jnp.asarray([0.0, 0.5, 0.5, 1.0], dtype) * dt
+    weights = jnp.asarray([1.0, 2.0, 2.0, 1.0], dtype)
+
+    def stage(carry, coefficients):
+        k, total = carry
+        offset, weight = coefficients
+        k_next, aux = field(_axpy(y, offset, k), t + offset)
+        return (k_next, _axpy(total, weight, k_next)), aux
+
+    zeros = jax.tree.map(jnp.zeros_like, y)
+    (_, total), aux = jax.lax.scan(stage, (zeros, zeros), (nodes, weights))
+    return _axpy(y, dt / 6.0, total), jax.tree.map(lambda a: a[0], aux)
 
 
 INTEGRATORS = {"euler": euler_step, "rk4": rk4_step}

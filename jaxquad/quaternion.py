@@ -5,8 +5,8 @@ One convention, used everywhere in jaxquad:
 * ``Q = [q0, q1, q2, q3]`` with scalar part ``q0`` first (Hamilton algebra, ``ij = k``).
 * ``Q`` maps body vectors to inertial ones: ``x_I = R(Q) x_B``.
 * ``Q ⊗ P = [q0 p0 − q·p ; q0 p + p0 q + q × p]`` and ``Q* = [q0, −q]``.
-* ``R(Q) = (q0² − qᵀq) I + 2 q qᵀ + 2 q0 [q]×`` (eqR with erratum 1 applied).
-* Kinematics ``Q̇ = ½ Q ⊗ [0, ω]`` with ``ω`` in {B}, so ``Ṙ = R [ω]×`` (erratum 2).
+* ``R(Q) = (q0² − qᵀq) I + 2 q qᵀ + 2 q0 [q]×`` (eqR with D1 applied).
+* Kinematics ``Q̇ = ½ Q ⊗ [0, ω]`` with ``ω`` in {B}, so ``Ṙ = R [ω]×`` (D2).
 
 SciPy's ``Rotation`` stores quaternions scalar last: ``[q1, q2, q3, q0]``.
 """
@@ -65,7 +65,7 @@ def vector_quaternion(v):
 
 
 def rotation_matrix(q):
-    """``R(Q) = (q0² − qᵀq) I + 2 q qᵀ + 2 q0 [q]×`` (eqR, erratum 1): body to inertial; (4,) -> (3, 3)."""
+    """``R(Q) = (q0² − qᵀq) I + 2 q qᵀ + 2 q0 [q]×`` (eqR, D1): body to inertial; (4,) -> (3, 3)."""
     q0, qv = q[0], q[1:]
     eye = jnp.eye(3, dtype=q.dtype)
     return (q0 * q0 - dot(qv, qv)) * eye + 2.0 * jnp.outer(qv, qv) + 2.0 * q0 * skew(qv)

@@ -71,9 +71,9 @@ class SimConfig:
     log_every: int = 1
     metrics_window: float = 10.0
     settle_time: float = 20.0
-    max_position_error: float = 1e3
-    max_speed: float = 1e3
-    max_rate: float = 1e3
+    max_position_error: float = 100.0
+    max_speed: float = 30.0
+    max_rate: float = 15.0
 
     @property
     def step(self) -> float:

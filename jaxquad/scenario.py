@@ -172,7 +172,7 @@ def _check_section(doc: dict, path: str, keys: dict):
         if name not in allowed:
             accepted = ", ".join(sorted(allowed | nested)) or "none"
             raise ScenarioError(f"{full} = {value!r}: unknown key; accepted keys here: {accepted}")
-        if name != "kind":
+        if name in keys:  # a kinded section's "kind" was checked by the caller
             _check(full, value, keys[name])
 
 

@@ -50,7 +50,7 @@ def fractional_power(x, power, eps, patch="c1"):
     Outside the threshold (``|x| > ε``), eq32/33: ``ϱ(x) = sign(x)|x|^c`` and ``ϱ'(x) = c|x|^(c−1)``.
     Inside (``|x| ≤ ε``), with ``patch``:
 
-    * ``"c1"`` (erratum 19, default): ``ϱ = r1 x + r2 sign(x) x²`` with ``r1 = (2−c) ε^(c−1)``,
+    * ``"c1"`` (D19, default): ``ϱ = r1 x + r2 sign(x) x²`` with ``r1 = (2−c) ε^(c−1)``,
       ``r2 = (c−1) ε^(c−2)``, so ``ϱ`` and ``ϱ'`` are continuous at ``|x| = ε``;
       ``ϱ' = r1 + 2 r2 |x|``.
     * ``"paper"`` (eq33 as printed): ``ϱ = x``, ``ϱ' = 1``; ``ϱ`` jumps at ``|x| = ε``.

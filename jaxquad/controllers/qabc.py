@@ -3,15 +3,15 @@
 Element-wise per axis, with Θ = diag θ and Ψ̂ = diag ψ̂:
 
     p̃ = p − p_d,   v_d = −Θ p̃ + ṗ_d,   ṽ = v − v_d                       (eq9, eq13, eq15)
-    F = (Θ² − I) p̃ − (Θ + Ψ̂) ṽ + p̈_d                                   (erratum 5; eq19 as printed:
+    F = (Θ² − I) p̃ − (Θ + Ψ̂) ṽ + p̈_d                                   (D5; eq19 as printed:
                                                                           F = Θ² p̃ − Ψ̂ ṽ + p̈_d)
     ψ̂̇ = η ∘ ṽ²                                                           (eqad1p)
 
-The virtual acceleration F becomes a thrust and a desired attitude (erratum 10, 11):
+The virtual acceleration F becomes a thrust and a desired attitude (D10, D11):
 
     ℑ = m0 ‖g e3 − F‖,  q0d = √(½ + m0 (g − Fz)/(2ℑ)),  q1d = m0 Fy/(2ℑ q0d),  q2d = −m0 Fx/(2ℑ q0d)
 
-so that ``g e3 − (ℑ/m0) R(Q_d) e3 = F`` exactly. Singularity guard (erratum 12): before the map, Fz
+so that ``g e3 − (ℑ/m0) R(Q_d) e3 = F`` exactly. Singularity guard (D12): before the map, Fz
 is capped at g − δ and the commanded tilt at ``max_tilt``, so ℑ ≥ m0 δ > 0 and q0d ≥ cos(max_tilt/2).
 """
 
@@ -58,8 +58,8 @@ class PositionOptions:
     """Static options of the position loop.
 
     Attributes:
-        law: ``"backstepping"`` (exact, erratum 5) or ``"paper"`` (eq19 as printed).
-        attitude_command: ``"corrected"`` (erratum 10, 11) or ``"paper"`` (eq23/24 as printed).
+        law: ``"backstepping"`` (exact, D5) or ``"paper"`` (eq19 as printed).
+        attitude_command: ``"corrected"`` (D10, D11) or ``"paper"`` (eq23/24 as printed).
         max_tilt: largest commanded tilt of −z_B from −e3 [rad].
         vertical_margin: δ, F_z is kept below g − δ [m/s²].
     """
@@ -94,7 +94,7 @@ def virtual_control(gains: PositionGains, psi_hat, pos_err, vel, ref_vel, ref_ac
 
 
 def limit_virtual_control(accel, gravity, max_tilt, vertical_margin):
-    """Singularity guard (erratum 12): ``F_z ≤ g − δ`` and tilt ``atan(‖F_xy‖/(g − F_z)) ≤ max_tilt``.
+    """Singularity guard (D12): ``F_z ≤ g − δ`` and tilt ``atan(‖F_xy‖/(g − F_z)) ≤ max_tilt``.
 
     Returns the limited F (3,) [m/s²] and a flag () that is 1.0 where either limit acted.
     """

@@ -1,12 +1,12 @@
 """QASMC: quaternion adaptive non-singular sliding-mode attitude control (inner loop, section 2).
 
-Corrected law (errata 13–22), element-wise with c = c1/c2:
+Corrected law (D13–D22 in docs/paper-deviations.md), element-wise with c = c1/c2:
 
     Q̃ = Q_d* ⊗ Q  (taken with q̃0 ≥ 0),   R̃ = R(Q̃) = R_dᵀ R,   ω̃ = ω − R̃ᵀ ω_d
     q̃̇ = ½ (q̃0 ω̃ + q̃ × ω̃)
     s̄ = γ1 ϱ(q̃) + ω̃                                                           (eq32)
     τ = −(J0ω)×ω − J0 (ω × R̃ᵀω_d − R̃ᵀω̇_d) − γ1 J0 (ϱ'(q̃) ∘ q̃̇) − μ1 s̄ − Λ̂ ∘ sw(s̄)   (eq34)
-    Λ̂̇ = λ |s̄|                                                                 (ad1, erratum 22)
+    Λ̂̇ = λ |s̄|                                                                 (ad1, D22)
 
 which gives ``J0 s̄̇ = −μ1 s̄ − Λ̂ ∘ sw(s̄)`` on the nominal plant.
 
@@ -58,8 +58,8 @@ class AttitudeOptions:
     """Static options of the attitude loop.
 
     Attributes:
-        surface: ``"corrected"`` (errata 13–22) or ``"paper"`` (eq25–34, ad1 as printed).
-        rho_patch: ``"c1"`` (erratum 19) or ``"paper"`` (eq33: ϱ(x) = x inside ε).
+        surface: ``"corrected"`` (D13–D22 of docs/paper-deviations.md) or ``"paper"`` (eq25–34, ad1 as printed).
+        rho_patch: ``"c1"`` (D19) or ``"paper"`` (eq33: ϱ(x) = x inside ε).
         switching: ``"boundary_layer"`` (clip(s/φ)), ``"tanh"`` or ``"sign"`` (the paper's).
     """
 
@@ -98,7 +98,7 @@ def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lam
     q0_err, qv_err = q_err[0], q_err[1:]
     if paper:  # eq25/eq27 as printed: ω̃ = ω − R R_dᵀ ω_d
         transport = lambda v: quat.rotate(q, quat.rotate(quat.conjugate(q_des), v))  # noqa: E731
-    else:  # erratum 14, 15: ω̃ = ω − R̃ᵀ ω_d with R̃ = R_dᵀ R = R(Q̃)
+    else:  # D14, D15: ω̃ = ω − R̃ᵀ ω_d with R̃ = R_dᵀ R = R(Q̃)
         transport = lambda v: quat.rotate(quat.conjugate(q_err), v)  # noqa: E731
     omega_des_body = transport(omega_des)
     omega_err = omega - omega_des_body
