@@ -1,4 +1,4 @@
-"""Plant vector field: the rigid quadrotor with unknown time-varying mass and inertia (section 1).
+"""Plant vector field: the rigid quadrotor with unknown time-varying mass and inertia (D1, D2, D26).
 
     ṗ = v
     v̇ = g e3 − (ℑ / m(t)) R(Q) e3                    (eq1 with D1)

@@ -116,5 +116,5 @@ def lissajous(center, amplitude, frequency, phase=(0.0, 0.0, 0.0), yaw_coeffs=(0
 
 
 def paper_reference(dtype=jnp.float64) -> Reference:
-    """Default scenario (section 5): ``p_d(t) = [3 sin 0.3t, 1.5 sin 0.6t, −3 − sin 0.15t]``, yaw 0."""
+    """Default scenario (docs/paper-deviations.md §5): ``p_d(t) = [3 sin 0.3t, 1.5 sin 0.6t, −3 − sin 0.15t]``, yaw 0."""
     return lissajous((0.0, 0.0, -3.0), (3.0, 1.5, -1.0), (0.3, 0.6, 0.15), dtype=dtype)

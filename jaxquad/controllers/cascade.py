@@ -1,7 +1,7 @@
 """The paper's closed loop: QABC position control cascaded into QASMC attitude control.
 
 The attitude loop needs ω_d and ω̇_d of the desired attitude Q_d, which the position loop makes
-from (p, v, ψ̂, t). Both come exactly by forward-mode AD (section 3) along the controller's nominal
+from (p, v, ψ̂, t). Both come exactly by forward-mode AD (D27) along the controller's nominal
 vector field on ``y = (p, v, ψ̂, Q, ω)``:
 
     ṗ = v,   v̇ = g e3 − (ℑ/m0) R(Q) e3,   ψ̂̇ = η ∘ ṽ²,   Q̇ = ½ Q ⊗ [0, ω],   ω̇ = 0
@@ -26,7 +26,7 @@ from jaxquad.controllers import qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
 from jaxquad.dynamics import Command
 
-__all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "qabc_qasmc"]
+__all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "desired_attitude", "qabc_qasmc"]
 
 
 class CascadeGains(NamedTuple):
@@ -68,58 +68,69 @@ class DesiredAttitude(NamedTuple):
     guard: jnp.ndarray
 
 
+def _position_loop(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t):
+    """Q_d (4,) of the position loop at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux."""
+    pos, vel, psi_hat, _, _ = y
+    pos_opts = options.position
+    pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
+    accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel, ref_acc,
+                                          pos_opts.law)
+    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, pos_opts.max_tilt, pos_opts.vertical_margin)
+    thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, pos_opts.attitude_command)
+    q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
+    return q_des, (thrust, vel_err, pos_des, guard)
+
+
+def desired_attitude(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t,
+                     omega_dot=None) -> DesiredAttitude:
+    """The position loop at ``y = (p, v, ψ̂, Q, ω)`` with exact ω_d and ω̇_d (module docstring).
+
+    Args:
+        vehicle: the nominal Vehicle (m0, g).
+        options: CascadeOptions (static).
+        gains: CascadeGains.
+        y: tuple (p (3,) [m], v (3,) [m/s], ψ̂ (3,) [1/s], Q (4,), ω (3,) [rad/s]).
+        ref: trajectories.Reference.
+        t: () time [s].
+        omega_dot: the ω̇ entry of the nominal field (default 0); ω̇_d does not depend on it.
+    """
+    mass, gravity = vehicle.mass, vehicle.gravity
+    outer = lambda y, t: _position_loop(vehicle, options, gains, y, ref, t)  # noqa: E731
+
+    def nominal_field(y, t):
+        _, vel, _, q, omega = y
+        _, (thrust, vel_err, _, _) = outer(y, t)
+        e3 = jnp.zeros_like(vel).at[2].set(1.0)
+        accel = gravity * e3 - (thrust / mass) * quat.thrust_direction(q)
+        rate = jnp.zeros_like(omega) if omega_dot is None else omega_dot
+        return (vel, accel, qabc.psi_hat_rate(gains.position, vel_err), quat.kinematics(q, omega), rate)
+
+    one = jnp.ones_like(t)
+
+    def omega_des_of(y, t):
+        (q_des, aux), (q_des_dot, _) = jax.jvp(outer, (y, t), (nominal_field(y, t), one))
+        omega_des = 2.0 * quat.multiply(quat.conjugate(q_des), q_des_dot)[1:]
+        return omega_des, (q_des, aux)
+
+    omega_des, omega_des_dot, (q_des, (thrust, vel_err, pos_des, guard)) = jax.jvp(
+        omega_des_of, (y, t), (nominal_field(y, t), one), has_aux=True)
+    return DesiredAttitude(q_des, omega_des, omega_des_dot, thrust, vel_err, pos_des, guard)
+
+
 def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controller:
     """QABC + QASMC for the nominal ``vehicle`` (a Vehicle; only m0, J0 and g are used).
 
-    Returns ``Controller(init, step)``; ``step`` also exposes ``step.desired`` (the position loop
-    with exact ω_d, ω̇_d) for tests and analyses.
+    Returns ``Controller(init, step)``.
     """
-    mass, inertia, gravity = vehicle.mass, vehicle.inertia, vehicle.gravity
-    pos_opts, att_opts = options.position, options.attitude
 
     def init(gains: CascadeGains) -> CascadeState:
         return CascadeState(psi_hat=gains.position.psi_hat0, Lambda_hat=gains.attitude.Lambda_hat0)
 
-    def outer(gains, y, ref, t):
-        pos, vel, psi_hat, _, _ = y
-        pos_des, ref_vel, ref_acc = trajectories.time_derivatives(
-            lambda s: trajectories.position(ref, s), t, 2)
-        accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel,
-                                              ref_acc, pos_opts.law)
-        accel, guard = qabc.limit_virtual_control(accel, gravity, pos_opts.max_tilt,
-                                                  pos_opts.vertical_margin)
-        thrust, q_tilt = qabc.attitude_command(accel, mass, gravity, pos_opts.attitude_command)
-        q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
-        return q_des, (thrust, vel_err, pos_des, guard)
-
-    def desired(gains, y, ref, t, omega_dot=None) -> DesiredAttitude:
-        """Position loop at ``y = (p, v, ψ̂, Q, ω)``; ``omega_dot`` is the (unused) ω̇ entry of f."""
-
-        def nominal_field(y, t):
-            _, vel, _, q, omega = y
-            _, (thrust, vel_err, _, _) = outer(gains, y, ref, t)
-            e3 = jnp.zeros_like(vel).at[2].set(1.0)
-            accel = gravity * e3 - (thrust / mass) * quat.thrust_direction(q)
-            rate = jnp.zeros_like(omega) if omega_dot is None else omega_dot
-            return (vel, accel, qabc.psi_hat_rate(gains.position, vel_err), quat.kinematics(q, omega), rate)
-
-        one = jnp.ones_like(t)
-
-        def omega_des_of(y, t):
-            (q_des, aux), (q_des_dot, _) = jax.jvp(lambda y, t: outer(gains, y, ref, t), (y, t),
-                                                   (nominal_field(y, t), one))
-            omega_des = 2.0 * quat.multiply(quat.conjugate(q_des), q_des_dot)[1:]
-            return omega_des, (q_des, aux)
-
-        omega_des, omega_des_dot, (q_des, (thrust, vel_err, pos_des, guard)) = jax.jvp(
-            omega_des_of, (y, t), (nominal_field(y, t), one), has_aux=True)
-        return DesiredAttitude(q_des, omega_des, omega_des_dot, thrust, vel_err, pos_des, guard)
-
     def step(gains: CascadeGains, state: CascadeState, x, ref, t):
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
-        des = desired(gains, y, ref, t)
+        des = desired_attitude(vehicle, options, gains, y, ref, t)
         torque, Lambda_rate, s_bar, q_err = qasmc.attitude_torque(
-            gains.attitude, att_opts, inertia, state.Lambda_hat, x.quat, x.omega, des.quat_des,
+            gains.attitude, options.attitude, vehicle.inertia, state.Lambda_hat, x.quat, x.omega, des.quat_des,
             des.omega_des, des.omega_des_dot)
         rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)
         diagnostics = Diagnostics(
@@ -133,5 +144,4 @@ def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controlle
         )
         return Command(thrust=des.thrust, torque=torque), rate, diagnostics
 
-    step.desired = desired
     return Controller(init=init, step=step)

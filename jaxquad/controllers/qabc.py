@@ -1,4 +1,4 @@
-"""QABC: quaternion adaptive backstepping position control (outer loop, section 2).
+"""QABC: quaternion adaptive backstepping position control (outer loop; D5, D10–D12).
 
 Element-wise per axis, with Θ = diag θ and Ψ̂ = diag ψ̂:
 

@@ -1,4 +1,4 @@
-"""QASMC: quaternion adaptive non-singular sliding-mode attitude control (inner loop, section 2).
+"""QASMC: quaternion adaptive non-singular sliding-mode attitude control (inner loop; D13–D22, D28, D29).
 
 Corrected law (D13–D22 in docs/paper-deviations.md), element-wise with c = c1/c2:
 
