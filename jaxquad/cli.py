@@ -16,10 +16,14 @@ __all__ = ["main"]
 
 
 def _progress_printer(total_steps: int, step_seconds: float, stream=sys.stderr):
-    start = time.perf_counter()
+    """A ``progress(step)`` callback printing percent, simulated time, elapsed time and ETA; its
+    clock starts at the first call (step 0), after compilation."""
+    start = None
 
     def report(step):
+        nonlocal start
         step = int(step)
+        start = time.perf_counter() if start is None else start
         elapsed = time.perf_counter() - start
         fraction = step / total_steps
         eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float("nan")

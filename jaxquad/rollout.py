@@ -144,6 +144,11 @@ def _all_finite(tree):
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
+def _divisor_at_most(n: int, limit: int) -> int:
+    """The largest divisor of ``n`` that is at most ``limit``."""
+    return max(d for d in range(1, min(n, limit) + 1) if n % d == 0)
+
+
 def _renormalize(y):
     x, c = y
     return (x._replace(quat=quat.normalize(x.quat)), c)
@@ -160,7 +165,8 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         plant: Plant, the truth.
         ref: the reference pytree (trajectories.Reference).
         x0: PlantState at t = 0.
-        progress: optional host function ``progress(step_index)``, called every ~1% of the run.
+        progress: optional host function ``progress(step_index)``, called at the start of each of
+            (up to) 100 equal chunks of the run.
 
     Returns:
         Result(trajectory, metrics).
@@ -201,6 +207,7 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
 
     y0 = (x0, controller.init(gains))
 
+    @jax.checkpoint  # reverse mode stores only the carry per step and recomputes the rest
     def one_step(carry: _Carry, k):
         t = k.astype(dtype) * h
         y_in = _where(carry.diverged, y0, carry.y)
@@ -228,25 +235,37 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         )
         return carry, record
 
+    # Time is split into chunks (progress is reported once per chunk) of records (one logged
+    # step followed by log_every − 1 unlogged ones); without logging a chunk is a plain scan.
     n = config.n_steps
-    block = config.log_every if config.log_every > 0 else n
-    n_blocks = n // block
-    stride = max(1, n_blocks // 100)
+    block = config.log_every if config.log_every > 0 else 1
+    n_records = n // block
+    n_chunks = _divisor_at_most(n_records, 100)
+    per_chunk = n_records // n_chunks
 
-    def one_block(carry, b):
+    def unlogged(carry, ks):
+        return jax.lax.scan(lambda c, k: (one_step(c, k)[0], None), carry, ks)[0]
+
+    def one_record(carry, r):
+        ks = r * block + jnp.arange(block)
+        carry, record = one_step(carry, ks[0])
+        return unlogged(carry, ks[1:]), record
+
+    def one_chunk(carry, chunk):
         if progress is not None:
-            jax.lax.cond(b % stride == 0, lambda: jax.debug.callback(progress, b * block), lambda: None)
-        ks = b * block + jnp.arange(block)
-        first, record = one_step(carry, ks[0])
-        carry, _ = jax.lax.scan(lambda c, k: (one_step(c, k)[0], None), first, ks[1:])
-        return carry, record
+            jax.debug.callback(progress, chunk * per_chunk * block)
+        if config.log_every > 0:
+            return jax.lax.scan(one_record, carry, chunk * per_chunk + jnp.arange(per_chunk))
+        return unlogged(carry, chunk * per_chunk + jnp.arange(per_chunk)), None
 
     carry0 = _Carry(y0, metrics_lib.init_accumulator(dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
-    carry, records = jax.lax.scan(one_block, carry0, jnp.arange(n_blocks))
-    final_x, final_c = carry.y
+    carry, records = jax.lax.scan(one_chunk, carry0, jnp.arange(n_chunks))
+    if records is not None:
+        records = jax.tree.map(lambda r: r.reshape((n_records,) + r.shape[2:]), records)
+    _, final_c = carry.y
     metrics = metrics_lib.finalize(carry.acc, window, final_c.psi_hat, final_c.Lambda_hat,
                                    carry.diverged, carry.diverge_time)
-    return Result(trajectory=records if config.log_every > 0 else None, metrics=metrics)
+    return Result(trajectory=records, metrics=metrics)
 
 
 class Simulator:

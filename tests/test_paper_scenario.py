@@ -1,0 +1,42 @@
+"""The default "paper" scenario reproduces the reference numbers (float64, 100 s, RK4, dt = 1 ms)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxquad import scenario
+from jaxquad.rollout import Simulator
+
+
+@pytest.fixture(scope="module")
+def paper_and_nominal(paper_setup):
+    """One batched run of two samples: the paper's uncertain truth, and the nominal truth."""
+    nominal = scenario.build(scenario.load(overrides=["truth.mass.kind='constant'",
+                                                      "truth.inertia.kind='constant'"]), jnp.float64)
+    config = dataclasses.replace(paper_setup.config, log_every=0, settle_time=60.0)
+    sim = Simulator(paper_setup.controller, config, batch_axes=("plant",))
+    plants = jax.tree.map(lambda a, b: jnp.stack([a, b]), paper_setup.plant, nominal.plant)
+    metrics = sim.run_batch(paper_setup.gains, plants, paper_setup.reference, paper_setup.x0).metrics
+    return jax.tree.map(lambda a: np.asarray(a)[0], metrics), jax.tree.map(lambda a: np.asarray(a)[1], metrics)
+
+
+def test_reference_numbers(paper_and_nominal):
+    m, _ = paper_and_nominal
+    assert not m.diverged
+    assert float(m.guard_fraction) == 0.0  # the singularity guard never acts in this scenario
+    np.testing.assert_allclose(m.thrust_peak, 91.0, rtol=0.02)
+    np.testing.assert_allclose(m.psi_hat_final, [3.44, 5.20, 5.93], rtol=0.02)
+    np.testing.assert_allclose(m.Lambda_hat_final, [1.55, 1.33, 1.35], rtol=0.02)
+    np.testing.assert_allclose(m.torque_peak, [111.0, 78.0, 38.0], rtol=0.02)
+    np.testing.assert_allclose(m.pos_rms_window_axis[2], 0.330, rtol=0.025)
+    np.testing.assert_allclose(m.pos_rms_window, 0.330, rtol=0.025)
+    assert float(m.att_rms_window_deg) < 0.035
+
+
+def test_nominal_truth_converges(paper_and_nominal):
+    _, m = paper_and_nominal
+    assert not m.diverged
+    assert float(m.pos_err_max_settled) < 1e-6
