@@ -22,7 +22,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad.smooth import safe_norm, safe_sqrt
+from jaxquad import quaternion as quat
+from jaxquad.smooth import safe_norm
 
 __all__ = [
     "PositionGains",
@@ -113,6 +114,10 @@ def limit_virtual_control(accel, gravity, max_tilt, vertical_margin):
 def attitude_command(accel, mass, gravity, kind):
     """Thrust ℑ () [N] and yaw-free desired attitude Q_d (4,) from F (3,) [m/s²] (module docstring).
 
+    Q_d is the shortest rotation taking e3 to ``b = (g e3 − F)/‖g e3 − F‖``, written as
+    ``normalize([1 + e3·b, e3 × b]) = normalize([s + (g − F_z), F_y, −F_x, 0])`` with ``s = ℑ/m0``;
+    this equals the q0d, q1d, q2d of the module docstring and needs a single square root.
+
     ``kind="paper"`` uses eq23/24 as printed: ``(F_z + g)`` and the signs of q1d, q2d of a z-up
     model, which with this NED plant gives positive feedback (the loop diverges).
     """
@@ -124,12 +129,8 @@ def attitude_command(accel, mass, gravity, kind):
     else:
         raise ValueError(f"attitude_command = {kind!r}: accepted values are {', '.join(ATTITUDE_COMMANDS)}")
     specific = safe_norm(jnp.stack([fx, fy, vertical]))  # ℑ/m0 [m/s²]
-    safe_specific = jnp.where(specific > 0.0, specific, 1.0)
-    q0 = safe_sqrt(0.5 + 0.5 * vertical / safe_specific)
-    denom = 2.0 * safe_specific * jnp.where(q0 > 0.0, q0, 1.0)
-    q1 = sign * fy / denom
-    q2 = -sign * fx / denom
-    return mass * specific, jnp.stack([q0, q1, q2, jnp.zeros_like(q0)])
+    unnormalized = jnp.stack([specific + vertical, sign * fy, -sign * fx, jnp.zeros_like(fx)])
+    return mass * specific, quat.normalize(unnormalized)
 
 
 def psi_hat_rate(gains: PositionGains, vel_err):
