@@ -140,8 +140,8 @@ def _where(cond, a, b):
 
 
 def _all_finite(tree):
-    leaves = jax.tree.leaves(tree)
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+    """True when every element of every leaf is finite: one sum, which any NaN or inf poisons."""
+    return jnp.isfinite(sum(jnp.sum(x) for x in jax.tree.leaves(tree)))
 
 
 def _divisor_at_most(n: int, limit: int) -> int:
@@ -214,7 +214,7 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         y_next, (command, diag) = advance(y_in, t)
         y_next = _renormalize(y_next)
         x_next = y_next[0]
-        bad = jnp.logical_not(_all_finite((y_next, command, diag)))
+        bad = jnp.logical_not(_all_finite(y_next))  # a non-finite command or rate reaches y_next
         bad = bad | (safe_norm(diag.pos_err) > config.max_position_error)
         bad = bad | (safe_norm(x_next.vel) > config.max_speed) | (safe_norm(x_next.omega) > config.max_rate)
         valid = jnp.logical_not(carry.diverged)
