@@ -15,6 +15,7 @@ import tomllib
 from importlib import resources
 from typing import Any, NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -247,7 +248,6 @@ def _profile(values: dict, shape, dtype):
                                             arr(values["phase"]), shape, dtype)
     if kind == "step":
         return uncertainty.step_profile(arr(values["time"]), arr(values["size"]), arr(values["rise"]), shape, dtype)
-    import jax  # noqa: PLC0415  (only the random walk needs a key)
     key = jax.random.PRNGKey(values["seed"])
     return uncertainty.random_walk_profile(key, arr(values["sigma"]), values["horizon"], shape, dtype)
 

@@ -181,9 +181,10 @@ KINDED = {
 
 
 def _row(name, key: Key):
-    default = "none" if key.default is None else (str(key.default).lower() if isinstance(key.default, bool)
-                                                   else repr(key.default) if isinstance(key.default, str)
-                                                   else str(key.default).replace("inf", "inf"))
+    if key.default is None or isinstance(key.default, bool):
+        default = str(key.default).lower()  # none, true, false
+    else:
+        default = repr(key.default) if isinstance(key.default, str) else str(key.default)
     return f"| `{name}` | {key.unit} | {default} | {key.accepted()} | {key.doc} |"
 
 
