@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from jaxquad import quaternion as quat
 
-__all__ = ["PlantState", "Command", "plant_derivative", "saturate"]
+__all__ = ["PlantState", "Command", "translational_acceleration", "plant_derivative", "saturate"]
 
 
 class PlantState(NamedTuple):
@@ -55,6 +55,12 @@ def saturate(command: Command, max_thrust, max_torque) -> Command:
     )
 
 
+def translational_acceleration(quat_body, thrust, mass, gravity):
+    """``v̇ = g e3 − (ℑ/m) R(Q) e3`` (eq1, D1) in {I} [m/s²]; thrust ℑ [N], mass m [kg], g [m/s²]."""
+    e3 = jnp.zeros((3,), quat_body.dtype).at[2].set(1.0)
+    return gravity * e3 - (thrust / mass) * quat.thrust_direction(quat_body)
+
+
 def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia_rate, gravity):
     """Time derivative of the plant state (module docstring).
 
@@ -69,8 +75,7 @@ def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia
     Returns:
         PlantState of derivatives ``(ṗ, v̇, Q̇, ω̇)``.
     """
-    e3 = jnp.zeros_like(state.pos).at[2].set(1.0)
-    accel = gravity * e3 - (command.thrust / mass) * quat.thrust_direction(state.quat)
+    accel = translational_acceleration(state.quat, command.thrust, mass, gravity)
     momentum = inertia * state.omega
     omega_dot = (jnp.cross(momentum, state.omega) + command.torque - inertia_rate * state.omega) / inertia
     return PlantState(

@@ -218,7 +218,7 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         bad = bad | (safe_norm(diag.pos_err) > config.max_position_error)
         bad = bad | (safe_norm(x_next.vel) > config.max_speed) | (safe_norm(x_next.omega) > config.max_rate)
         valid = jnp.logical_not(carry.diverged)
-        newly = valid & bad
+        diverged = carry.diverged | bad
         sample = metrics_lib.Sample(k, diag.pos_err, diag.att_err, command.thrust, command.torque,
                                     diag.s_bar, diag.guard)
         acc = metrics_lib.accumulate(carry.acc, sample, window, valid)
@@ -228,10 +228,10 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
                             diag.s_bar, diag.att_err, diag.guard)
         record = jax.tree.map(lambda r: jnp.where(valid, r, jnp.nan), record)
         carry = _Carry(
-            y=_where(carry.diverged | bad, carry.y, y_next),
+            y=_where(diverged, carry.y, y_next),
             acc=acc,
-            diverged=carry.diverged | bad,
-            diverge_time=jnp.where(newly, t, carry.diverge_time),
+            diverged=diverged,
+            diverge_time=jnp.where(valid & bad, t, carry.diverge_time),
         )
         return carry, record
 

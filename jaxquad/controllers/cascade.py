@@ -24,7 +24,7 @@ from jaxquad import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.dynamics import Command
+from jaxquad.dynamics import Command, translational_acceleration
 
 __all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "desired_attitude", "qabc_qasmc"]
 
@@ -100,8 +100,7 @@ def desired_attitude(vehicle, options: CascadeOptions, gains: CascadeGains, y, r
     def nominal_field(y, t):
         _, vel, _, q, omega = y
         _, (thrust, vel_err, _, _) = outer(y, t)
-        e3 = jnp.zeros_like(vel).at[2].set(1.0)
-        accel = gravity * e3 - (thrust / mass) * quat.thrust_direction(q)
+        accel = translational_acceleration(q, thrust, mass, gravity)  # the plant's, with m0
         rate = jnp.zeros_like(omega) if omega_dot is None else omega_dot
         return (vel, accel, qabc.psi_hat_rate(gains.position, vel_err), quat.kinematics(q, omega), rate)
 
