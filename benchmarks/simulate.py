@@ -103,24 +103,26 @@ def _perturbed_batch(setup, size: int, dtype, seed: int):
     import jax.numpy as jnp
     import numpy as np
 
+    from jaxquad.vector import Vector3
+
     rng = np.random.default_rng(seed)
     stack = lambda leaf: jnp.broadcast_to(leaf, (size,) + leaf.shape)  # noqa: E731
     plant = jax.tree.map(stack, setup.plant)
     x0 = jax.tree.map(stack, setup.x0)
     truth = plant.truth
 
-    def perturb(profile, shape):
+    def perturb(profile):
         # Amplitude scaled by U(0.5, 1.5), phase shifted by U(-pi, pi); sample 0 unchanged.
-        scale = rng.uniform(0.5, 1.5, (size,) + shape)
-        shift = rng.uniform(-np.pi, np.pi, (size,) + shape)
+        scale = rng.uniform(0.5, 1.5, size)
+        shift = rng.uniform(-np.pi, np.pi, size)
         scale[0], shift[0] = 1.0, 0.0
         return profile._replace(amplitude=profile.amplitude * jnp.asarray(scale, dtype),
                                 phase=profile.phase + jnp.asarray(shift, dtype))
 
-    truth = truth._replace(mass=perturb(truth.mass, ()), inertia=perturb(truth.inertia, (3,)))
+    truth = truth._replace(mass=perturb(truth.mass), inertia=Vector3(*map(perturb, truth.inertia)))
     offset = rng.normal(0.0, 0.5, (size, 3))  # initial position perturbation [m]
     offset[0] = 0.0
-    x0 = x0._replace(pos=x0.pos + jnp.asarray(offset, dtype))
+    x0 = x0._replace(pos=x0.pos + Vector3.from_array(jnp.asarray(offset, dtype)))
     return plant._replace(truth=truth), x0
 
 
@@ -158,7 +160,7 @@ def worker(precision: str, mode: str) -> dict:
     doc = scenario.load(overrides=[f"integration.duration={duration!r}"])
     setup = scenario.build(doc, dtype)
     config = dataclasses.replace(setup.config, log_every=0)
-    assert setup.x0.pos.dtype == dtype, (setup.x0.pos.dtype, dtype)
+    assert setup.x0.pos.x.dtype == dtype, (setup.x0.pos.x.dtype, dtype)
     args = (setup.gains, setup.plant, setup.reference, setup.x0)
     run = jax.jit(lambda g, p, r, x: rollout(setup.controller, config, g, p, r, x))
 

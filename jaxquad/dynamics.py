@@ -15,24 +15,26 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxquad import quaternion as quat
+from jaxquad.quaternion import Quaternion
+from jaxquad.vector import Vector3, cross
 
 __all__ = ["PlantState", "Command", "translational_acceleration", "plant_derivative", "saturate"]
 
 
 class PlantState(NamedTuple):
-    """State of the rigid body.
+    """State of the rigid body, in component form (``jaxquad.vector``).
 
     Attributes:
-        pos: (3,) position in {I} [m].
-        vel: (3,) velocity in {I} [m/s].
-        quat: (4,) attitude, unit quaternion body to inertial [-].
-        omega: (3,) angular velocity in {B} [rad/s].
+        pos: Vector3, position in {I} [m].
+        vel: Vector3, velocity in {I} [m/s].
+        quat: Quaternion, attitude, unit quaternion body to inertial [-].
+        omega: Vector3, angular velocity in {B} [rad/s].
     """
 
-    pos: jnp.ndarray
-    vel: jnp.ndarray
-    quat: jnp.ndarray
-    omega: jnp.ndarray
+    pos: Vector3
+    vel: Vector3
+    quat: Quaternion
+    omega: Vector3
 
 
 class Command(NamedTuple):
@@ -40,25 +42,25 @@ class Command(NamedTuple):
 
     Attributes:
         thrust: () total thrust ℑ along −z_B [N].
-        torque: (3,) body torque τ in {B} [N m].
+        torque: Vector3, body torque τ in {B} [N m].
     """
 
     thrust: jnp.ndarray
-    torque: jnp.ndarray
+    torque: Vector3
 
 
 def saturate(command: Command, max_thrust, max_torque) -> Command:
     """Clip thrust to [0, max_thrust] and each torque to ±max_torque (``inf`` disables a limit)."""
     return Command(
         thrust=jnp.clip(command.thrust, 0.0, max_thrust),
-        torque=jnp.clip(command.torque, -max_torque, max_torque),
+        torque=Vector3(*(jnp.clip(tau, -limit, limit) for tau, limit in zip(command.torque, max_torque))),
     )
 
 
 def translational_acceleration(quat_body, thrust, mass, gravity):
     """``v̇ = g e3 − (ℑ/m) R(Q) e3`` (eq1, D1) in {I} [m/s²]; thrust ℑ [N], mass m [kg], g [m/s²]."""
-    e3 = jnp.zeros((3,), quat_body.dtype).at[2].set(1.0)
-    return gravity * e3 - (thrust / mass) * quat.thrust_direction(quat_body)
+    specific = -(thrust / mass) * quat.thrust_direction(quat_body)
+    return specific._replace(z=specific.z + gravity)
 
 
 def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia_rate, gravity):
@@ -68,8 +70,8 @@ def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia
         state: PlantState.
         command: Command applied to the plant.
         mass: () true mass m(t) [kg].
-        inertia: (3,) true principal inertia diag J(t) in {B} [kg m²].
-        inertia_rate: (3,) diag J̇(t) [kg m²/s].
+        inertia: Vector3, true principal inertia diag J(t) in {B} [kg m²].
+        inertia_rate: Vector3, diag J̇(t) [kg m²/s].
         gravity: () g [m/s²].
 
     Returns:
@@ -77,7 +79,7 @@ def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia
     """
     accel = translational_acceleration(state.quat, command.thrust, mass, gravity)
     momentum = inertia * state.omega
-    omega_dot = (jnp.cross(momentum, state.omega) + command.torque - inertia_rate * state.omega) / inertia
+    omega_dot = (cross(momentum, state.omega) + command.torque - inertia_rate * state.omega) / inertia
     return PlantState(
         pos=state.vel,
         vel=accel,

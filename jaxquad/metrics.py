@@ -18,9 +18,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
-from jaxquad.smooth import safe_norm, safe_sqrt
+from jaxquad.smooth import safe_sqrt
+from jaxquad.vector import Vector3, norm
 
 __all__ = ["MetricsWindow", "Sample", "Accumulator", "Metrics", "init_accumulator", "accumulate", "finalize"]
 
@@ -36,8 +38,8 @@ class MetricsWindow:
 
 
 class Sample(NamedTuple):
-    """Values logged at the start of step ``index``: p̃ (3,) [m], attitude error () [rad],
-    thrust () [N], torque (3,) [N m], s̄ (3,) [rad/s], guard flag ()."""
+    """Values logged at the start of step ``index``: p̃ (Vector3) [m], attitude error () [rad],
+    thrust () [N], torque (Vector3) [N m], s̄ (Vector3) [rad/s], guard flag ()."""
 
     index: jnp.ndarray
     pos_err: jnp.ndarray
@@ -49,7 +51,8 @@ class Sample(NamedTuple):
 
 
 class Accumulator(NamedTuple):
-    """Running sums (``sq_*``), maxima (``max_*``, ``*_peak``) and counts of the metrics."""
+    """Running sums (``sq_*``), maxima (``max_*``, ``*_peak``) and counts of the metrics; per-axis
+    ones are Vector3s."""
 
     count_all: jnp.ndarray
     count_window: jnp.ndarray
@@ -72,7 +75,8 @@ class Accumulator(NamedTuple):
 
 
 class Metrics(NamedTuple):
-    """Scores of one rollout (units: m, deg, N, N m, s). See the module docstring."""
+    """Scores of one rollout (units: m, deg, N, N m, s); per-axis ones are (3,) arrays. See the
+    module docstring."""
 
     pos_rms: jnp.ndarray
     pos_rms_axis: jnp.ndarray
@@ -99,7 +103,7 @@ class Metrics(NamedTuple):
 def init_accumulator(dtype) -> Accumulator:
     """All-zero accumulator of the given float dtype."""
     zero = jnp.zeros((), dtype)
-    three = jnp.zeros((3,), dtype)
+    three = Vector3(zero, zero, zero)
     return Accumulator(zero, zero, three, three, zero, zero, zero, zero, zero, zero, zero, three, three,
                        three, zero, zero, three, three)
 
@@ -113,14 +117,16 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
     settled = jnp.logical_and(sample.index >= window.settle_start, valid)
     sq_pos = sample.pos_err * sample.pos_err
     sq_att = sample.att_err * sample.att_err
-    flips = jnp.sum((sample.s_bar * acc.prev_s_bar < 0.0).astype(dtype))
-    keep = lambda new, old: jnp.where(valid, new, old)  # noqa: E731
+    flips = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.s_bar, acc.prev_s_bar))
+    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)  # noqa: E731
+    maximum = lambda a, b: jax.tree.map(jnp.maximum, a, b)  # noqa: E731
+    magnitude = lambda v: v.map(jnp.abs)  # noqa: E731
     return Accumulator(
         count_all=acc.count_all + use,
         count_window=acc.count_window + in_window,
         sq_pos_all=acc.sq_pos_all + use * sq_pos,
         sq_pos_window=acc.sq_pos_window + in_window * sq_pos,
-        max_pos_settled=jnp.where(settled, jnp.maximum(acc.max_pos_settled, safe_norm(sample.pos_err)),
+        max_pos_settled=jnp.where(settled, jnp.maximum(acc.max_pos_settled, norm(sample.pos_err)),
                                   acc.max_pos_settled),
         sq_att_all=acc.sq_att_all + use * sq_att,
         sq_att_window=acc.sq_att_window + in_window * sq_att,
@@ -129,9 +135,9 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
                                  acc.max_att_window),
         thrust_peak=keep(jnp.maximum(acc.thrust_peak, jnp.abs(sample.thrust)), acc.thrust_peak),
         sq_thrust=acc.sq_thrust + use * sample.thrust * sample.thrust,
-        torque_peak=keep(jnp.maximum(acc.torque_peak, jnp.abs(sample.torque)), acc.torque_peak),
+        torque_peak=keep(maximum(acc.torque_peak, magnitude(sample.torque)), acc.torque_peak),
         sq_torque=acc.sq_torque + use * sample.torque * sample.torque,
-        torque_variation=acc.torque_variation + pair * jnp.abs(sample.torque - acc.prev_torque),
+        torque_variation=acc.torque_variation + pair * magnitude(sample.torque - acc.prev_torque),
         s_bar_flips=acc.s_bar_flips + pair * flips,
         guard_count=acc.guard_count + use * sample.guard,
         prev_torque=keep(sample.torque, acc.prev_torque),
@@ -144,14 +150,15 @@ def _rms(total, count):
 
 
 def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diverged, diverge_time) -> Metrics:
-    """Turn the sums into metrics; ``psi_hat``, ``Lambda_hat`` (3,) are the final estimates."""
+    """Turn the sums into metrics; ``psi_hat``, ``Lambda_hat`` (Vector3) are the final estimates."""
     degrees = 180.0 / jnp.pi
     window_seconds = (window.n_steps - window.window_start) * window.step
+    total = lambda v: v.x + v.y + v.z  # noqa: E731
     return Metrics(
-        pos_rms=_rms(jnp.sum(acc.sq_pos_all), acc.count_all),
-        pos_rms_axis=_rms(acc.sq_pos_all, acc.count_all),
-        pos_rms_window=_rms(jnp.sum(acc.sq_pos_window), acc.count_window),
-        pos_rms_window_axis=_rms(acc.sq_pos_window, acc.count_window),
+        pos_rms=_rms(total(acc.sq_pos_all), acc.count_all),
+        pos_rms_axis=_rms(acc.sq_pos_all.stack(), acc.count_all),
+        pos_rms_window=_rms(total(acc.sq_pos_window), acc.count_window),
+        pos_rms_window_axis=_rms(acc.sq_pos_window.stack(), acc.count_window),
         pos_err_max_settled=acc.max_pos_settled,
         att_rms_deg=degrees * _rms(acc.sq_att_all, acc.count_all),
         att_rms_window_deg=degrees * _rms(acc.sq_att_window, acc.count_window),
@@ -159,13 +166,13 @@ def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diver
         att_max_window_deg=degrees * acc.max_att_window,
         thrust_peak=acc.thrust_peak,
         thrust_rms=_rms(acc.sq_thrust, acc.count_all),
-        torque_peak=acc.torque_peak,
-        torque_rms=_rms(acc.sq_torque, acc.count_all),
-        torque_variation_rate=acc.torque_variation / window_seconds,
+        torque_peak=acc.torque_peak.stack(),
+        torque_rms=_rms(acc.sq_torque.stack(), acc.count_all),
+        torque_variation_rate=acc.torque_variation.stack() / window_seconds,
         s_bar_flip_rate=acc.s_bar_flips / window_seconds,
         guard_fraction=acc.guard_count / jnp.maximum(acc.count_all, 1.0),
-        psi_hat_final=psi_hat,
-        Lambda_hat_final=Lambda_hat,
+        psi_hat_final=psi_hat.stack(),
+        Lambda_hat_final=Lambda_hat.stack(),
         diverged=diverged,
         diverge_time=diverge_time,
     )

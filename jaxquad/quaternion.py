@@ -8,121 +8,139 @@ One convention, used everywhere in jaxquad:
 * ``R(Q) = (q0² − qᵀq) I + 2 q qᵀ + 2 q0 [q]×`` (eqR with D1 applied).
 * Kinematics ``Q̇ = ½ Q ⊗ [0, ω]`` with ``ω`` in {B}, so ``Ṙ = R [ω]×`` (D2).
 
+A quaternion is a ``Quaternion(w, x, y, z)`` of same-shape arrays, in the component form of
+``jaxquad.vector``; ``from_array`` and ``stack`` convert to and from ``[..., 4]`` arrays.
 SciPy's ``Rotation`` stores quaternions scalar last: ``[q1, q2, q3, q0]``.
 """
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import jax.numpy as jnp
 
-from jaxquad.smooth import dot, safe_norm
+from jaxquad.smooth import safe_sqrt
+from jaxquad.vector import Vector3, cross, dot
+from jaxquad.vector import norm as vector_norm
 
 __all__ = [
+    "Quaternion",
     "multiply",
     "conjugate",
-    "vector_quaternion",
     "rotation_matrix",
     "rotate",
     "thrust_direction",
     "kinematics",
+    "norm",
     "normalize",
     "from_axis_angle",
     "about_z",
     "angle",
-    "skew",
 ]
 
 
-def skew(v):
-    """Cross-product matrix ``[v]×`` with ``[v]× u = v × u``; ``v``: (3,)."""
-    zero = jnp.zeros_like(v[0])
-    return jnp.array(
-        [
-            [zero, -v[2], v[1]],
-            [v[2], zero, -v[0]],
-            [-v[1], v[0], zero],
-        ]
+class Quaternion(NamedTuple):
+    """``Q = w + x i + y j + z k`` (scalar ``w`` = q0 first) of same-shape arrays."""
+
+    w: Any
+    x: Any
+    y: Any
+    z: Any
+
+    @property
+    def vector(self) -> Vector3:
+        """The vector part ``q = (q1, q2, q3)``."""
+        return Vector3(self.x, self.y, self.z)
+
+    @classmethod
+    def from_parts(cls, scalar, vector: Vector3) -> "Quaternion":
+        """``[scalar, vector]``."""
+        return cls(scalar, vector.x, vector.y, vector.z)
+
+    def scale(self, factor) -> "Quaternion":
+        """``factor · Q`` (component-wise)."""
+        return Quaternion(factor * self.w, factor * self.x, factor * self.y, factor * self.z)
+
+    def stack(self):
+        """The components as one array ``[..., 4]``, scalar first."""
+        return jnp.stack(list(self), axis=-1)
+
+    @classmethod
+    def from_array(cls, array) -> "Quaternion":
+        """Split an array whose last axis has length 4 (scalar first) into components."""
+        array = jnp.asarray(array)
+        return cls(array[..., 0], array[..., 1], array[..., 2], array[..., 3])
+
+
+def multiply(a: Quaternion, b: Quaternion) -> Quaternion:
+    """Hamilton product ``a ⊗ b = [a0 b0 − a·b ; a0 b + b0 a + a × b]``."""
+    av, bv = a.vector, b.vector
+    return Quaternion.from_parts(a.w * b.w - dot(av, bv), a.w * bv + b.w * av + cross(av, bv))
+
+
+def conjugate(q: Quaternion) -> Quaternion:
+    """Conjugate ``Q* = [q0, −q]``, the inverse of a unit quaternion."""
+    return Quaternion(q.w, -q.x, -q.y, -q.z)
+
+
+def rotate(q: Quaternion, v: Vector3) -> Vector3:
+    """``R(Q) v`` without forming the matrix: ``v + 2 q0 (q × v) + 2 q × (q × v)``."""
+    t = 2.0 * cross(q.vector, v)
+    return v + q.w * t + cross(q.vector, t)
+
+
+def rotation_matrix(q: Quaternion):
+    """``R(Q)`` (eqR, D1) as a ``[..., 3, 3]`` array, body to inertial: column j is ``R(Q) e_j``."""
+    one, zero = jnp.ones_like(q.w), jnp.zeros_like(q.w)
+    columns = [rotate(q, e).stack() for e in (Vector3(one, zero, zero), Vector3(zero, one, zero),
+                                               Vector3(zero, zero, one))]
+    return jnp.stack(columns, axis=-1)
+
+
+def thrust_direction(q: Quaternion) -> Vector3:
+    """Third column of ``R(Q)``: ``R(Q) e3 = [2(q1q3+q0q2), 2(q2q3−q0q1), q0²−q1²−q2²+q3²]``."""
+    return Vector3(
+        2.0 * (q.x * q.z + q.w * q.y),
+        2.0 * (q.y * q.z - q.w * q.x),
+        q.w * q.w - q.x * q.x - q.y * q.y + q.z * q.z,
     )
 
 
-def multiply(a, b):
-    """Hamilton product ``a ⊗ b = [a0 b0 − a·b ; a0 b + b0 a + a × b]``; (4,), (4,) -> (4,)."""
-    a0, av = a[0], a[1:]
-    b0, bv = b[0], b[1:]
-    scalar = a0 * b0 - dot(av, bv)
-    vector = a0 * bv + b0 * av + jnp.cross(av, bv)
-    return jnp.concatenate([scalar[None], vector])
+def kinematics(q: Quaternion, omega: Vector3) -> Quaternion:
+    """``Q̇ = ½ Q ⊗ [0, ω]``: ``q̇0 = −½ qᵀω``, ``q̇ = ½(q0 ω + q × ω)``; ω in {B} [rad/s]."""
+    return Quaternion.from_parts(-0.5 * dot(q.vector, omega), 0.5 * (q.w * omega + cross(q.vector, omega)))
 
 
-def conjugate(q):
-    """Conjugate ``Q* = [q0, −q]``, the inverse of a unit quaternion; (4,) -> (4,)."""
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
+def norm(q: Quaternion):
+    """``‖Q‖``, with a zero (not NaN) gradient at the origin."""
+    return safe_sqrt(q.w * q.w + dot(q.vector, q.vector))
 
 
-def vector_quaternion(v):
-    """Pure quaternion ``[0, v]`` of a 3-vector; (3,) -> (4,)."""
-    return jnp.concatenate([jnp.zeros_like(v[:1]), v])
+def normalize(q: Quaternion) -> Quaternion:
+    """``Q / ‖Q‖``, gradient-safe at the origin (returns the identity there)."""
+    size = norm(q)
+    positive = size > 0.0
+    scaled = q.scale(1.0 / jnp.where(positive, size, 1.0))
+    return Quaternion(jnp.where(positive, scaled.w, 1.0), *(jnp.where(positive, c, 0.0) for c in scaled[1:]))
 
 
-def rotation_matrix(q):
-    """``R(Q) = (q0² − qᵀq) I + 2 q qᵀ + 2 q0 [q]×`` (eqR, D1): body to inertial; (4,) -> (3, 3)."""
-    q0, qv = q[0], q[1:]
-    eye = jnp.eye(3, dtype=q.dtype)
-    return (q0 * q0 - dot(qv, qv)) * eye + 2.0 * jnp.outer(qv, qv) + 2.0 * q0 * skew(qv)
-
-
-def rotate(q, v):
-    """``R(Q) v`` without forming the matrix; q: (4,), v: (3,) body vector -> (3,) inertial vector."""
-    q0, qv = q[0], q[1:]
-    t = 2.0 * jnp.cross(qv, v)
-    return v + q0 * t + jnp.cross(qv, t)
-
-
-def thrust_direction(q):
-    """Third column of ``R(Q)``: ``R(Q) e3 = [2(q1q3+q0q2), 2(q2q3−q0q1), q0²−q1²−q2²+q3²]``; (4,) -> (3,)."""
-    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    return jnp.stack(
-        [
-            2.0 * (q1 * q3 + q0 * q2),
-            2.0 * (q2 * q3 - q0 * q1),
-            q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
-        ]
-    )
-
-
-def kinematics(q, omega):
-    """``Q̇ = ½ Q ⊗ [0, ω]``: ``q̇0 = −½ qᵀω``, ``q̇ = ½(q0 ω + q × ω)``; q: (4,), omega: (3,) in {B} [rad/s]."""
-    q0, qv = q[0], q[1:]
-    scalar = -0.5 * dot(qv, omega)
-    vector = 0.5 * (q0 * omega + jnp.cross(qv, omega))
-    return jnp.concatenate([scalar[None], vector])
-
-
-def normalize(q):
-    """``Q / ‖Q‖``, gradient-safe at the origin (returns the identity there); (4,) -> (4,)."""
-    norm = safe_norm(q)
-    identity = jnp.zeros_like(q).at[0].set(1.0)
-    return jnp.where(norm > 0.0, q / jnp.where(norm > 0.0, norm, 1.0), identity)
-
-
-def from_axis_angle(axis, angle_rad):
-    """``[cos(α/2), sin(α/2) n]`` for a rotation by ``α`` [rad] about the axis ``n = axis/‖axis‖`` (3,)."""
-    axis = axis / safe_norm(axis)
+def from_axis_angle(axis: Vector3, angle_rad) -> Quaternion:
+    """``[cos(α/2), sin(α/2) n]`` for a rotation by ``α`` [rad] about ``n = axis/‖axis‖``."""
     half = 0.5 * angle_rad
-    return jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * axis])
+    return Quaternion.from_parts(jnp.cos(half), (jnp.sin(half) / vector_norm(axis)) * axis)
 
 
-def about_z(yaw):
-    """Rotation about ``e3`` by ``yaw`` [rad]: ``[cos ψ/2, 0, 0, sin ψ/2]``; scalar -> (4,)."""
+def about_z(yaw) -> Quaternion:
+    """Rotation about ``e3`` by ``yaw`` [rad]: ``[cos ψ/2, 0, 0, sin ψ/2]``."""
     half = 0.5 * yaw
     zero = jnp.zeros_like(half)
-    return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)])
+    return Quaternion(jnp.cos(half), zero, zero, jnp.sin(half))
 
 
-def angle(q):
-    """Rotation angle ``2 arccos|q0|`` in [0, π] [rad] of a unit quaternion (4,).
+def angle(q: Quaternion):
+    """Rotation angle ``2 arccos|q0|`` in [0, π] [rad] of a unit quaternion.
 
     Written as ``2 atan2(‖q‖, |q0|)``, which equals it for unit quaternions and keeps a finite
     derivative at the identity, where ``arccos`` has an infinite one.
     """
-    return 2.0 * jnp.arctan2(safe_norm(q[1:]), jnp.abs(q[0]))
+    return 2.0 * jnp.arctan2(vector_norm(q.vector), jnp.abs(q.w))

@@ -29,8 +29,8 @@ from jaxquad import metrics as metrics_lib
 from jaxquad import quaternion as quat
 from jaxquad.dynamics import PlantState, plant_derivative, saturate
 from jaxquad.integrators import INTEGRATORS
-from jaxquad.smooth import safe_norm
 from jaxquad.uncertainty import TruthModel, true_parameters
+from jaxquad.vector import Vector3, norm, where
 from jaxquad.vehicle import Vehicle
 
 __all__ = ["Plant", "SimConfig", "Trajectory", "Result", "Simulator", "rollout", "MODES"]
@@ -101,7 +101,8 @@ class Trajectory(NamedTuple):
 
     t (R,) [s]; pos, vel (R, 3) {I}; quat (R, 4); omega (R, 3) {B}; pos_des (R, 3); quat_des (R, 4);
     omega_des (R, 3); thrust (R,) [N]; torque (R, 3) [N m]; psi_hat, Lambda_hat (R, 3); s_bar (R, 3);
-    att_err (R,) [rad]; guard (R,) flag.
+    att_err (R,) [rad]; guard (R,) flag. Inside the scan a record holds the component form
+    (Vector3, Quaternion); ``rollout`` stacks the components once, after the scan.
     """
 
     t: jnp.ndarray
@@ -135,10 +136,6 @@ class _Carry(NamedTuple):
     diverge_time: jnp.ndarray
 
 
-def _where(cond, a, b):
-    return jax.tree.map(lambda u, v: jnp.where(cond, u, v), a, b)
-
-
 def _all_finite(tree):
     """True when every element of every leaf is finite: one sum, which any NaN or inf poisons."""
     return jnp.isfinite(sum(jnp.sum(x) for x in jax.tree.leaves(tree)))
@@ -164,14 +161,14 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         gains: the controller's gains pytree.
         plant: Plant, the truth.
         ref: the reference pytree (trajectories.Reference).
-        x0: PlantState at t = 0.
+        x0: PlantState at t = 0 (component form).
         progress: optional host function ``progress(step_index)``, called at the start of each of
             (up to) 100 equal chunks of the run.
 
     Returns:
         Result(trajectory, metrics).
     """
-    dtype = x0.pos.dtype
+    dtype = x0.pos.x.dtype
     integrate = INTEGRATORS[config.integrator]
     vehicle, truth = plant.vehicle, plant.truth
     window = config.window
@@ -206,17 +203,18 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         return (x, c), (command, diag)
 
     y0 = (x0, controller.init(gains))
+    record_structure = []  # the Trajectory's tree structure, known once one_step is traced
 
     @jax.checkpoint  # reverse mode stores only the carry per step and recomputes the rest
     def one_step(carry: _Carry, k):
         t = k.astype(dtype) * h
-        y_in = _where(carry.diverged, y0, carry.y)
+        y_in = where(carry.diverged, y0, carry.y)
         y_next, (command, diag) = advance(y_in, t)
         y_next = _renormalize(y_next)
         x_next = y_next[0]
         bad = jnp.logical_not(_all_finite(y_next))  # a non-finite command or rate reaches y_next
-        bad = bad | (safe_norm(diag.pos_err) > config.max_position_error)
-        bad = bad | (safe_norm(x_next.vel) > config.max_speed) | (safe_norm(x_next.omega) > config.max_rate)
+        bad = bad | (norm(diag.pos_err) > config.max_position_error)
+        bad = bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
         valid = jnp.logical_not(carry.diverged)
         diverged = carry.diverged | bad
         sample = metrics_lib.Sample(k, diag.pos_err, diag.att_err, command.thrust, command.torque,
@@ -226,9 +224,11 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         record = Trajectory(t, x_in.pos, x_in.vel, x_in.quat, x_in.omega, diag.pos_des, diag.quat_des,
                             diag.omega_des, command.thrust, command.torque, c_in.psi_hat, c_in.Lambda_hat,
                             diag.s_bar, diag.att_err, diag.guard)
-        record = jax.tree.map(lambda r: jnp.where(valid, r, jnp.nan), record)
+        leaves, structure = jax.tree.flatten(record)
+        record_structure[:] = [structure]
+        record = jnp.where(valid, jnp.stack(leaves, axis=-1), jnp.nan)  # one row, so one store per step
         carry = _Carry(
-            y=_where(diverged, carry.y, y_next),
+            y=where(diverged, carry.y, y_next),
             acc=acc,
             diverged=diverged,
             diverge_time=jnp.where(valid & bad, t, carry.diverge_time),
@@ -261,7 +261,9 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
     carry0 = _Carry(y0, metrics_lib.init_accumulator(dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
     carry, records = jax.lax.scan(one_chunk, carry0, jnp.arange(n_chunks))
     if records is not None:
-        records = jax.tree.map(lambda r: r.reshape((n_records,) + r.shape[2:]), records)
+        rows = records.reshape((n_records, -1))
+        records = jax.tree.unflatten(record_structure[0], [rows[:, i] for i in range(rows.shape[1])])
+        records = Trajectory(*(f.stack() if isinstance(f, (Vector3, quat.Quaternion)) else f for f in records))
     _, final_c = carry.y
     metrics = metrics_lib.finalize(carry.acc, window, final_c.psi_hat, final_c.Lambda_hat,
                                    carry.diverged, carry.diverge_time)

@@ -26,6 +26,7 @@ from jaxquad.controllers.base import Controller
 from jaxquad.dynamics import PlantState
 from jaxquad.rollout import Plant, SimConfig
 from jaxquad.schema import KINDED, SECTIONS, Key
+from jaxquad.vector import Vector3
 from jaxquad.vehicle import Vehicle
 
 __all__ = ["ScenarioError", "Setup", "default_scenario", "load", "apply_overrides", "validate", "build"]
@@ -234,29 +235,31 @@ def _values(doc, path) -> dict:
     return {**_defaults(path, kind), **node}
 
 
-def _vec(value, dtype, size=3):
-    return jnp.asarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (size,)), dtype)
+def _vec(value, dtype):
+    return Vector3.from_array(jnp.asarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)), dtype))
 
 
-def _profile(values: dict, shape, dtype):
+def _profile(values: dict, dtype, axis=None):
+    """The Profile of a truth section; ``axis`` picks one component of vector-valued keys."""
     kind = values["kind"]
-    arr = (lambda v: _vec(v, dtype)) if shape else (lambda v: jnp.asarray(v, dtype))
+    pick = (lambda v: v) if axis is None else (lambda v: np.broadcast_to(np.asarray(v, np.float64), (3,))[axis])
     if kind == "constant":
-        return uncertainty.constant_profile(shape, dtype)
+        return uncertainty.constant_profile(dtype)
     if kind == "sinusoid":
-        return uncertainty.sinusoid_profile(arr(values["amplitude"]), arr(values["frequency"]),
-                                            arr(values["phase"]), shape, dtype)
+        return uncertainty.sinusoid_profile(pick(values["amplitude"]), pick(values["frequency"]),
+                                            pick(values["phase"]), dtype)
     if kind == "step":
-        return uncertainty.step_profile(arr(values["time"]), arr(values["size"]), arr(values["rise"]), shape, dtype)
+        return uncertainty.step_profile(pick(values["time"]), pick(values["size"]), pick(values["rise"]), dtype)
     key = jax.random.PRNGKey(values["seed"])
-    return uncertainty.random_walk_profile(key, arr(values["sigma"]), values["horizon"], shape, dtype)
+    key = key if axis is None else jax.random.fold_in(key, axis)
+    return uncertainty.random_walk_profile(key, pick(values["sigma"]), values["horizon"], dtype)
 
 
 def _reference(values: dict, dtype) -> trajectories.Reference:
     yaw = (values["yaw"], values["yaw_rate"], values["yaw_amplitude"], values["yaw_frequency"], values["yaw_phase"])
     kind = values["kind"]
     if kind == "paper":
-        return trajectories.paper_reference(dtype)._replace(yaw=jnp.asarray(yaw, dtype))
+        return trajectories.paper_reference(dtype)._replace(yaw=trajectories.Yaw(*(jnp.asarray(c, dtype) for c in yaw)))
     if kind == "setpoint":
         return trajectories.setpoint(values["position"], yaw, dtype)
     if kind == "circle":
@@ -276,8 +279,9 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     veh = _values(doc, "vehicle")
     vehicle = Vehicle(mass=f(veh["mass"]), inertia=_vec(veh["inertia"], dtype), gravity=f(veh["gravity"]),
                       max_thrust=f(veh["max_thrust"]), max_torque=_vec(veh["max_torque"], dtype))
-    truth = uncertainty.TruthModel(mass=_profile(_values(doc, "truth.mass"), (), dtype),
-                                   inertia=_profile(_values(doc, "truth.inertia"), (3,), dtype))
+    inertia_values = _values(doc, "truth.inertia")
+    truth = uncertainty.TruthModel(mass=_profile(_values(doc, "truth.mass"), dtype),
+                                   inertia=Vector3(*(_profile(inertia_values, dtype, axis) for axis in range(3))))
     reference = _reference(_values(doc, "reference"), dtype)
 
     pos = _values(doc, "controller.position")
@@ -308,7 +312,7 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
 
     init = _values(doc, "initial")
     if init["quaternion"] is not None:
-        q0 = quat.normalize(_vec(init["quaternion"], dtype, 4))
+        q0 = quat.normalize(quat.Quaternion(*(f(c) for c in init["quaternion"])))
     else:
         q0 = quat.from_axis_angle(_vec(init["attitude_axis"], dtype), f(math.radians(init["attitude_angle_deg"])))
     start = trajectories.position(reference, f(0.0))

@@ -1,7 +1,7 @@
-"""Gradient-safe elementary functions: norms, fractional powers and switching surrogates.
+"""Gradient-safe element-wise functions: square root, fractional powers and switching surrogates.
 
 Every function here is finite, with finite derivatives, at the points where its textbook form is
-singular (``‖0‖``, ``0^(c−1)``, ``sign(0)``). The pattern is the double ``where``: the unsafe
+singular (``√0``, ``0^(c−1)``, ``sign(0)``). The pattern is the double ``where``: the unsafe
 branch is fed a harmless argument wherever it is not selected, so neither the value nor the
 gradient of the discarded branch can be NaN.
 """
@@ -10,38 +10,15 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["component_sum", "dot", "safe_norm", "safe_sqrt", "fractional_power", "switch", "SWITCHING_KINDS"]
+__all__ = ["safe_sqrt", "fractional_power", "switch", "SWITCHING_KINDS"]
 
 SWITCHING_KINDS = ("boundary_layer", "tanh", "sign")
-
-
-def component_sum(x):
-    """Sum over the last axis of a short vector, written out term by term.
-
-    Equal to ``jnp.sum(x, axis=-1)``; XLA lowers that to a reduction, which ends a fusion on the
-    CPU, while a chain of adds fuses with its neighbours. The rollout's step is made of 3- and
-    4-vectors, so this keeps each step in a few large fused kernels.
-    """
-    total = x[..., 0]
-    for i in range(1, x.shape[-1]):
-        total = total + x[..., i]
-    return total
-
-
-def dot(a, b):
-    """Inner product over the last axis, ``Σ a_i b_i``, fused (see ``component_sum``)."""
-    return component_sum(a * b)
 
 
 def safe_sqrt(x):
     """``√x`` for ``x ≥ 0`` with derivative 0 (not ∞) at ``x = 0``; any shape."""
     positive = x > 0.0
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
-
-
-def safe_norm(x):
-    """Euclidean norm ``‖x‖`` over the last axis with a zero (not NaN) gradient at ``x = 0``."""
-    return safe_sqrt(dot(x, x))
 
 
 def fractional_power(x, power, eps, patch="c1"):
@@ -56,7 +33,7 @@ def fractional_power(x, power, eps, patch="c1"):
     * ``"paper"`` (eq33 as printed): ``ϱ = x``, ``ϱ' = 1``; ``ϱ`` jumps at ``|x| = ε``.
 
     Args:
-        x: array, the attitude error vector part ``q̃`` (3,) [-].
+        x: array, one component of the attitude error vector part ``q̃`` [-].
         power: scalar ``c = c1/c2`` in (0, 1).
         eps: scalar threshold ``ε > 0``.
         patch: ``"c1"`` or ``"paper"`` (static).
@@ -90,7 +67,7 @@ def switch(s, kind, width):
     * ``"tanh"``: ``tanh(s/φ)``, smooth everywhere.
 
     Args:
-        s: array, sliding variable ``s̄`` (3,) [rad/s].
+        s: array, one component of the sliding variable ``s̄`` [rad/s].
         kind: one of ``SWITCHING_KINDS`` (static).
         width: scalar boundary-layer width ``φ > 0`` [rad/s].
     """

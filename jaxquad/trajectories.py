@@ -18,8 +18,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad.vector import Vector3
+
 __all__ = [
     "Reference",
+    "Yaw",
     "position",
     "yaw",
     "time_derivatives",
@@ -35,35 +38,49 @@ __all__ = [
 REFERENCE_KINDS = ("setpoint", "circle", "helix", "figure8", "lissajous", "paper")
 
 
-class Reference(NamedTuple):
-    """Coefficients of the reference family (module docstring).
+class Yaw(NamedTuple):
+    """Yaw coefficients ``ψ_d(t) = ψ0 + ψ̇ t + a_ψ sin(ω_ψ t + φ_ψ)``, all () arrays.
 
     Attributes:
-        center: (3,) offset c in {I} [m].
-        amplitude: (3,) A [m].
-        frequency: (3,) Ω [rad/s].
-        phase: (3,) Φ [rad].
-        velocity: (3,) constant drift r [m/s].
-        yaw: (5,) yaw coefficients (ψ0 [rad], ψ̇ [rad/s], a_ψ [rad], ω_ψ [rad/s], φ_ψ [rad]).
+        initial: ψ0 [rad]; rate: ψ̇ [rad/s]; amplitude: a_ψ [rad]; frequency: ω_ψ [rad/s]; phase: φ_ψ [rad].
     """
 
-    center: jnp.ndarray
+    initial: jnp.ndarray
+    rate: jnp.ndarray
     amplitude: jnp.ndarray
     frequency: jnp.ndarray
     phase: jnp.ndarray
-    velocity: jnp.ndarray
-    yaw: jnp.ndarray
 
 
-def position(ref: Reference, t):
-    """``p_d(t)``; t: () [s] -> (3,) in {I} [m]."""
-    return ref.center + ref.amplitude * jnp.sin(ref.frequency * t + ref.phase) + ref.velocity * t
+class Reference(NamedTuple):
+    """Coefficients of the reference family (module docstring); Vector3s in {I}.
+
+    Attributes:
+        center: offset c [m].
+        amplitude: A [m].
+        frequency: Ω [rad/s].
+        phase: Φ [rad].
+        velocity: constant drift r [m/s].
+        yaw: Yaw.
+    """
+
+    center: Vector3
+    amplitude: Vector3
+    frequency: Vector3
+    phase: Vector3
+    velocity: Vector3
+    yaw: Yaw
+
+
+def position(ref: Reference, t) -> Vector3:
+    """``p_d(t)`` in {I} [m]; t: () [s]."""
+    return ref.center + ref.amplitude * (ref.frequency * t + ref.phase).map(jnp.sin) + ref.velocity * t
 
 
 def yaw(ref: Reference, t):
     """``ψ_d(t)``; t: () [s] -> () [rad]."""
-    yaw0, rate, amp, freq, phase = ref.yaw
-    return yaw0 + rate * t + amp * jnp.sin(freq * t + phase)
+    c = ref.yaw
+    return c.initial + c.rate * t + c.amplitude * jnp.sin(c.frequency * t + c.phase)
 
 
 def time_derivatives(fn, t, order):
@@ -80,13 +97,13 @@ def time_derivatives(fn, t, order):
 
 def _make(dtype, center=(0.0, 0.0, 0.0), amplitude=(0.0, 0.0, 0.0), frequency=(0.0, 0.0, 0.0),
           phase=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), yaw_coeffs=(0.0, 0.0, 0.0, 0.0, 0.0)):
-    arr = lambda x, n: jnp.broadcast_to(jnp.asarray(x, dtype), (n,))  # noqa: E731
-    return Reference(arr(center, 3), arr(amplitude, 3), arr(frequency, 3), arr(phase, 3),
-                     arr(velocity, 3), arr(yaw_coeffs, 5))
+    vec = lambda x: Vector3.from_array(jnp.asarray(x, dtype))  # noqa: E731
+    return Reference(vec(center), vec(amplitude), vec(frequency), vec(phase), vec(velocity),
+                     Yaw(*(jnp.asarray(c, dtype) for c in yaw_coeffs)))
 
 
 def setpoint(point, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
-    """Hover at ``point`` (3,) [m]."""
+    """Hover at ``point`` (3 numbers) [m]; ``yaw_coeffs`` are the 5 numbers of ``Yaw``."""
     return _make(dtype, center=point, yaw_coeffs=yaw_coeffs)
 
 

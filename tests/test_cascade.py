@@ -12,6 +12,8 @@ from jaxquad.dynamics import Command, PlantState, plant_derivative
 from jaxquad.rollout import Simulator
 from jaxquad.smooth import switch
 
+from components import arrays, components
+
 
 @pytest.fixture(scope="module")
 def nominal_setup():
@@ -26,13 +28,13 @@ def _random_states(setup, count, seed):
     states = []
     for _ in range(count):
         t = jnp.asarray(rng.uniform(0.0, 50.0))
-        pos = trajectories.position(setup.reference, t) + jnp.asarray(rng.uniform(-2.0, 2.0, 3))
-        vel = jnp.asarray(rng.uniform(-1.0, 1.0, 3))
-        axis = jnp.asarray(rng.normal(size=3))
+        pos = trajectories.position(setup.reference, t) + components(rng.uniform(-2.0, 2.0, 3))
+        vel = components(rng.uniform(-1.0, 1.0, 3))
+        axis = components(rng.normal(size=3))
         q = quat.from_axis_angle(axis, jnp.asarray(rng.uniform(0.0, 1.0)))
-        omega = jnp.asarray(rng.uniform(-0.5, 0.5, 3))
-        psi_hat = jnp.asarray(rng.uniform(1.0, 4.0, 3))
-        lambda_hat = jnp.asarray(rng.uniform(0.5, 2.0, 3))
+        omega = components(rng.uniform(-0.5, 0.5, 3))
+        psi_hat = components(rng.uniform(1.0, 4.0, 3))
+        lambda_hat = components(rng.uniform(0.5, 2.0, 3))
         states.append((t, PlantState(pos, vel, q, omega), psi_hat, lambda_hat))
     return states
 
@@ -42,14 +44,14 @@ def test_attitude_command_realises_the_virtual_acceleration(paper_setup):
     vehicle = paper_setup.plant.vehicle
     rng = np.random.default_rng(0)
     for _ in range(50):
-        accel = jnp.asarray(rng.uniform([-6, -6, -15], [6, 6, 9.0]))
-        thrust, q_des = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, "corrected")
+        accel = rng.uniform([-6, -6, -15], [6, 6, 9.0])
+        thrust, q_des = qabc.attitude_command(components(accel), vehicle.mass, vehicle.gravity, "corrected")
         q_des = quat.multiply(q_des, quat.about_z(jnp.asarray(rng.uniform(-3, 3))))
-        x = PlantState(jnp.zeros(3), jnp.zeros(3), q_des, jnp.zeros(3))
-        xdot = plant_derivative(x, Command(thrust, jnp.zeros(3)), vehicle.mass, vehicle.inertia,
-                                jnp.zeros(3), vehicle.gravity)
-        np.testing.assert_allclose(xdot.vel, accel, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(float(jnp.linalg.norm(q_des)), 1.0, atol=1e-14)
+        zero = components(np.zeros(3))
+        x = PlantState(zero, zero, q_des, zero)
+        xdot = plant_derivative(x, Command(thrust, zero), vehicle.mass, vehicle.inertia, zero, vehicle.gravity)
+        np.testing.assert_allclose(arrays(xdot.vel), accel, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(float(quat.norm(q_des)), 1.0, atol=1e-14)
 
 
 def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
@@ -64,17 +66,19 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
         def s_bar_and_field(y, time):
             x, c = y
             command, c_rate, diag = ctrl.step(gains, c, x, setup.reference, time)
-            xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, jnp.zeros(3), vehicle.gravity)
+            xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, components(np.zeros(3)),
+                                    vehicle.gravity)
             return diag.s_bar, ((xdot, c_rate), diag)
 
         s_bar, (ydot, diag) = s_bar_and_field((x, state), t)
         q_err = quat.multiply(quat.conjugate(diag.quat_des), x.quat)
-        if np.min(np.abs(np.abs(np.asarray(q_err[1:])) - float(att.eps))) < 1e-3 or float(diag.guard) > 0:
+        if np.min(np.abs(np.abs(arrays(q_err.vector)) - float(att.eps))) < 1e-3 or float(diag.guard) > 0:
             continue  # the patch's kink at |q̃_i| = ε, or the guard's, is not differentiable
         _, s_bar_dot = jax.jvp(lambda y, time: s_bar_and_field(y, time)[0], ((x, state), t),
                                (ydot, jnp.ones_like(t)))
-        expected = -(att.mu1 * s_bar + lambda_hat * switch(s_bar, "boundary_layer", att.phi)) / vehicle.inertia
-        np.testing.assert_allclose(s_bar_dot, expected, rtol=1e-10, atol=1e-10)
+        sw = s_bar.map(lambda s: switch(s, "boundary_layer", att.phi))
+        expected = -(att.mu1 * s_bar + lambda_hat * sw) / vehicle.inertia
+        np.testing.assert_allclose(arrays(s_bar_dot), arrays(expected), rtol=1e-10, atol=1e-10)
         checked += 1
     assert checked >= 30
 
@@ -88,9 +92,9 @@ def test_desired_rate_derivative_ignores_the_omega_dot_entry(paper_setup):
     for t, x, psi_hat, _ in _random_states(setup, 10, seed=3):
         y = (x.pos, x.vel, psi_hat, x.quat, x.omega)
         base = desired(setup.gains, y, setup.reference, t)
-        other = desired(setup.gains, y, setup.reference, t, omega_dot=jnp.asarray(rng.normal(size=3) * 100.0))
-        np.testing.assert_array_equal(np.asarray(base.omega_des_dot), np.asarray(other.omega_des_dot))
-        assert np.all(np.isfinite(base.omega_des_dot))
+        other = desired(setup.gains, y, setup.reference, t, omega_dot=components(rng.normal(size=3) * 100.0))
+        np.testing.assert_array_equal(arrays(base.omega_des_dot), arrays(other.omega_des_dot))
+        assert np.all(np.isfinite(arrays(base.omega_des_dot)))
 
 
 def test_desired_rates_match_finite_differences_along_a_trajectory(nominal_setup):
@@ -104,16 +108,16 @@ def test_desired_rates_match_finite_differences_along_a_trajectory(nominal_setup
     q_des, omega_des = np.asarray(traj.quat_des), np.asarray(traj.omega_des)
     q_dot = (q_des[2:] - q_des[:-2]) / (2 * h)
     conj = q_des[1:-1] * np.array([1.0, -1.0, -1.0, -1.0])
-    omega_fd = 2.0 * np.asarray(jax.vmap(quat.multiply)(jnp.asarray(conj), jnp.asarray(q_dot)))[:, 1:]
+    omega_fd = 2.0 * arrays(quat.multiply(components(conj), components(q_dot)).vector)
     skip = 200  # leave out the first 0.2 s, where the 93° initial error makes Q_d change fastest
     scale = np.max(np.abs(omega_des[skip:]))
     np.testing.assert_allclose(omega_fd[skip:], omega_des[1:-1][skip:], rtol=0, atol=1e-4 * scale)
     k = 1500
-    y = (traj.pos[k], traj.vel[k], traj.psi_hat[k], traj.quat[k], traj.omega[k])
+    y = tuple(components(a[k]) for a in (traj.pos, traj.vel, traj.psi_hat, traj.quat, traj.omega))
     des = cascade.desired_attitude(setup.plant.vehicle, cascade.CascadeOptions(), setup.gains, y, setup.reference,
                                    traj.t[k])
     omega_dot_fd = (omega_des[k + 1] - omega_des[k - 1]) / (2 * h)
-    np.testing.assert_allclose(des.omega_des_dot, omega_dot_fd, rtol=0,
+    np.testing.assert_allclose(arrays(des.omega_des_dot), omega_dot_fd, rtol=0,
                                atol=1e-3 * max(1.0, float(np.max(np.abs(omega_dot_fd)))))
 
 
@@ -128,10 +132,10 @@ def test_singularity_guard_gives_bounded_commands(paper_setup, accel):
         thrust, q_des = qabc.attitude_command(limited, vehicle.mass, vehicle.gravity, "corrected")
         return thrust, q_des, flag
 
-    a = jnp.asarray(accel)
+    a = components(accel)
     thrust, q_des, flag = command(a)
     assert float(flag) == 1.0
     assert np.isfinite(float(thrust)) and float(thrust) >= float(vehicle.mass * opts.vertical_margin) - 1e-12
-    assert np.all(np.isfinite(q_des)) and float(q_des[0]) >= np.cos(opts.max_tilt / 2) - 1e-12
+    assert np.all(np.isfinite(arrays(q_des))) and float(q_des.w) >= np.cos(opts.max_tilt / 2) - 1e-12
     jac = jax.jacobian(lambda a: command(a)[1])(a)
-    assert np.all(np.isfinite(jac))
+    assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree.leaves(jac))

@@ -9,6 +9,7 @@ import pytest
 
 from jaxquad import scenario
 from jaxquad.rollout import rollout
+from jaxquad.vector import Vector3
 
 HORIZON = 10.0  # [s]; the loss is the position RMS over the last 10 s, i.e. the whole run
 
@@ -21,13 +22,13 @@ def _loss_of(setup):
     def loss(params):
         gains = setup.gains
         gains = gains._replace(
-            position=gains.position._replace(theta=params[:3], eta=jnp.full(3, params[6])),
+            position=gains.position._replace(theta=Vector3.from_array(params[:3]), eta=Vector3.from_array(params[6])),
             attitude=gains.attitude._replace(gamma1=params[3], mu1=params[4], lam=params[5]))
         return rollout(setup.controller, config, gains, setup.plant, setup.reference, setup.x0).metrics.pos_rms_window
 
     g = setup.gains
-    params = jnp.concatenate([g.position.theta, jnp.stack([g.attitude.gamma1, g.attitude.mu1, g.attitude.lam,
-                                                           g.position.eta[0]])])
+    params = jnp.concatenate([g.position.theta.stack(), jnp.stack([g.attitude.gamma1, g.attitude.mu1, g.attitude.lam,
+                                                                   g.position.eta.x])])
     return loss, params
 
 

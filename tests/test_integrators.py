@@ -16,11 +16,13 @@ import pytest
 from jax.flatten_util import ravel_pytree
 from scipy.integrate import solve_ivp
 
+from components import components
 from jaxquad import quaternion as quat
 from jaxquad import scenario
 from jaxquad.dynamics import Command, PlantState, plant_derivative, saturate
 from jaxquad.integrators import euler_step, rk4_step
 from jaxquad.uncertainty import paper_truth, true_parameters
+from jaxquad.vector import Vector3
 from jaxquad.vehicle import paper_vehicle
 
 F64 = jnp.float64
@@ -57,10 +59,10 @@ VEHICLE = paper_vehicle(F64)
 TRUTH = paper_truth(F64)
 PLANT_HORIZON = 2.0
 X0 = PlantState(
-    pos=jnp.asarray([0.5, -0.3, -2.0], F64),
-    vel=jnp.asarray([1.0, -1.0, 0.5], F64),
-    quat=quat.from_axis_angle(jnp.asarray([1.0, -0.6, 0.8], F64), jnp.asarray(1.2, F64)),
-    omega=jnp.asarray([0.5, -0.8, 0.4], F64),
+    pos=components([0.5, -0.3, -2.0]),
+    vel=components([1.0, -1.0, 0.5]),
+    quat=quat.from_axis_angle(components([1.0, -0.6, 0.8]), jnp.asarray(1.2, F64)),
+    omega=components([0.5, -0.8, 0.4]),
 )
 PLANT_Y0, UNRAVEL_PLANT = ravel_pytree(X0)
 
@@ -68,7 +70,7 @@ PLANT_Y0, UNRAVEL_PLANT = ravel_pytree(X0)
 def open_loop_command(t):
     """``ℑ = m0 g (1 + 0.1 sin 2t)``, ``τ = [0.3 sin 3t, 0.2 cos 2t, 0.1 sin t]``."""
     thrust = VEHICLE.mass * VEHICLE.gravity * (1.0 + 0.1 * jnp.sin(2.0 * t))
-    torque = jnp.stack([0.3 * jnp.sin(3.0 * t), 0.2 * jnp.cos(2.0 * t), 0.1 * jnp.sin(t)])
+    torque = Vector3(0.3 * jnp.sin(3.0 * t), 0.2 * jnp.cos(2.0 * t), 0.1 * jnp.sin(t))
     return Command(thrust=thrust, torque=torque)
 
 
@@ -105,7 +107,7 @@ def plant_errors(method, dts, reference):
 def test_plant_reference_keeps_a_unit_quaternion(plant_reference):
     """Sanity check of the reference itself: the exact flow keeps ‖Q‖ = 1."""
     q = UNRAVEL_PLANT(jnp.asarray(plant_reference)).quat
-    assert abs(float(jnp.linalg.norm(q)) - 1.0) < 1e-10
+    assert abs(float(quat.norm(q)) - 1.0) < 1e-10
 
 
 def test_rk4_is_fourth_order_on_the_plant(plant_reference):

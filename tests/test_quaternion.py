@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from components import arrays, components
 from jaxquad import quaternion as quat
+from jaxquad.quaternion import Quaternion
 
 F64 = jnp.float64
 TOL = 1e-12
@@ -53,7 +55,13 @@ KINDS = list(SAMPLES)
 
 
 def _batch(fn, *args):
-    return np.asarray(jax.jit(jax.vmap(fn))(*[jnp.asarray(a, F64) for a in args]))
+    """``fn`` over N samples: (N, 4) arrays enter as Quaternions, (N, 3) as Vector3s; results leave as arrays."""
+    return np.asarray(arrays(jax.jit(fn)(*[components(a) for a in args])))
+
+
+def _pure(v):
+    """``[0, v]`` of a Vector3."""
+    return Quaternion.from_parts(jnp.zeros_like(v.x), v)
 
 
 def _others(kind, seed):
@@ -76,7 +84,7 @@ def test_multiply_is_associative(kind):
 def test_multiply_follows_hamilton_rules():
     """ij = k, jk = i, ki = j, i² = −1 (scalar first)."""
     one, i, j, k = (np.eye(4)[n] for n in range(4))
-    m = lambda a, b: np.asarray(quat.multiply(jnp.asarray(a, F64), jnp.asarray(b, F64)))  # noqa: E731
+    m = lambda a, b: np.asarray(arrays(quat.multiply(components(a), components(b))))  # noqa: E731
     np.testing.assert_array_equal(m(i, j), k)
     np.testing.assert_array_equal(m(j, k), i)
     np.testing.assert_array_equal(m(k, i), j)
@@ -122,17 +130,9 @@ def test_rotate_is_the_sandwich_product(kind):
     """``R(Q) v = vec(Q ⊗ [0, v] ⊗ Q*)``: Q maps body vectors to inertial ones."""
     q = SAMPLES[kind]
     v = np.random.RandomState(4).standard_normal((N, 3))
-    sandwich = _batch(lambda q, v: quat.multiply(quat.multiply(q, quat.vector_quaternion(v)), quat.conjugate(q)), q, v)
+    sandwich = _batch(lambda q, v: quat.multiply(quat.multiply(q, _pure(v)), quat.conjugate(q)), q, v)
     np.testing.assert_allclose(sandwich[:, 0], np.zeros(N), rtol=0, atol=TOL)
     np.testing.assert_allclose(_batch(quat.rotate, q, v), sandwich[:, 1:], rtol=0, atol=TOL)
-
-
-def test_skew_is_the_cross_product():
-    rng = np.random.RandomState(5)
-    for _ in range(20):
-        a, b = rng.standard_normal(3), rng.standard_normal(3)
-        np.testing.assert_allclose(np.asarray(quat.skew(jnp.asarray(a, F64))) @ b, np.cross(a, b), rtol=0, atol=TOL)
-        np.testing.assert_array_equal(np.asarray(quat.skew(jnp.asarray(a, F64))), _skew(a))
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -141,12 +141,13 @@ def test_kinematics(kind):
     q = SAMPLES[kind]
     omega = 3.0 * np.random.RandomState(6).standard_normal((N, 3))
     q_dot = _batch(quat.kinematics, q, omega)
-    product = _batch(lambda q, w: 0.5 * quat.multiply(q, quat.vector_quaternion(w)), q, omega)
+    product = _batch(lambda q, w: quat.multiply(q, _pure(w)).scale(0.5), q, omega)
     np.testing.assert_allclose(q_dot, product, rtol=0, atol=TOL)
     np.testing.assert_allclose(2.0 * np.sum(q * q_dot, axis=1), np.zeros(N), rtol=0, atol=TOL)
 
     def r_dot(q, w):
         return jax.jvp(quat.rotation_matrix, (q,), (quat.kinematics(q, w),))[1]
+
 
     r = _batch(quat.rotation_matrix, q)
     expected = np.stack([r[n] @ _skew(omega[n]) for n in range(N)])
@@ -201,8 +202,8 @@ def test_angle_of_near_identity_rotations_is_accurate():
     """The atan2 form keeps full relative precision near the identity, where arccos cannot."""
     q, angles = _near_identity(np.random.RandomState(9), N)
     np.testing.assert_allclose(_batch(quat.angle, q), angles, rtol=TOL, atol=0)
-    assert np.all(np.isfinite(_batch(jax.grad(quat.angle), q)))
-    assert np.all(np.isfinite(np.asarray(jax.grad(quat.angle)(jnp.asarray([1.0, 0.0, 0.0, 0.0], F64)))))
+    assert np.all(np.isfinite(_batch(jax.vmap(jax.grad(quat.angle)), q)))
+    assert np.all(np.isfinite(arrays(jax.grad(quat.angle)(components([1.0, 0.0, 0.0, 0.0])))))
 
 
 def test_about_z():
@@ -224,6 +225,6 @@ def test_normalize():
     unit = _batch(quat.normalize, q)
     np.testing.assert_allclose(np.linalg.norm(unit, axis=1), np.ones(N), rtol=0, atol=TOL)
     np.testing.assert_allclose(unit, q / np.linalg.norm(q, axis=1, keepdims=True), rtol=0, atol=TOL)
-    zero = jnp.zeros(4, F64)
-    np.testing.assert_array_equal(np.asarray(quat.normalize(zero)), [1.0, 0.0, 0.0, 0.0])
-    assert np.all(np.isfinite(np.asarray(jax.jacobian(quat.normalize)(zero))))
+    zero = components(np.zeros(4))
+    np.testing.assert_array_equal(arrays(quat.normalize(zero)), [1.0, 0.0, 0.0, 0.0])
+    assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree.leaves(jax.jacobian(quat.normalize)(zero)))

@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from components import components
 from jaxquad import scenario
 from jaxquad.rollout import Plant, Simulator, rollout
 
@@ -27,7 +28,7 @@ def _samples(setup, count, seed):
         return jax.tree.map(lambda a: a * (1.0 + scale * jnp.asarray(rng.uniform(-1, 1, a.shape))), tree)
 
     plants = [Plant(setup.plant.vehicle, perturb(setup.plant.truth, 0.3)) for _ in range(count)]
-    x0s = [setup.x0._replace(pos=setup.x0.pos + jnp.asarray(rng.uniform(-1, 1, 3))) for _ in range(count)]
+    x0s = [setup.x0._replace(pos=setup.x0.pos + components(rng.uniform(-1, 1, 3))) for _ in range(count)]
     gains = [perturb(setup.gains, 0.1) for _ in range(count)]
     stack = lambda items: jax.tree.map(lambda *xs: jnp.stack(xs), *items)  # noqa: E731
     return (gains, plants, x0s), (stack(gains), stack(plants), stack(x0s))

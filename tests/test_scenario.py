@@ -65,14 +65,14 @@ def test_default_scenario_builds_the_paper_setup(paper_setup):
     assert float(gains.attitude.power) == pytest.approx(0.6)
     assert float(paper_setup.plant.vehicle.mass) == 3.5
     # Initial position error of 5.6 m to the reference.
-    p_err = paper_setup.x0.pos - jnp.asarray([0.0, 0.0, -3.0])
+    p_err = paper_setup.x0.pos.stack() - jnp.asarray([0.0, 0.0, -3.0])
     assert float(jnp.linalg.norm(p_err)) == pytest.approx(5.59, abs=0.01)
 
 
 def test_every_reference_kind_builds():
     for kind in schema.KINDED["reference"]:
         setup = scenario.build(scenario.load(overrides=[f"reference.kind='{kind}'"]), jnp.float64)
-        assert setup.reference.center.shape == (3,)
+        assert setup.reference.center.stack().shape == (3,)
 
 
 def test_readme_reference_is_generated_from_the_schema():

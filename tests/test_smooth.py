@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxquad.smooth import SWITCHING_KINDS, component_sum, dot, fractional_power, safe_norm, safe_sqrt, switch
+from jaxquad.smooth import SWITCHING_KINDS, fractional_power, safe_sqrt, switch
 
 F64 = jnp.float64
 RNG = np.random.RandomState(7)
@@ -19,39 +19,22 @@ def _finite(tree):
     return all(bool(jnp.all(jnp.isfinite(leaf))) for leaf in jax.tree.leaves(tree))
 
 
-# --- sums, norms and square roots -----------------------------------------------------------
+# --- square roots ------------------------------------------------------------------------
 
-@pytest.mark.parametrize("shape", [(3,), (4,), (5, 7), (2, 3, 4)])
-def test_component_sum_and_dot_equal_numpy(shape):
-    a, b = RNG.standard_normal(shape), RNG.standard_normal(shape)
-    ja, jb = jnp.asarray(a, F64), jnp.asarray(b, F64)
-    np.testing.assert_allclose(np.asarray(component_sum(ja)), np.asarray(jnp.sum(ja, axis=-1)), rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(np.asarray(dot(ja, jb)), np.einsum("...i,...i->...", a, b), rtol=1e-14, atol=1e-14)
-    if len(shape) == 1:
-        np.testing.assert_allclose(float(dot(ja, jb)), float(jnp.dot(ja, jb)), rtol=1e-14, atol=1e-14)
-
-
-def test_safe_norm_and_sqrt_values_and_gradients():
-    x = RNG.standard_normal((50, 3))
-    norms = np.asarray(safe_norm(jnp.asarray(x, F64)))
-    np.testing.assert_allclose(norms, np.linalg.norm(x, axis=1), rtol=1e-14)
-    grads = np.asarray(jax.vmap(jax.grad(safe_norm))(jnp.asarray(x, F64)))
-    np.testing.assert_allclose(grads, x / np.linalg.norm(x, axis=1, keepdims=True), rtol=1e-13)
+def test_safe_sqrt_values_and_gradients():
     u = RNG.uniform(1e-6, 10.0, 50)
     np.testing.assert_allclose(np.asarray(safe_sqrt(jnp.asarray(u, F64))), np.sqrt(u), rtol=1e-15)
     np.testing.assert_allclose(np.asarray(jax.vmap(jax.grad(safe_sqrt))(jnp.asarray(u, F64))), 0.5 / np.sqrt(u),
                                rtol=1e-14)
 
 
-def test_safe_norm_and_sqrt_at_zero():
-    zero3, zero = jnp.zeros(3, F64), jnp.asarray(0.0, F64)
-    assert float(safe_norm(zero3)) == 0.0
-    np.testing.assert_array_equal(np.asarray(jax.grad(safe_norm)(zero3)), np.zeros(3))
+def test_safe_sqrt_at_zero():
+    zero = jnp.asarray(0.0, F64)
     assert float(safe_sqrt(zero)) == 0.0
     assert float(jax.grad(safe_sqrt)(zero)) == 0.0
-    # The textbook forms are NaN there; the safe ones stay finite to second order.
-    assert not _finite(jax.grad(lambda x: jnp.sqrt(jnp.sum(x * x)))(zero3))
-    assert _finite(jax.jit(jax.hessian(safe_norm))(zero3))
+    # The textbook form is infinite there; the safe one stays finite to second order.
+    assert not _finite(jax.grad(jnp.sqrt)(zero))
+    assert _finite(jax.jit(jax.hessian(safe_sqrt))(zero))
 
 
 # --- fractional power ----------------------------------------------------------------------

@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from components import arrays, components
 from jaxquad import scenario, uncertainty
 
 
@@ -24,12 +25,12 @@ def test_kinds_follow_their_formulas():
 
 def test_inertia_rate_is_the_exact_derivative():
     truth = uncertainty.paper_truth()
-    m0, j0 = jnp.asarray(3.5), jnp.asarray([2.0, 2.0, 3.5])
+    m0, j0 = jnp.asarray(3.5), components([2.0, 2.0, 3.5])
     t, h = jnp.asarray(3.7), 1e-6
     _, _, rate = uncertainty.true_parameters(truth, m0, j0, t)
     _, j_plus, _ = uncertainty.true_parameters(truth, m0, j0, t + h)
     _, j_minus, _ = uncertainty.true_parameters(truth, m0, j0, t - h)
-    np.testing.assert_allclose(rate, (j_plus - j_minus) / (2 * h), rtol=1e-8)
+    np.testing.assert_allclose(arrays(rate), arrays((j_plus - j_minus) / (2 * h)), rtol=1e-8)
 
 
 def test_random_walk_has_variance_sigma_squared_t():
@@ -51,4 +52,4 @@ def test_every_truth_kind_builds_from_a_scenario(kind, keys):
     setup = scenario.build(scenario.load(overrides=overrides), jnp.float64)
     inertia = uncertainty.true_parameters(setup.plant.truth, setup.plant.vehicle.mass,
                                           setup.plant.vehicle.inertia, jnp.asarray(10.0))[1]
-    assert inertia.shape == (3,) and np.all(np.asarray(inertia) > 0)
+    assert arrays(inertia).shape == (3,) and np.all(arrays(inertia) > 0)

@@ -15,6 +15,9 @@ from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
 
+from jaxquad.quaternion import Quaternion
+from jaxquad.vector import Vector3
+
 __all__ = ["Controller", "Diagnostics"]
 
 
@@ -29,19 +32,19 @@ class Diagnostics(NamedTuple):
     """What a controller reports at one evaluation (all at time t).
 
     Attributes:
-        pos_des: (3,) desired position p_d in {I} [m].
-        pos_err: (3,) position error p − p_d in {I} [m].
-        quat_des: (4,) desired attitude Q_d, body to inertial [-].
-        omega_des: (3,) desired angular velocity ω_d in the desired body frame [rad/s].
-        s_bar: (3,) sliding variable s̄ [rad/s].
+        pos_des: Vector3, desired position p_d in {I} [m].
+        pos_err: Vector3, position error p − p_d in {I} [m].
+        quat_des: Quaternion, desired attitude Q_d, body to inertial [-].
+        omega_des: Vector3, desired angular velocity ω_d in the desired body frame [rad/s].
+        s_bar: Vector3, sliding variable s̄ [rad/s].
         att_err: () attitude error angle 2 arccos|q̃0| [rad].
         guard: () 1.0 where the singularity guard limited the command, else 0.0.
     """
 
-    pos_des: jnp.ndarray
-    pos_err: jnp.ndarray
-    quat_des: jnp.ndarray
-    omega_des: jnp.ndarray
-    s_bar: jnp.ndarray
+    pos_des: Vector3
+    pos_err: Vector3
+    quat_des: Quaternion
+    omega_des: Vector3
+    s_bar: Vector3
     att_err: jnp.ndarray
     guard: jnp.ndarray

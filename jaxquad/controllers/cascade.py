@@ -25,6 +25,7 @@ from jaxquad import trajectories
 from jaxquad.controllers import qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
 from jaxquad.dynamics import Command, translational_acceleration
+from jaxquad.vector import Vector3
 
 __all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "desired_attitude", "qabc_qasmc"]
 
@@ -37,10 +38,10 @@ class CascadeGains(NamedTuple):
 
 
 class CascadeState(NamedTuple):
-    """Adaptive estimates: ``psi_hat`` (3,) ψ̂ [1/s] and ``Lambda_hat`` (3,) Λ̂ [N m]."""
+    """Adaptive estimates (Vector3s): ``psi_hat`` ψ̂ [1/s] and ``Lambda_hat`` Λ̂ [N m]."""
 
-    psi_hat: jnp.ndarray
-    Lambda_hat: jnp.ndarray
+    psi_hat: Vector3
+    Lambda_hat: Vector3
 
 
 @dataclass(frozen=True)
@@ -55,21 +56,21 @@ class DesiredAttitude(NamedTuple):
     """Output of the position loop with its exact time derivatives (module docstring).
 
     Attributes:
-        quat_des: (4,) Q_d; omega_des: (3,) ω_d [rad/s]; omega_des_dot: (3,) ω̇_d [rad/s²].
-        thrust: () ℑ [N]; vel_err: (3,) ṽ [m/s]; pos_des: (3,) p_d [m]; guard: () flag.
+        quat_des: Quaternion Q_d; omega_des: ω_d [rad/s]; omega_des_dot: ω̇_d [rad/s²].
+        thrust: () ℑ [N]; vel_err: ṽ [m/s]; pos_des: p_d [m]; guard: () flag.
     """
 
-    quat_des: jnp.ndarray
-    omega_des: jnp.ndarray
-    omega_des_dot: jnp.ndarray
+    quat_des: quat.Quaternion
+    omega_des: Vector3
+    omega_des_dot: Vector3
     thrust: jnp.ndarray
-    vel_err: jnp.ndarray
-    pos_des: jnp.ndarray
+    vel_err: Vector3
+    pos_des: Vector3
     guard: jnp.ndarray
 
 
 def _position_loop(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t):
-    """Q_d (4,) of the position loop at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux."""
+    """Q_d of the position loop at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux."""
     pos, vel, psi_hat, _, _ = y
     pos_opts = options.position
     pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
@@ -89,7 +90,7 @@ def desired_attitude(vehicle, options: CascadeOptions, gains: CascadeGains, y, r
         vehicle: the nominal Vehicle (m0, g).
         options: CascadeOptions (static).
         gains: CascadeGains.
-        y: tuple (p (3,) [m], v (3,) [m/s], ψ̂ (3,) [1/s], Q (4,), ω (3,) [rad/s]).
+        y: tuple (p [m], v [m/s], ψ̂ [1/s] (Vector3s), Q (Quaternion), ω [rad/s] (Vector3)).
         ref: trajectories.Reference.
         t: () time [s].
         omega_dot: the ω̇ entry of the nominal field (default 0); ω̇_d does not depend on it.
@@ -101,14 +102,14 @@ def desired_attitude(vehicle, options: CascadeOptions, gains: CascadeGains, y, r
         _, vel, _, q, omega = y
         _, (thrust, vel_err, _, _) = outer(y, t)
         accel = translational_acceleration(q, thrust, mass, gravity)  # the plant's, with m0
-        rate = jnp.zeros_like(omega) if omega_dot is None else omega_dot
+        rate = jax.tree.map(jnp.zeros_like, omega) if omega_dot is None else omega_dot
         return (vel, accel, qabc.psi_hat_rate(gains.position, vel_err), quat.kinematics(q, omega), rate)
 
     one = jnp.ones_like(t)
 
     def omega_des_of(y, t):
         (q_des, aux), (q_des_dot, _) = jax.jvp(outer, (y, t), (nominal_field(y, t), one))
-        omega_des = 2.0 * quat.multiply(quat.conjugate(q_des), q_des_dot)[1:]
+        omega_des = 2.0 * quat.multiply(quat.conjugate(q_des), q_des_dot).vector
         return omega_des, (q_des, aux)
 
     omega_des, omega_des_dot, (q_des, (thrust, vel_err, pos_des, guard)) = jax.jvp(

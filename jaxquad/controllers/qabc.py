@@ -23,7 +23,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxquad import quaternion as quat
-from jaxquad.smooth import safe_norm
+from jaxquad.quaternion import Quaternion
+from jaxquad.smooth import safe_sqrt
+from jaxquad.vector import Vector3
 
 __all__ = [
     "PositionGains",
@@ -41,17 +43,17 @@ ATTITUDE_COMMANDS = ("corrected", "paper")
 
 
 class PositionGains(NamedTuple):
-    """Gains of the position loop.
+    """Gains of the position loop, Vector3s over the inertial axes.
 
     Attributes:
-        theta: (3,) backstepping gains θ per inertial axis [1/s].
-        eta: (3,) adaptation rates η of ψ̂ [1/m²·s].
-        psi_hat0: (3,) initial adaptive gain ψ̂(0) [1/s].
+        theta: backstepping gains θ [1/s].
+        eta: adaptation rates η of ψ̂ [1/m²·s].
+        psi_hat0: initial adaptive gain ψ̂(0) [1/s].
     """
 
-    theta: jnp.ndarray
-    eta: jnp.ndarray
-    psi_hat0: jnp.ndarray
+    theta: Vector3
+    eta: Vector3
+    psi_hat0: Vector3
 
 
 @dataclass(frozen=True)
@@ -72,15 +74,15 @@ class PositionOptions:
 
 
 def virtual_control(gains: PositionGains, psi_hat, pos_err, vel, ref_vel, ref_acc, law):
-    """Virtual acceleration F (3,) [m/s²] and velocity error ṽ (3,) [m/s] in {I} (module docstring).
+    """Virtual acceleration F [m/s²] and velocity error ṽ [m/s], Vector3s in {I} (module docstring).
 
     Args:
         gains: PositionGains.
-        psi_hat: (3,) adaptive gain ψ̂ [1/s].
-        pos_err: (3,) p − p_d [m].
-        vel: (3,) v [m/s].
-        ref_vel: (3,) ṗ_d [m/s].
-        ref_acc: (3,) p̈_d [m/s²].
+        psi_hat: Vector3, adaptive gain ψ̂ [1/s].
+        pos_err: Vector3, p − p_d [m].
+        vel: Vector3, v [m/s].
+        ref_vel: Vector3, ṗ_d [m/s].
+        ref_acc: Vector3, p̈_d [m/s²].
         law: one of ``OUTER_LAWS`` (static).
     """
     theta = gains.theta
@@ -97,22 +99,21 @@ def virtual_control(gains: PositionGains, psi_hat, pos_err, vel, ref_vel, ref_ac
 def limit_virtual_control(accel, gravity, max_tilt, vertical_margin):
     """Singularity guard (D12): ``F_z ≤ g − δ`` and tilt ``atan(‖F_xy‖/(g − F_z)) ≤ max_tilt``.
 
-    Returns the limited F (3,) [m/s²] and a flag () that is 1.0 where either limit acted.
+    Returns the limited F (Vector3) [m/s²] and a flag () that is 1.0 where either limit acted.
     """
     ceiling = gravity - vertical_margin
-    vertical = jnp.minimum(accel[2], ceiling)
-    horizontal = accel[:2]
-    horizontal_norm = safe_norm(horizontal)
+    vertical = jnp.minimum(accel.z, ceiling)
+    horizontal_norm = safe_sqrt(accel.x * accel.x + accel.y * accel.y)
     allowed = jnp.tan(max_tilt) * (gravity - vertical)
     tilted = horizontal_norm > allowed
     scale = jnp.where(tilted, allowed / jnp.where(tilted, horizontal_norm, 1.0), 1.0)
-    limited = jnp.concatenate([horizontal * scale, vertical[None]])
-    active = jnp.logical_or(tilted, accel[2] > ceiling).astype(accel.dtype)
+    limited = Vector3(accel.x * scale, accel.y * scale, vertical)
+    active = jnp.logical_or(tilted, accel.z > ceiling).astype(vertical.dtype)
     return limited, active
 
 
 def attitude_command(accel, mass, gravity, kind):
-    """Thrust ℑ () [N] and yaw-free desired attitude Q_d (4,) from F (3,) [m/s²] (module docstring).
+    """Thrust ℑ () [N] and yaw-free desired attitude Q_d (Quaternion) from F (Vector3) [m/s²] (module docstring).
 
     Q_d is the shortest rotation taking e3 to ``b = (g e3 − F)/‖g e3 − F‖``, written as
     ``normalize([1 + e3·b, e3 × b]) = normalize([s + (g − F_z), F_y, −F_x, 0])`` with ``s = ℑ/m0``;
@@ -121,18 +122,18 @@ def attitude_command(accel, mass, gravity, kind):
     ``kind="paper"`` uses eq23/24 as printed: ``(F_z + g)`` and the signs of q1d, q2d of a z-up
     model, which with this NED plant gives positive feedback (the loop diverges).
     """
-    fx, fy, fz = accel[0], accel[1], accel[2]
+    fx, fy, fz = accel
     if kind == "corrected":
         vertical, sign = gravity - fz, 1.0
     elif kind == "paper":
         vertical, sign = gravity + fz, -1.0
     else:
         raise ValueError(f"attitude_command = {kind!r}: accepted values are {', '.join(ATTITUDE_COMMANDS)}")
-    specific = safe_norm(jnp.stack([fx, fy, vertical]))  # ℑ/m0 [m/s²]
-    unnormalized = jnp.stack([specific + vertical, sign * fy, -sign * fx, jnp.zeros_like(fx)])
+    specific = safe_sqrt(fx * fx + fy * fy + vertical * vertical)  # ℑ/m0 [m/s²]
+    unnormalized = Quaternion(specific + vertical, sign * fy, -sign * fx, jnp.zeros_like(fx))
     return mass * specific, quat.normalize(unnormalized)
 
 
 def psi_hat_rate(gains: PositionGains, vel_err):
-    """Adaptation law ``ψ̂̇ = η ∘ ṽ²`` (eqad1p); (3,) [1/s²]."""
+    """Adaptation law ``ψ̂̇ = η ∘ ṽ²`` (eqad1p); Vector3 [1/s²]."""
     return gains.eta * vel_err * vel_err

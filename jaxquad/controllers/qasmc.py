@@ -23,7 +23,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxquad import quaternion as quat
-from jaxquad.smooth import fractional_power, safe_norm, switch
+from jaxquad.quaternion import Quaternion
+from jaxquad.smooth import fractional_power, switch
+from jaxquad.vector import Vector3, cross, norm
 
 __all__ = ["AttitudeGains", "AttitudeOptions", "attitude_error", "attitude_torque", "SURFACES", "RHO_PATCHES"]
 
@@ -38,7 +40,7 @@ class AttitudeGains(NamedTuple):
         gamma1: γ1 > 0, weight of the attitude error in s̄ [rad/s].
         mu1: μ1 > 0, linear feedback gain on s̄ [N m s/rad].
         lam: λ > 0, adaptation rate of Λ̂ [N m/rad].
-        Lambda_hat0: (3,) initial switching gain Λ̂(0) [N m].
+        Lambda_hat0: Vector3, initial switching gain Λ̂(0) [N m].
         eps: ε > 0, threshold of the fractional power [-].
         phi: φ > 0, boundary-layer width of the switching surrogate [rad/s].
         power: c = c1/c2 in (0, 1) [-].
@@ -47,7 +49,7 @@ class AttitudeGains(NamedTuple):
     gamma1: jnp.ndarray
     mu1: jnp.ndarray
     lam: jnp.ndarray
-    Lambda_hat0: jnp.ndarray
+    Lambda_hat0: Vector3
     eps: jnp.ndarray
     phi: jnp.ndarray
     power: jnp.ndarray
@@ -68,11 +70,11 @@ class AttitudeOptions:
     switching: str = "boundary_layer"
 
 
-def attitude_error(q, q_des, short_way=True):
-    """``Q̃ = Q_d* ⊗ Q`` (4,), negated where q̃0 < 0 when ``short_way`` (the same rotation)."""
+def attitude_error(q: Quaternion, q_des: Quaternion, short_way=True) -> Quaternion:
+    """``Q̃ = Q_d* ⊗ Q``, negated where q̃0 < 0 when ``short_way`` (the same rotation)."""
     q_err = quat.multiply(quat.conjugate(q_des), q)
     if short_way:
-        q_err = jnp.where(q_err[0] < 0.0, -q_err, q_err)
+        q_err = q_err.scale(jnp.where(q_err.w < 0.0, -1.0, 1.0))
     return q_err
 
 
@@ -83,43 +85,45 @@ def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lam
     Args:
         gains: AttitudeGains.
         options: AttitudeOptions (static).
-        inertia: (3,) nominal diag J0 in {B} [kg m²].
-        Lambda_hat: (3,) adaptive switching gain Λ̂ [N m].
-        q: (4,) attitude Q; omega: (3,) ω in {B} [rad/s].
-        q_des: (4,) Q_d; omega_des: (3,) ω_d [rad/s]; omega_des_dot: (3,) ω̇_d [rad/s²].
+        inertia: Vector3, nominal diag J0 in {B} [kg m²].
+        Lambda_hat: Vector3, adaptive switching gain Λ̂ [N m].
+        q: Quaternion Q; omega: Vector3 ω in {B} [rad/s].
+        q_des: Quaternion Q_d; omega_des: Vector3 ω_d [rad/s]; omega_des_dot: Vector3 ω̇_d [rad/s²].
 
     Returns:
-        torque (3,) in {B} [N m], Λ̂̇ (3,) [N m/s], s̄ (3,) [rad/s], Q̃ (4,).
+        torque (Vector3, {B}) [N m], Λ̂̇ (Vector3) [N m/s], s̄ (Vector3) [rad/s], Q̃ (Quaternion).
     """
     paper = options.surface == "paper"
     if options.surface not in SURFACES:
         raise ValueError(f"surface = {options.surface!r}: accepted values are {', '.join(SURFACES)}")
     q_err = attitude_error(q, q_des, short_way=not paper)
-    q0_err, qv_err = q_err[0], q_err[1:]
+    q0_err, qv_err = q_err.w, q_err.vector
     if paper:  # eq25/eq27 as printed: ω̃ = ω − R R_dᵀ ω_d
         transport = lambda v: quat.rotate(q, quat.rotate(quat.conjugate(q_des), v))  # noqa: E731
     else:  # D14, D15: ω̃ = ω − R̃ᵀ ω_d with R̃ = R_dᵀ R = R(Q̃)
         transport = lambda v: quat.rotate(quat.conjugate(q_err), v)  # noqa: E731
     omega_des_body = transport(omega_des)
     omega_err = omega - omega_des_body
-    qv_err_dot = 0.5 * (q0_err * omega_err + jnp.cross(qv_err, omega_err))
-    rho, rho_slope = fractional_power(qv_err, gains.power, gains.eps, options.rho_patch)
-    gyro = jnp.cross(inertia * omega, omega)
+    qv_err_dot = 0.5 * (q0_err * omega_err + cross(qv_err, omega_err))
+    rho_pairs = [fractional_power(e, gains.power, gains.eps, options.rho_patch) for e in qv_err]
+    rho, rho_slope = (Vector3(*column) for column in zip(*rho_pairs))
+    gyro = cross(inertia * omega, omega)
     if paper:
         surface = gains.gamma1 * qv_err + omega_err  # eq30, fed back by eq34 as printed
-        feedforward = jnp.cross(omega_err, omega_des_body) - transport(omega_des_dot)
+        feedforward = cross(omega_err, omega_des_body) - transport(omega_des_dot)
         surface_term = gains.gamma1 * gains.power * inertia * (qv_err * qv_err_dot)
-        Lambda_rate = gains.lam * safe_norm(surface) * jnp.ones_like(Lambda_hat)
+        rate = gains.lam * norm(surface)
+        Lambda_rate = Vector3(rate, rate, rate)
     else:
         surface = gains.gamma1 * rho + omega_err
-        feedforward = jnp.cross(omega, omega_des_body) - transport(omega_des_dot)
+        feedforward = cross(omega, omega_des_body) - transport(omega_des_dot)
         surface_term = gains.gamma1 * inertia * (rho_slope * qv_err_dot)
-        Lambda_rate = gains.lam * jnp.abs(surface)
+        Lambda_rate = gains.lam * surface.map(jnp.abs)
     torque = (
         -gyro
         - inertia * feedforward
         - surface_term
         - gains.mu1 * surface
-        - Lambda_hat * switch(surface, options.switching, gains.phi)
+        - Lambda_hat * surface.map(lambda s: switch(s, options.switching, gains.phi))
     )
     return torque, Lambda_rate, surface, q_err
