@@ -63,7 +63,7 @@ def translational_acceleration(quat_body, thrust, mass, gravity):
     return specific._replace(z=specific.z + gravity)
 
 
-def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia_rate, gravity):
+def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia_rate, gravity, external=None):
     """Time derivative of the plant state (module docstring).
 
     Args:
@@ -73,13 +73,20 @@ def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia
         inertia: Vector3, true principal inertia diag J(t) in {B} [kg m²].
         inertia_rate: Vector3, diag J̇(t) [kg m²/s].
         gravity: () g [m/s²].
+        external: optional ``(f_d, τ_d)``, a disturbance force in {I} [N] and torque in {B} [N m]
+            (Vector3s), added as ``v̇ += f_d/m`` and ``J ω̇ += τ_d``.
 
     Returns:
         PlantState of derivatives ``(ṗ, v̇, Q̇, ω̇)``.
     """
     accel = translational_acceleration(state.quat, command.thrust, mass, gravity)
+    torque = command.torque
+    if external is not None:
+        force, external_torque = external
+        accel = accel + force / mass
+        torque = torque + external_torque
     momentum = inertia * state.omega
-    omega_dot = (cross(momentum, state.omega) + command.torque - inertia_rate * state.omega) / inertia
+    omega_dot = (cross(momentum, state.omega) + torque - inertia_rate * state.omega) / inertia
     return PlantState(
         pos=state.vel,
         vel=accel,

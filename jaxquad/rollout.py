@@ -25,10 +25,14 @@ from typing import Callable, NamedTuple, Optional
 import jax
 import jax.numpy as jnp
 
+from jaxquad import disturbances
 from jaxquad import metrics as metrics_lib
 from jaxquad import quaternion as quat
+from jaxquad import sensors
+from jaxquad.disturbances import Disturbance
 from jaxquad.dynamics import PlantState, plant_derivative, saturate
 from jaxquad.integrators import INTEGRATORS
+from jaxquad.sensors import SensorNoise
 from jaxquad.uncertainty import TruthModel, true_parameters
 from jaxquad.vector import Vector3, norm, where
 from jaxquad.vehicle import Vehicle
@@ -39,10 +43,19 @@ MODES = ("continuous", "sampled")
 
 
 class Plant(NamedTuple):
-    """The true vehicle: nominal parameters and limits (Vehicle) and their variation (TruthModel)."""
+    """The true vehicle and what the controller cannot know about it.
+
+    Attributes:
+        vehicle: Vehicle, nominal parameters and limits.
+        truth: TruthModel, the variation of mass and inertia.
+        disturbance: optional Disturbance, external force and torque (None: none).
+        sensors: optional SensorNoise, errors in what the controller sees (None: exact).
+    """
 
     vehicle: Vehicle
     truth: TruthModel
+    disturbance: Optional[Disturbance] = None
+    sensors: Optional[SensorNoise] = None
 
 
 @dataclass(frozen=True)
@@ -179,19 +192,22 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
 
     def plant_field(x, command, t):
         mass, inertia, inertia_rate = true_parameters(truth, vehicle.mass, vehicle.inertia, t)
-        return plant_derivative(x, command, mass, inertia, inertia_rate, vehicle.gravity)
+        external = None if plant.disturbance is None else disturbances.at(plant.disturbance, t)
+        return plant_derivative(x, command, mass, inertia, inertia_rate, vehicle.gravity, external)
 
-    def closed_loop(y, t):
-        x, c = y
-        command, c_rate, diag = controller.step(gains, c, x, ref, t)
-        command = apply(command)
-        return (plant_field(x, command, t), c_rate), (command, diag)
+    def advance(y, t, measure):
+        """One step from ``y`` at ``t``; ``measure(x)`` is what the controller sees of x."""
 
-    def advance(y, t):
+        def closed_loop(y, t):
+            x, c = y
+            command, c_rate, diag = controller.step(gains, c, measure(x), ref, t)
+            command = apply(command)
+            return (plant_field(x, command, t), c_rate), (command, diag)
+
         if config.mode == "continuous":
             return integrate(closed_loop, y, t, config.dt)
         x, c = y
-        command, c_rate, diag = controller.step(gains, c, x, ref, t)
+        command, c_rate, diag = controller.step(gains, c, measure(x), ref, t)
         command = apply(command)
 
         def substep(i, x):
@@ -209,21 +225,27 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
     def one_step(carry: _Carry, k):
         t = k.astype(dtype) * h
         y_in = where(carry.diverged, y0, carry.y)
-        y_next, (command, diag) = advance(y_in, t)
+        if plant.sensors is None:
+            measure = lambda x: x  # noqa: E731
+        else:
+            errors = sensors.draw(plant.sensors, k, dtype)
+            measure = lambda x: sensors.apply(errors, x)  # noqa: E731
+        y_next, (command, diag) = advance(y_in, t, measure)
+        x_in, c_in = y_in
+        pos_err = x_in.pos - diag.pos_des  # the true tracking errors
+        att_err = quat.angle(quat.multiply(quat.conjugate(diag.quat_des), x_in.quat))
         y_next = _renormalize(y_next)
         x_next = y_next[0]
         bad = jnp.logical_not(_all_finite(y_next))  # a non-finite command or rate reaches y_next
-        bad = bad | (norm(diag.pos_err) > config.max_position_error)
+        bad = bad | (norm(pos_err) > config.max_position_error)
         bad = bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
         valid = jnp.logical_not(carry.diverged)
         diverged = carry.diverged | bad
-        sample = metrics_lib.Sample(k, diag.pos_err, diag.att_err, command.thrust, command.torque,
-                                    diag.s_bar, diag.guard)
+        sample = metrics_lib.Sample(k, pos_err, att_err, command.thrust, command.torque, diag.s_bar, diag.guard)
         acc = metrics_lib.accumulate(carry.acc, sample, window, valid)
-        x_in, c_in = y_in
         record = Trajectory(t, x_in.pos, x_in.vel, x_in.quat, x_in.omega, diag.pos_des, diag.quat_des,
                             diag.omega_des, command.thrust, command.torque, c_in.psi_hat, c_in.Lambda_hat,
-                            diag.s_bar, diag.att_err, diag.guard)
+                            diag.s_bar, att_err, diag.guard)
         leaves, structure = jax.tree.flatten(record)
         record_structure[:] = [structure]
         record = jnp.where(valid, jnp.stack(leaves, axis=-1), jnp.nan)  # one row, so one store per step

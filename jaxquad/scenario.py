@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad import quaternion as quat
-from jaxquad import trajectories, uncertainty
+from jaxquad import disturbances, sensors, signals, trajectories, uncertainty
 from jaxquad.controllers import cascade, qabc, qasmc
 from jaxquad.controllers.base import Controller
 from jaxquad.dynamics import PlantState
@@ -151,11 +151,12 @@ def _check(name: str, value, key: Key):
         _check_number(name, value, key, value)
     else:  # vec2, vec3, vec4
         size = int(key.type[-1])
+        items = value
         if key.type == "vec3" and isinstance(value, (int, float)) and not isinstance(value, bool):
-            value = [value] * 3
-        if not isinstance(value, list) or len(value) != size:
+            items = [value] * 3
+        if not isinstance(items, list) or len(items) != size:
             _fail(name, value, key)
-        for item in value:
+        for item in items:
             _check_number(name, item, key, value)
 
 
@@ -178,8 +179,17 @@ def _check_section(doc: dict, path: str, keys: dict):
             _check(full, value, keys[name])
 
 
+def _groups() -> set:
+    """Tables that only hold sections (``truth``, ``disturbance``), not keys of their own."""
+    paths = set(SECTIONS) | set(KINDED)
+    prefixes = {".".join(p.split(".")[:i]) for p in paths for i in range(1, p.count(".") + 1)}
+    return prefixes - paths
+
+
 def validate(doc: dict) -> None:
     """Raise ScenarioError at the first key whose value is not accepted (module docstring)."""
+    for path in sorted(_groups()):
+        _check_section(doc, path, {})
     for path, keys in SECTIONS.items():
         _check_section(doc, path, keys)
     for path, kinds in KINDED.items():
@@ -239,20 +249,26 @@ def _vec(value, dtype):
     return Vector3.from_array(jnp.asarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)), dtype))
 
 
-def _profile(values: dict, dtype, axis=None):
-    """The Profile of a truth section; ``axis`` picks one component of vector-valued keys."""
+def _signal(values: dict, dtype, axis=None):
+    """The Signal of a truth or disturbance section; ``axis`` picks one component of vector keys."""
     kind = values["kind"]
     pick = (lambda v: v) if axis is None else (lambda v: np.broadcast_to(np.asarray(v, np.float64), (3,))[axis])
-    if kind == "constant":
-        return uncertainty.constant_profile(dtype)
+    seeded = lambda: jax.random.fold_in(jax.random.PRNGKey(values["seed"]), 0 if axis is None else axis)  # noqa: E731
+    if kind in ("none", "constant"):
+        return signals.constant(pick(values.get("value", 0.0)), dtype)
     if kind == "sinusoid":
-        return uncertainty.sinusoid_profile(pick(values["amplitude"]), pick(values["frequency"]),
-                                            pick(values["phase"]), dtype)
+        return signals.sinusoid(pick(values["amplitude"]), pick(values["frequency"]), pick(values["phase"]),
+                                pick(values.get("offset", 0.0)), dtype)
     if kind == "step":
-        return uncertainty.step_profile(pick(values["time"]), pick(values["size"]), pick(values["rise"]), dtype)
-    key = jax.random.PRNGKey(values["seed"])
-    key = key if axis is None else jax.random.fold_in(key, axis)
-    return uncertainty.random_walk_profile(key, pick(values["sigma"]), values["horizon"], dtype)
+        return signals.step(pick(values["time"]), pick(values["size"]), pick(values["rise"]), dtype)
+    if kind == "random_walk":
+        return signals.random_walk(seeded(), pick(values["sigma"]), values["horizon"], dtype)
+    gust = signals.filtered_noise(seeded(), pick(values["sigma"]), values["correlation_time"], dtype)  # "gust"
+    return gust._replace(offset=jnp.asarray(pick(values["mean"]), dtype))
+
+
+def _per_axis_signals(values: dict, dtype) -> Vector3:
+    return Vector3(*(_signal(values, dtype, axis) for axis in range(3)))
 
 
 def _reference(values: dict, dtype) -> trajectories.Reference:
@@ -279,9 +295,19 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     veh = _values(doc, "vehicle")
     vehicle = Vehicle(mass=f(veh["mass"]), inertia=_vec(veh["inertia"], dtype), gravity=f(veh["gravity"]),
                       max_thrust=f(veh["max_thrust"]), max_torque=_vec(veh["max_torque"], dtype))
-    inertia_values = _values(doc, "truth.inertia")
-    truth = uncertainty.TruthModel(mass=_profile(_values(doc, "truth.mass"), dtype),
-                                   inertia=Vector3(*(_profile(inertia_values, dtype, axis) for axis in range(3))))
+    truth = uncertainty.TruthModel(mass=_signal(_values(doc, "truth.mass"), dtype),
+                                   inertia=_per_axis_signals(_values(doc, "truth.inertia"), dtype))
+    force, torque = (_values(doc, f"disturbance.{part}") for part in ("force", "torque"))
+    disturbance = None
+    if (force["kind"], torque["kind"]) != ("none", "none"):
+        disturbance = disturbances.Disturbance(force=_per_axis_signals(force, dtype),
+                                               torque=_per_axis_signals(torque, dtype))
+    noise = _values(doc, "sensors")
+    sigmas = (noise["position_sigma"], noise["velocity_sigma"], math.radians(noise["attitude_sigma_deg"]),
+              noise["rate_sigma"])
+    sensor_noise = None
+    if any(sigma > 0.0 for sigma in sigmas):
+        sensor_noise = sensors.SensorNoise(*(f(sigma) for sigma in sigmas), key=jax.random.PRNGKey(noise["seed"]))
     reference = _reference(_values(doc, "reference"), dtype)
 
     pos = _values(doc, "controller.position")
@@ -318,4 +344,4 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     start = trajectories.position(reference, f(0.0))
     x0 = PlantState(pos=start + _vec(init["position_error"], dtype), vel=_vec(init["velocity"], dtype),
                     quat=q0, omega=_vec(init["omega"], dtype))
-    return Setup(controller, config, gains, Plant(vehicle, truth), reference, x0)
+    return Setup(controller, config, gains, Plant(vehicle, truth, disturbance, sensor_noise), reference, x0)

@@ -77,6 +77,31 @@ def _profile_keys(vector: bool):
     }
 
 
+def _disturbance_keys(unit: str, frame: str):
+    vec = lambda default, doc, **kw: Key("vec3", default, unit, doc, **kw)  # noqa: E731
+    return {
+        "none": {},
+        "constant": {"value": vec(0.0, f"constant value in {frame}")},
+        "sinusoid": {
+            "offset": vec(0.0, "offset c of c + a sin(w t + phase)"),
+            "amplitude": vec(0.0, "amplitude a"),
+            "frequency": Key("vec3", 0.0, "rad/s", "angular frequency w", low=0.0, open_low=False),
+            "phase": Key("vec3", 0.0, "rad", "phase"),
+        },
+        "step": {
+            "time": Key("vec3", 0.0, "s", "time of the step", low=0.0, open_low=False),
+            "size": vec(0.0, "size of the step"),
+            "rise": Key("vec3", 0.0, "s", "rise time of a C1 smoothstep (0: a hard step)", low=0.0, open_low=False),
+        },
+        "gust": {
+            "mean": vec(0.0, f"steady part in {frame}"),
+            "sigma": vec(0.0, "standard deviation of the gust (Dryden spectrum)", low=0.0, open_low=False),
+            "correlation_time": _positive(1.0, "s", "correlation time tau = L/V of the first-order spectrum"),
+            "seed": Key("int", 0, "-", "PRNG seed of the gust", low=0, open_low=False),
+        },
+    }
+
+
 _YAW = {
     "yaw": Key("float", 0.0, "rad", "constant yaw offset psi0"),
     "yaw_rate": Key("float", 0.0, "rad/s", "yaw rate"),
@@ -164,6 +189,16 @@ SECTIONS = {
         "settle_time": Key("float", 20.0, "s", "start of the settled phase for the max position error", low=0.0,
                            open_low=False),
     },
+    "sensors": {
+        "position_sigma": Key("float", 0.0, "m", "std of the position error the controller sees, per axis", low=0.0,
+                              open_low=False),
+        "velocity_sigma": Key("float", 0.0, "m/s", "std of the velocity error, per axis", low=0.0, open_low=False),
+        "attitude_sigma_deg": Key("float", 0.0, "deg", "std of the attitude error, per body axis", low=0.0,
+                                  open_low=False),
+        "rate_sigma": Key("float", 0.0, "rad/s", "std of the body-rate error, per axis", low=0.0, open_low=False),
+        "seed": Key("int", 0, "-", "PRNG seed of the measurement errors (a new draw every step)", low=0,
+                    open_low=False),
+    },
     "output": {
         "dir": Key("str", "runs/paper", "-", "output directory of `jaxquad simulate`"),
         "trajectory": Key("bool", True, "-", "write trajectory.npz"),
@@ -177,6 +212,8 @@ KINDED = {
     "truth.mass": _profile_keys(vector=False),
     "truth.inertia": _profile_keys(vector=True),
     "reference": {kind: {**keys, **_YAW} for kind, keys in REFERENCE_KINDS.items()},
+    "disturbance.force": _disturbance_keys("N", "{I}"),
+    "disturbance.torque": _disturbance_keys("N m", "{B}"),
 }
 
 

@@ -32,7 +32,16 @@ BAD_INPUTS = [
     ("truth.mass.amplitude=2.0", "truth.mass.amplitude", "<= 1"),
     ("controller.attitude.c1=6", "controller.attitude.c1", "c1 < c2"),
     ("metrics.window=500", "metrics.window", "<= integration.duration"),
+    ("truth.temperature=3", "truth.temperature", "accepted keys"),
+    ("disturbance.wind=3", "disturbance.wind", "accepted keys"),
+    ("disturbance.force.kind='hurricane'", "disturbance.force.kind", "one of"),
+    ("sensors.position_sigma=-0.1", "sensors.position_sigma", ">= 0"),
 ]
+
+
+def test_vector_errors_show_the_value_given():
+    with pytest.raises(scenario.ScenarioError, match=r"^initial.omega = -inf: expected a finite number or 3 of them$"):
+        scenario.load(overrides=["initial.omega=-inf"])
 
 
 @pytest.mark.parametrize("override, key, accepted", BAD_INPUTS)

@@ -33,18 +33,16 @@ class Diagnostics(NamedTuple):
 
     Attributes:
         pos_des: Vector3, desired position p_d in {I} [m].
-        pos_err: Vector3, position error p − p_d in {I} [m].
         quat_des: Quaternion, desired attitude Q_d, body to inertial [-].
         omega_des: Vector3, desired angular velocity ω_d in the desired body frame [rad/s].
         s_bar: Vector3, sliding variable s̄ [rad/s].
-        att_err: () attitude error angle 2 arccos|q̃0| [rad].
         guard: () 1.0 where the singularity guard limited the command, else 0.0.
+
+    The rollout scores the true errors ``p − p_d`` and ``angle(Q_d* ⊗ Q)`` from these.
     """
 
     pos_des: Vector3
-    pos_err: Vector3
     quat_des: Quaternion
     omega_des: Vector3
     s_bar: Vector3
-    att_err: jnp.ndarray
     guard: jnp.ndarray

@@ -129,19 +129,12 @@ def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controlle
     def step(gains: CascadeGains, state: CascadeState, x, ref, t):
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
         des = desired_attitude(vehicle, options, gains, y, ref, t)
-        torque, Lambda_rate, s_bar, q_err = qasmc.attitude_torque(
+        torque, Lambda_rate, s_bar, _ = qasmc.attitude_torque(
             gains.attitude, options.attitude, vehicle.inertia, state.Lambda_hat, x.quat, x.omega, des.quat_des,
             des.omega_des, des.omega_des_dot)
         rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)
-        diagnostics = Diagnostics(
-            pos_des=des.pos_des,
-            pos_err=x.pos - des.pos_des,
-            quat_des=des.quat_des,
-            omega_des=des.omega_des,
-            s_bar=s_bar,
-            att_err=quat.angle(q_err),
-            guard=des.guard,
-        )
+        diagnostics = Diagnostics(pos_des=des.pos_des, quat_des=des.quat_des, omega_des=des.omega_des, s_bar=s_bar,
+                                  guard=des.guard)
         return Command(thrust=des.thrust, torque=torque), rate, diagnostics
 
     return Controller(init=init, step=step)
