@@ -25,7 +25,7 @@ from jaxquad.controllers import cascade, qabc, qasmc
 from jaxquad.controllers.base import Controller
 from jaxquad.dynamics import PlantState
 from jaxquad.rollout import Plant, SimConfig
-from jaxquad.schema import KINDED, SECTIONS, Key
+from jaxquad.schema import KIND_DEFAULTS, KINDED, SECTIONS, Key
 from jaxquad.vehicle import Vehicle
 
 __all__ = ["ScenarioError", "Setup", "default_scenario", "load", "apply_overrides", "validate", "build"]
@@ -148,6 +148,11 @@ def _check(name: str, value, key: Key):
         _check_number(name, value, key, value)
     elif key.type == "float":
         _check_number(name, value, key, value)
+    elif key.type == "list":
+        if not isinstance(value, list) or not value:
+            _fail(name, value, key)
+        for item in value:
+            _check_number(name, item, key, value)
     else:  # vec2, vec3, vec4
         size = int(key.type[-1])
         if key.type == "vec3" and isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -175,6 +180,10 @@ def _check_section(doc: dict, path: str, keys: dict):
             raise ScenarioError(f"{full} = {value!r}: unknown key; accepted keys here: {accepted}")
         if name in keys:  # a kinded section's "kind" was checked by the caller
             _check(full, value, keys[name])
+    for name, key in keys.items():
+        if key.required and name not in node:
+            raise ScenarioError(f"{path}.{name} = (missing): expected {key.accepted()}, required with kind = "
+                                f"{node.get('kind')!r}")
 
 
 def validate(doc: dict) -> None:
@@ -183,10 +192,11 @@ def validate(doc: dict) -> None:
         _check_section(doc, path, keys)
     for path, kinds in KINDED.items():
         node = _section(doc, path)
-        kind = node.get("kind") if isinstance(node, dict) else None
+        kind = node.get("kind", KIND_DEFAULTS.get(path)) if isinstance(node, dict) else None
         if kind not in kinds:
             raise ScenarioError(f"{path}.kind = {kind!r}: expected one of {', '.join(repr(k) for k in kinds)}")
         _check_section(doc, path, kinds[kind])
+    _check_distributions(doc)
     # Relations between keys.
     integ = {**_defaults("integration"), **doc.get("integration", {})}
     dt, duration = integ["dt"], integ["duration"]
@@ -221,6 +231,24 @@ def validate(doc: dict) -> None:
     n_steps = round(duration / (integ["control_dt"] if integ["mode"] == "sampled" else dt))
     if n_steps % log_every:
         raise ScenarioError(f"output.log_every = {log_every!r}: must divide the {n_steps} steps of the run")
+
+
+def _check_distributions(doc: dict) -> None:
+    """Relations inside each ``[montecarlo.<group>.<parameter>]`` distribution (bounds in order, weights)."""
+    for path in KIND_DEFAULTS:
+        node = _section(doc, path)
+        kind = node.get("kind")
+        if kind in ("uniform", "normal") and "low" in node and "high" in node:
+            low, high = (np.broadcast_to(np.asarray(node[k], dtype=np.float64), (3,)) for k in ("low", "high"))
+            strict = kind == "normal"
+            if np.any(high <= low if strict else high < low):
+                raise ScenarioError(f"{path}.high = {node['high']!r}: expected {'>' if strict else '>='} "
+                                    f"{path}.low = {node['low']!r} in every component")
+        if kind == "choice" and "weights" in node:
+            weights = node["weights"]
+            if len(weights) != len(node["values"]) or sum(weights) <= 0.0:
+                raise ScenarioError(f"{path}.weights = {weights!r}: expected {len(node['values'])} numbers >= 0, "
+                                    f"one per value, not all zero")
 
 
 def _defaults(path, kind=None) -> dict:

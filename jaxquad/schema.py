@@ -3,6 +3,9 @@
 ``scenario.py`` validates against this table, and the README's scenario-file reference is
 generated from it (``python -m jaxquad.schema``), so the reference cannot drift from the code. Sections with a
 ``kind`` key accept the keys of the chosen kind only.
+
+The ``[montecarlo]`` section holds the settings of a Monte Carlo study and, in the sub-sections
+``montecarlo.<group>.<parameter>`` (``DISPERSED``), one distribution per dispersed parameter.
 """
 
 from __future__ import annotations
@@ -11,15 +14,17 @@ import math
 from dataclasses import dataclass
 from typing import Any, Optional
 
-__all__ = ["Key", "SECTIONS", "KINDED", "markdown"]
+__all__ = ["Key", "SECTIONS", "KINDED", "KIND_DEFAULTS", "DISPERSED", "DISTRIBUTIONS", "OFFSET_GROUPS",
+           "RANKING_METRICS", "markdown"]
 
 INF = math.inf
 
 
 @dataclass(frozen=True)
 class Key:
-    """One key: ``type`` in float | int | bool | str | vec2 | vec3 | vec4 | choice; ``low``/``high``
-    bounds (``open_low``: strictly greater); ``choices`` for choice; ``allow_inf`` lets +inf pass."""
+    """One key: ``type`` in float | int | bool | str | vec2 | vec3 | vec4 | list | choice; ``low``/``high``
+    bounds (``open_low``: strictly greater); ``choices`` for choice; ``allow_inf`` lets +inf pass;
+    ``required``: the key has no default and must be given (distribution parameters)."""
 
     type: str
     default: Any
@@ -30,6 +35,7 @@ class Key:
     open_low: bool = True
     choices: tuple = ()
     allow_inf: bool = False
+    required: bool = False
 
     def accepted(self) -> str:
         """What the key accepts, in words (used by error messages and the docs)."""
@@ -40,7 +46,8 @@ class Key:
         if self.type == "str":
             return "a string"
         what = {"float": "a finite number", "int": "an integer", "vec2": "2 finite numbers",
-                "vec3": "a finite number or 3 of them", "vec4": "4 finite numbers"}[self.type]
+                "vec3": "a finite number or 3 of them", "vec4": "4 finite numbers",
+                "list": "a non-empty list of finite numbers"}[self.type]
         bounds = []
         if self.low is not None:
             bounds.append(("> " if self.open_low else ">= ") + f"{self.low:g}")
@@ -179,6 +186,88 @@ KINDED = {
     "reference": {kind: {**keys, **_YAW} for kind, keys in REFERENCE_KINDS.items()},
 }
 
+# ------------------------------------------------------------------------------------------------
+# Monte Carlo: the study's settings and one distribution per dispersed parameter.
+# ------------------------------------------------------------------------------------------------
+
+# Scalar metrics that can rank the worst samples (tests check each is a scalar field of metrics.Metrics).
+RANKING_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_deg", "att_rms_window_deg",
+                   "att_max_deg", "att_max_window_deg", "thrust_peak", "thrust_rms", "torque_variation_rate",
+                   "s_bar_flip_rate", "guard_fraction")
+
+SECTIONS["montecarlo"] = {
+    "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
+    "seed": Key("int", 0, "-", "PRNG seed; sample i is drawn from fold_in(key(seed), i)", low=0, open_low=False),
+    "chunk_size": Key("int", 256, "samples", "samples per compiled batch; a multiple of the device count", low=1,
+                      open_low=False),
+    "record_every": _positive(0.5, "s", "interval of the per-sample error series; a multiple of the step that "
+                              "divides integration.duration"),
+    "worst": Key("int", 5, "-", "number of worst samples listed in summary.json and plotted", low=1, open_low=False),
+    "rank_by": Key("choice", "pos_rms_window", "-", "metric that ranks the worst samples", choices=RANKING_METRICS),
+    "dir": Key("str", "runs/montecarlo", "-", "output directory of `jaxquad montecarlo`"),
+}
+
+
+def _truth_parameters(kinds: dict) -> dict:
+    return {"amplitude": kinds["sinusoid"]["amplitude"], "frequency": kinds["sinusoid"]["frequency"],
+            "phase": kinds["sinusoid"]["phase"], "step_time": kinds["step"]["time"],
+            "step_size": kinds["step"]["size"], "walk_sigma": kinds["random_walk"]["sigma"]}
+
+
+# Dispersed parameters: group -> {parameter: Key giving its type, unit, meaning and accepted range}.
+# A drawn value replaces the nominal one, except in OFFSET_GROUPS, where it is added to it.
+DISPERSED = {
+    "truth.mass": _truth_parameters(KINDED["truth.mass"]),
+    "truth.inertia": _truth_parameters(KINDED["truth.inertia"]),
+    "initial": {
+        "position": Key("vec3", 0.0, "m", "offset added to p(0) in {I}"),
+        "velocity": Key("vec3", 0.0, "m/s", "offset added to v(0) in {I}"),
+        "omega": Key("vec3", 0.0, "rad/s", "offset added to w(0) in {B}"),
+        "attitude_deg": Key("float", 0.0, "deg", "angle a of an extra rotation about a uniformly random body axis n: "
+                            "Q(0) <- Q(0) x [cos a/2, sin a/2 n]"),
+    },
+    "controller.position": {k: SECTIONS["controller.position"][k] for k in ("theta", "eta", "psi_hat0")},
+    "controller.attitude": {k: SECTIONS["controller.attitude"][k] for k in ("gamma1", "mu1", "lambda", "Lambda_hat0")},
+}
+OFFSET_GROUPS = ("initial",)
+
+
+def _distribution_keys(base: Key) -> dict:
+    """Distribution kinds of one parameter: ``base`` gives the type, unit and range of its values."""
+
+    def value(doc, required=True, type_=None):
+        return Key(type_ or base.type, None, base.unit, doc, low=base.low, high=base.high, open_low=base.open_low,
+                   required=required)
+
+    return {
+        "fixed": {},
+        "uniform": {"low": value("lower bound"), "high": value("upper bound (>= low)")},
+        "normal": {"mean": value("mean"),
+                   "std": Key(base.type, None, base.unit, "standard deviation", low=0.0, required=True),
+                   "low": value("truncation below (default: the parameter's range)", required=False),
+                   "high": value("truncation above, > low (default: the parameter's range)", required=False)},
+        "choice": {"values": value("values to choose from (each component independently)", type_="list"),
+                   "weights": Key("list", None, "-", "relative probabilities of the values (default: equal)",
+                                  low=0.0, open_low=False)},
+    }
+
+
+# Distribution kinds and what they draw (their keys: _distribution_keys).
+DISTRIBUTIONS = {
+    "fixed": "the scenario's value (not dispersed)",
+    "uniform": "uniform on [low, high]",
+    "normal": "normal, truncated to [low, high] and to the parameter's accepted range",
+    "choice": "one of the values, with probabilities proportional to the weights",
+}
+KIND_DEFAULTS = {}  # section -> the kind it has when the file gives none
+for _group, _parameters in DISPERSED.items():
+    _parts = _group.split(".")
+    for _depth in range(len(_parts)):
+        SECTIONS.setdefault("montecarlo." + ".".join(_parts[:_depth + 1]), {})
+    for _name, _base in _parameters.items():
+        KINDED[f"montecarlo.{_group}.{_name}"] = _distribution_keys(_base)
+        KIND_DEFAULTS[f"montecarlo.{_group}.{_name}"] = "fixed"
+
 
 def _row(name, key: Key):
     if key.default is None or isinstance(key.default, bool):
@@ -198,15 +287,41 @@ def markdown() -> str:
              "This reference is generated by `python -m jaxquad.schema`.", ""]
     header = ["| key | unit | default | accepted | meaning |", "|---|---|---|---|---|"]
     for section, keys in SECTIONS.items():
+        if section.startswith("montecarlo."):
+            continue
         lines += [f"#### `[{section}]`" if section else "#### top level", ""] + header
         lines += [_row(name, key) for name, key in keys.items()] + [""]
     for section, kinds in KINDED.items():
+        if section.startswith("montecarlo."):
+            continue
         lines += [f"#### `[{section}]`", "", f"`kind`: one of {', '.join(repr(k) for k in kinds)}.", ""]
         for kind, keys in kinds.items():
             lines += [f"kind = {kind!r}:", ""]
             lines += (header + [_row(name, key) for name, key in keys.items()]) if keys else ["no further keys"]
             lines += [""]
-    return "\n".join(lines)
+    return "\n".join(lines + _dispersion_markdown())
+
+
+def _dispersion_markdown() -> list:
+    lines = ["#### `[montecarlo.<group>.<parameter>]`: dispersed parameters", "",
+             "Each parameter below may be given a distribution, e.g. `[montecarlo.truth.mass.amplitude]` with",
+             "`kind = \"uniform\"`, `low = 0.1`, `high = 0.3` (or the inline table",
+             "`amplitude = { kind = \"uniform\", low = 0.1, high = 0.3 }` under `[montecarlo.truth.mass]`). A drawn",
+             "value replaces the scenario's value, except in `[montecarlo.initial]`, where it is added to it. Vector",
+             "parameters are drawn per component; their bounds take one number or three. A truth parameter of",
+             "another kind than the scenario's adds that component (e.g. a step on top of the sinusoid); a drawn",
+             "`walk_sigma` draws a new random walk for every sample over `integration.duration`.", "",
+             "| parameter | unit | accepted values | meaning |", "|---|---|---|---|"]
+    for group, parameters in DISPERSED.items():
+        for name, key in parameters.items():
+            lines.append(f"| `{group}.{name}` | {key.unit} | {key.accepted()} | {key.doc} |")
+    lines += ["", f"`kind`: one of {', '.join(repr(k) for k in DISTRIBUTIONS)} (default 'fixed'). Bounds, means and "
+              "values must lie in the parameter's accepted range.", "",
+              "| kind | keys | distribution |", "|---|---|---|"]
+    for kind, keys in _distribution_keys(Key("float", None, "", "")).items():
+        names = ", ".join(f"`{name}`" + (" (required)" if key.required else "") for name, key in keys.items())
+        lines.append(f"| `{kind}` | {names or 'none'} | {DISTRIBUTIONS[kind]} |")
+    return lines + [""]
 
 
 if __name__ == "__main__":

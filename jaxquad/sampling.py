@@ -1,0 +1,187 @@
+"""Monte Carlo samples: the scenario's ``[montecarlo.<group>.<parameter>]`` distributions, drawn
+from one PRNG key.
+
+Sample ``i`` of a study with seed ``s`` uses the key ``k_i = fold_in(key(s), i)``, and its
+parameter ``p`` the key ``fold_in(k_i, crc32(p))``. A sample therefore depends on neither the chunk
+it is drawn in nor the other samples, and adding a distribution leaves every other parameter's
+draws unchanged. For a parameter of shape ``S`` (``()`` or ``(3,)``, components independent):
+
+    uniform   x = low + (high − low) u,   u ~ U[0, 1)
+    normal    x = mean + std z,           z ~ N(0, 1) truncated to [(low − mean)/std, (high − mean)/std]
+    choice    x = values[j],              P(j) = weights[j] / Σ weights
+
+The attitude dispersion rotates Q(0) by a drawn angle α about a uniformly random body axis:
+``n = g/‖g‖`` with ``g ~ N(0, I₃)``, ``Q(0) ← Q(0) ⊗ [cos α/2, sin α/2 n]``. A drawn random-walk
+intensity σ draws new coefficients ``z_k ~ N(0, 1)`` per sample over the run's duration
+(``uncertainty.random_walk_profile``). Drawn truth and gain values replace the scenario's; drawn
+initial-state values are added to it (``schema.OFFSET_GROUPS``).
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxquad import quaternion as quat
+from jaxquad import uncertainty
+from jaxquad.dynamics import PlantState
+from jaxquad.rollout import Plant
+from jaxquad.schema import DISPERSED
+
+__all__ = ["Dispersion", "Sample", "dispersions", "draw", "ATTITUDE_AXIS"]
+
+ATTITUDE_AXIS = "initial.attitude_axis"  # the column of the drawn rotation axes
+
+
+class Dispersion(NamedTuple):
+    """One dispersed parameter (static, hashable).
+
+    Attributes:
+        name: ``"group.parameter"``, e.g. ``"truth.mass.amplitude"``.
+        kind: ``"uniform"``, ``"normal"`` or ``"choice"``.
+        shape: ``()`` or ``(3,)``.
+        args: uniform ``(low, high)``; normal ``(mean, std, low, high)``; choice ``(values, weights)``;
+            each entry a float or a tuple of floats (of the shape, or the choice's values).
+    """
+
+    name: str
+    kind: str
+    shape: tuple
+    args: tuple
+
+
+class Sample(NamedTuple):
+    """What differs between samples: ``gains``, ``plant`` (Plant) and ``x0`` (PlantState); batched
+    pytrees have a leading sample axis on every leaf."""
+
+    gains: Any
+    plant: Plant
+    x0: PlantState
+
+
+def _frozen(value, shape):
+    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
+    return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
+
+
+def dispersions(doc: dict) -> tuple:
+    """The dispersed parameters of a validated scenario, in the order of ``schema.DISPERSED``."""
+    out = []
+    for group, parameters in DISPERSED.items():
+        node = doc.get("montecarlo", {})
+        for part in group.split("."):
+            node = node.get(part, {})
+        for name, base in parameters.items():
+            spec = node.get(name, {})
+            kind = spec.get("kind", "fixed")
+            shape = (3,) if base.type == "vec3" else ()
+            if kind == "uniform":
+                args = (_frozen(spec["low"], shape), _frozen(spec["high"], shape))
+            elif kind == "normal":
+                low = spec.get("low", -math.inf if base.low is None else base.low)
+                high = spec.get("high", math.inf if base.high is None else base.high)
+                args = tuple(_frozen(v, shape) for v in (spec["mean"], spec["std"], low, high))
+            elif kind == "choice":
+                values = spec["values"]
+                weights = spec.get("weights", [1.0] * len(values))
+                args = (_frozen(values, (len(values),)), _frozen(weights, (len(values),)))
+            else:
+                continue
+            out.append(Dispersion(f"{group}.{name}", kind, shape, args))
+    return tuple(out)
+
+
+def _key_of(key, name: str):
+    return jax.random.fold_in(key, np.uint32(zlib.crc32(name.encode())))
+
+
+def _draw_value(key, dispersion: Dispersion, dtype):
+    """One parameter's value, shape ``dispersion.shape``, from its own key (module docstring)."""
+    arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    shape = dispersion.shape
+    if dispersion.kind == "uniform":
+        low, high = map(arr, dispersion.args)
+        return jax.random.uniform(key, shape, dtype, low, high)
+    if dispersion.kind == "normal":
+        mean, std, low, high = map(arr, dispersion.args)
+        return mean + std * jax.random.truncated_normal(key, (low - mean) / std, (high - mean) / std, shape, dtype)
+    values, weights = map(arr, dispersion.args)
+    return values[jax.random.choice(key, values.shape[0], shape, p=weights / jnp.sum(weights))]
+
+
+def _assemble(nominal: Sample, values: dict, sample_key, horizon: float) -> Sample:
+    """One sample's core pytrees: ``nominal`` with the drawn ``values`` ({name: array}) put in.
+
+    The only place in the Monte Carlo code that constructs Profile, TruthModel, Plant, PlantState
+    or gains, through their public constructors.
+    """
+    dtype = nominal.x0.pos.dtype
+
+    def profile(group, old, shape):
+        get = lambda field, current: values.get(f"{group}.{field}", current)  # noqa: E731
+        sine = uncertainty.sinusoid_profile(get("amplitude", old.amplitude), get("frequency", old.frequency),
+                                            get("phase", old.phase), shape, dtype)
+        step = uncertainty.step_profile(get("step_time", old.step_time), get("step_size", old.step_size),
+                                        old.step_rise, shape, dtype)
+        walk = old
+        if f"{group}.walk_sigma" in values:
+            walk = uncertainty.random_walk_profile(_key_of(sample_key, f"{group}.walk"), values[f"{group}.walk_sigma"],
+                                                   horizon, shape, dtype)
+        return uncertainty.Profile(sine.amplitude, sine.frequency, sine.phase, step.step_time, step.step_size,
+                                   step.step_rise, walk.walk_amplitude, walk.walk_frequency)
+
+    truth = uncertainty.TruthModel(mass=profile("truth.mass", nominal.plant.truth.mass, ()),
+                                   inertia=profile("truth.inertia", nominal.plant.truth.inertia, (3,)))
+
+    x0 = nominal.x0
+    offset = lambda name, current: current + values[name] if name in values else current  # noqa: E731
+    attitude = x0.quat
+    if "initial.attitude_deg" in values:
+        turn = quat.from_axis_angle(values[ATTITUDE_AXIS], jnp.deg2rad(values["initial.attitude_deg"]))
+        attitude = quat.multiply(x0.quat, turn)
+    x0 = PlantState(pos=offset("initial.position", x0.pos), vel=offset("initial.velocity", x0.vel), quat=attitude,
+                    omega=offset("initial.omega", x0.omega))
+
+    position, att = nominal.gains.position, nominal.gains.attitude
+    get = lambda name, current: values.get(name, current)  # noqa: E731
+    gains = nominal.gains._replace(
+        position=position._replace(theta=get("controller.position.theta", position.theta),
+                                   eta=get("controller.position.eta", position.eta),
+                                   psi_hat0=get("controller.position.psi_hat0", position.psi_hat0)),
+        attitude=att._replace(gamma1=get("controller.attitude.gamma1", att.gamma1),
+                              mu1=get("controller.attitude.mu1", att.mu1),
+                              lam=get("controller.attitude.lambda", att.lam),
+                              Lambda_hat0=get("controller.attitude.Lambda_hat0", att.Lambda_hat0)))
+    return Sample(gains, Plant(nominal.plant.vehicle, truth), x0)
+
+
+def draw(key, dispersions: tuple, nominal: Sample, indices, horizon: float):
+    """Samples ``indices`` of a study (module docstring); pure, jit-able with static dispersions and horizon.
+
+    Args:
+        key: the study's PRNG key, ``jax.random.key(seed)``.
+        dispersions: tuple of Dispersion (``dispersions(doc)``).
+        nominal: the scenario's Sample (unbatched).
+        indices: (B,) integer sample indices.
+        horizon: run duration [s], the span of a drawn random walk.
+
+    Returns:
+        ``(Sample, drawn)``: the batched Sample (leading axis B) and ``{name: (B,) + shape}`` of the
+        drawn values (with ``"initial.attitude_axis"`` (B, 3) when the attitude is dispersed).
+    """
+    dtype = nominal.x0.pos.dtype
+
+    def one(index):
+        sample_key = jax.random.fold_in(key, index)
+        values = {d.name: _draw_value(_key_of(sample_key, d.name), d, dtype) for d in dispersions}
+        if "initial.attitude_deg" in values:
+            direction = jax.random.normal(_key_of(sample_key, ATTITUDE_AXIS), (3,), dtype)
+            values[ATTITUDE_AXIS] = direction / jnp.linalg.norm(direction)
+        return _assemble(nominal, values, sample_key, horizon), values
+
+    return jax.vmap(one)(jnp.asarray(indices, jnp.uint32))
