@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "write_json", "write_npz", "to_jsonable"]
+__all__ = ["atomic_path", "write_json", "write_npz", "write_csv", "to_jsonable"]
 
 
 @contextmanager
@@ -64,3 +64,18 @@ def write_npz(path, arrays: dict) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as handle:
             np.savez(handle, **{k: np.asarray(v) for k, v in arrays.items()})
+
+
+def write_csv(path, columns: dict) -> None:
+    """Write equal-length columns as CSV with a header, atomically; an (N, k) column becomes the
+    columns ``name[0]`` … ``name[k-1]``; numbers in full precision, booleans as 0/1."""
+    names, blocks = [], []
+    for name, value in columns.items():
+        arr = np.asarray(value)
+        if arr.ndim == 1:
+            names.append(name)
+        else:
+            names += [f"{name}[{i}]" for i in range(int(np.prod(arr.shape[1:])))]
+        blocks.append(arr.reshape(len(arr), -1).astype(np.float64))
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, np.hstack(blocks), fmt="%.17g", delimiter=",", header=",".join(names), comments="")

@@ -1,7 +1,9 @@
-"""Figures of one rollout, with the information of the paper's Fig. 4.
+"""Figures of one rollout, with the information of the paper's Fig. 4, and of a Monte Carlo study.
 
-Each function takes a trajectory as a dict of NumPy arrays (the names of ``rollout.Trajectory``)
-and returns a matplotlib Figure; ``save_simulation_figures`` writes them all as PNG files.
+The rollout figures take a trajectory as a dict of NumPy arrays (the names of
+``rollout.Trajectory``); ``save_simulation_figures`` writes them all as PNG files. The study figures
+take the columns of ``montecarlo.Study`` (dict of (N, ...) arrays); ``save_study_figures`` writes
+them. Every function returns a matplotlib Figure.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import numpy as np  # noqa: E402
 
 from jaxquad.io import atomic_path  # noqa: E402
 
-__all__ = ["tracking_figure", "error_figure", "input_figure", "adaptation_figure", "save_simulation_figures"]
+__all__ = ["tracking_figure", "error_figure", "input_figure", "adaptation_figure", "save_simulation_figures",
+           "envelope_figure", "ecdf_figure", "save_study_figures"]
 
 AXES = ("x (north)", "y (east)", "z (down)")
 
@@ -106,14 +109,74 @@ FIGURES = {
 }
 
 
+def _save(fig, path: Path) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
 def save_simulation_figures(traj: dict, out_dir, title: str = "") -> list:
-    """Write every figure of this module to ``out_dir``; returns the paths written."""
-    paths = []
-    for name, make in FIGURES.items():
-        fig = make(traj, title)
-        path = Path(out_dir) / name
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-        plt.close(fig)
-        paths.append(path)
-    return paths
+    """Write every rollout figure of this module to ``out_dir``; returns the paths written."""
+    return [_save(make(traj, title), Path(out_dir) / name) for name, make in FIGURES.items()]
+
+
+# Monte Carlo study -------------------------------------------------------------------------------
+
+STUDY_SERIES = (("pos_err_series", "||p - p_d|| [m]"), ("att_err_deg_series", "attitude error [deg]"))
+ECDF_METRICS = (("pos_rms", "position RMS, whole run [m]"), ("pos_rms_window", "position RMS, final window [m]"),
+                ("pos_err_max_settled", "max ||p - p_d|| after settling [m]"),
+                ("att_rms_window_deg", "attitude RMS, final window [deg]"), ("att_max_deg", "max attitude error [deg]"),
+                ("thrust_peak", "peak thrust [N]"), ("torque_peak", "peak |torque|, largest axis [N m]"),
+                ("guard_fraction", "fraction of steps with the guard active"))
+
+
+def envelope_figure(columns: dict, t, highlight=(), title: str = ""):
+    """Error envelopes over time: median and 5-95 % band of each series over the non-diverged
+    samples (log scale), with the samples at rows ``highlight`` drawn over them."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True, constrained_layout=True)
+    ok = ~np.asarray(columns["diverged"], bool)
+    for ax, (name, label) in zip(axes, STUDY_SERIES):
+        values = np.asarray(columns[name])
+        if np.any(ok):
+            low, median, high = np.percentile(values[ok], [5, 50, 95], axis=0)
+            ax.fill_between(t, low, high, color="C0", alpha=0.25, lw=0, label="5-95 %")
+            ax.plot(t, median, "C0", lw=1.5, label="median")
+        for i, row in enumerate(highlight):
+            ax.plot(t, values[row], color=f"C{(i + 1) % 10}", lw=0.9, label=f"sample {columns['index'][row]}")
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(loc="upper right", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    kept = int(np.sum(ok))
+    fig.suptitle(f"Error envelopes over {kept} non-diverged samples {title}".strip())
+    return fig
+
+
+def ecdf_figure(columns: dict, title: str = ""):
+    """Empirical CDFs of the main metrics over the non-diverged samples (vector metrics: their
+    largest component)."""
+    fig, axes = plt.subplots(2, 4, figsize=(14, 6.5), constrained_layout=True)
+    ok = ~np.asarray(columns["diverged"], bool)
+    for ax, (name, label) in zip(axes.flat, ECDF_METRICS):
+        values = np.asarray(columns[name])[ok]
+        values = np.sort(values.max(axis=1) if values.ndim > 1 else values)
+        ax.step(values, np.arange(1, len(values) + 1) / max(len(values), 1), where="post")
+        if len(values) and values[0] > 0 and values[-1] > 10 * values[0]:
+            ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("fraction of samples")
+        ax.grid(alpha=0.3, which="both")
+    failures = int(np.sum(~ok))
+    fig.suptitle(f"Metrics over {int(np.sum(ok))} non-diverged samples ({failures} diverged) {title}".strip())
+    return fig
+
+
+def save_study_figures(columns: dict, t, worst_rows, out_dir, title: str = "") -> list:
+    """Write ``envelopes.png``, ``worst.png`` (the envelopes with the rows ``worst_rows``) and
+    ``metrics.png`` to ``out_dir``; returns the paths written."""
+    out_dir = Path(out_dir)
+    return [_save(envelope_figure(columns, t, (), title), out_dir / "envelopes.png"),
+            _save(envelope_figure(columns, t, worst_rows, f"and the worst samples {title}"), out_dir / "worst.png"),
+            _save(ecdf_figure(columns, title), out_dir / "metrics.png")]
