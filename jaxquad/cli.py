@@ -1,13 +1,20 @@
-"""Command line: ``jaxquad simulate``.
+"""Command line: ``jaxquad simulate`` and ``jaxquad montecarlo``.
 
 ``jaxquad simulate [--config FILE] [--set key=value ...] [--out DIR] [--x64]`` runs one scenario
 (the built-in "paper" scenario by default), shows progress, prints a table of metrics and writes
-DIR/summary.json, DIR/trajectory.npz and the figures.
+DIR/summary.json, DIR/trajectory.npz and the figures. ``jaxquad simulate --study DIR --sample K``
+does the same for sample K of a Monte Carlo study (its scenario, seed and dtype from DIR/study.json).
+
+``jaxquad montecarlo [--samples N] [--config FILE] [--set key=value ...] [--seed S] [--out DIR]
+[--chunk-size C] [--x64] [--devices D]`` runs a Monte Carlo study (``jaxquad.montecarlo``) and prints
+its failure rate and metric statistics. ``--devices D`` splits the CPU into D XLA devices (it sets
+``--xla_force_host_platform_device_count`` before JAX starts); the study is sharded over all devices.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -46,30 +53,56 @@ def _metrics_table(metrics: dict) -> str:
     return "\n".join(f"  {k.ljust(width)}  {fmt(v)}" for k, v in metrics.items())
 
 
+def _error(command: str, err: Exception) -> int:
+    print(f"jaxquad {command}: error: {err}", file=sys.stderr)
+    return 2
+
+
+def _scenario_and_precision(args):
+    """(doc, x64, study) of ``jaxquad simulate``: from --config/--set, or from --study/--sample."""
+    from jaxquad import montecarlo, scenario as scenario_lib
+
+    if args.study is None:
+        if args.sample is not None:
+            raise scenario_lib.ScenarioError(f"--sample = {args.sample}: expected --study DIR with it")
+        return scenario_lib.load(args.config, args.set), bool(args.x64), None
+    if args.config is not None or args.set:
+        raise scenario_lib.ScenarioError("--study: expected no --config or --set with it (the study fixes the scenario)")
+    study = montecarlo.read_study(args.study)
+    if args.sample is None or not 0 <= args.sample < study["samples"]:
+        raise scenario_lib.ScenarioError(f"--sample = {args.sample}: expected an integer in [0, {study['samples']}) "
+                                         "(the study's samples)")
+    return study["config"], study["dtype"] == "float64", study
+
+
 def simulate(args) -> int:
     """Run ``jaxquad simulate`` (module docstring); returns the exit code."""
-    from jaxquad import scenario as scenario_lib
+    from jaxquad import montecarlo, scenario as scenario_lib
 
     try:
-        doc = scenario_lib.load(args.config, args.set)
-    except scenario_lib.ScenarioError as err:
-        print(f"jaxquad simulate: error: {err}", file=sys.stderr)
-        return 2
+        doc, x64, study = _scenario_and_precision(args)
+    except (scenario_lib.ScenarioError, montecarlo.StudyError) as err:
+        return _error("simulate", err)
 
     import jax
 
-    jax.config.update("jax_enable_x64", bool(args.x64))
+    jax.config.update("jax_enable_x64", x64)
     import jax.numpy as jnp
     import numpy as np
 
     from jaxquad import io, plotting
     from jaxquad.rollout import rollout
 
-    dtype = jnp.float64 if args.x64 else jnp.float32
+    dtype = jnp.float64 if x64 else jnp.float32
     setup = scenario_lib.build(doc, dtype)
-    out_dir = Path(args.out or doc.get("output", {}).get("dir", "runs/paper"))
+    name = doc.get("name", "paper")
+    if study is not None:
+        setup = montecarlo.sample_setup(study, setup, args.sample)
+        name = f"{name}, sample {args.sample}"
+    default_dir = Path(args.study) / f"sample_{args.sample}" if study else doc.get("output", {}).get("dir", "runs/paper")
+    out_dir = Path(args.out or default_dir)
     config = setup.config
-    print(f"jaxquad simulate: scenario {doc.get('name', 'paper')!r}, {config.duration:g} s, "
+    print(f"jaxquad simulate: scenario {name!r}, {config.duration:g} s, "
           f"{config.n_steps} steps of {config.step:g} s ({config.integrator}, {config.mode}), "
           f"{jnp.dtype(dtype).name}", file=sys.stderr)
 
@@ -88,12 +121,14 @@ def simulate(args) -> int:
 
     metrics = io.to_jsonable(result.metrics._asdict())
     summary = {
-        "scenario": doc.get("name", "paper"),
+        "scenario": name,
         "dtype": jnp.dtype(dtype).name,
         "metrics": metrics,
         "timing_s": {"compile": compile_seconds, "run": run_seconds},
         "config": doc,
     }
+    if study is not None:
+        summary["study"] = {"dir": str(args.study), "sample": args.sample, "seed": study["seed"]}
     io.write_json(out_dir / "summary.json", summary)
     written = [out_dir / "summary.json"]
     if result.trajectory is not None:
@@ -102,11 +137,68 @@ def simulate(args) -> int:
             io.write_npz(out_dir / "trajectory.npz", traj)
             written.append(out_dir / "trajectory.npz")
         if doc.get("output", {}).get("figures", True):
-            written += plotting.save_simulation_figures(traj, out_dir, f"({doc.get('name', 'paper')})")
+            written += plotting.save_simulation_figures(traj, out_dir, f"({name})")
     print(_metrics_table(metrics))
     if metrics["diverged"]:
         print(f"  DIVERGED at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
     print("  wrote " + ", ".join(str(p) for p in written), file=sys.stderr)
+    return 0
+
+
+def _study_table(summary: dict) -> str:
+    """Failure rate and, for the main metrics, median / p95 / max over the non-diverged samples."""
+    failed = summary["diverged"]
+    low, high = failed["wilson95"]
+    lines = [f"  samples {summary['samples']}, diverged {failed['count']} "
+             f"({100 * (failed['rate'] or 0):.2f} %, Wilson 95 % interval {100 * low:.2f}-{100 * high:.2f} %)",
+             f"  {'metric'.ljust(22)}  {'median':>10}  {'p95':>10}  {'max':>10}"]
+    for name in ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_window_deg", "att_max_deg",
+                 "thrust_peak"):
+        stats = summary["metrics"][name]
+        cells = ["-" if stats[k] is None else f"{stats[k]:.4g}" for k in ("median", "p95", "max")]
+        lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells))
+    worst = summary["worst"]
+    lines.append(f"  worst by {worst['by']}: samples {', '.join(str(i) for i in worst['indices'])}")
+    return "\n".join(lines)
+
+
+def montecarlo_command(args) -> int:
+    """Run ``jaxquad montecarlo`` (module docstring); returns the exit code."""
+    if args.devices is not None:
+        if args.devices < 1:
+            print(f"jaxquad montecarlo: error: --devices = {args.devices}: expected an integer >= 1", file=sys.stderr)
+            return 2
+        flags = os.environ.get("XLA_FLAGS", "")
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={args.devices}".strip()
+    from jaxquad import scenario as scenario_lib
+
+    settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
+    overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
+    try:
+        doc = scenario_lib.load(args.config, overrides)
+    except scenario_lib.ScenarioError as err:
+        return _error("montecarlo", err)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", bool(args.x64))
+    import jax.numpy as jnp
+
+    from jaxquad import montecarlo
+
+    dtype = jnp.float64 if args.x64 else jnp.float32
+    out_dir = Path(args.out or doc.get("montecarlo", {}).get("dir", "runs/montecarlo"))
+    print(f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
+          f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
+          f"{jax.process_count()}, into {out_dir}", file=sys.stderr)
+    tic = time.perf_counter()
+    try:
+        study = montecarlo.montecarlo(doc, out_dir=out_dir, dtype=dtype, progress=True)
+    except (scenario_lib.ScenarioError, montecarlo.StudyError) as err:
+        return _error("montecarlo", err)
+    print(_study_table(study.summary))
+    print(f"  done in {time.perf_counter() - tic:.1f} s; wrote {out_dir}/summary.json, samples.npz, samples.csv, "
+          "envelopes.png, worst.png, metrics.png", file=sys.stderr)
     return 0
 
 
@@ -119,7 +211,24 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override one scenario key, e.g. --set controller.attitude.mu1=5 (repeatable)")
     sim.add_argument("--out", type=Path, default=None, help="output directory (default: output.dir)")
     sim.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
+    sim.add_argument("--study", type=Path, default=None, help="a Monte Carlo study directory: simulate one of its "
+                     "samples (with --sample)")
+    sim.add_argument("--sample", type=int, default=None, help="index of the study's sample to simulate")
     sim.set_defaults(handler=simulate)
+
+    mc = sub.add_parser("montecarlo", help="run a Monte Carlo study and write its results")
+    mc.add_argument("--samples", type=int, default=None, help="number of samples (default: montecarlo.samples)")
+    mc.add_argument("--config", type=Path, default=None, help="scenario TOML file (default: built-in 'paper')")
+    mc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override one scenario key, e.g. --set montecarlo.truth.mass.amplitude.kind=uniform")
+    mc.add_argument("--seed", type=int, default=None, help="PRNG seed (default: montecarlo.seed)")
+    mc.add_argument("--out", type=Path, default=None, help="study directory (default: montecarlo.dir); "
+                    "rerunning into it resumes")
+    mc.add_argument("--chunk-size", type=int, default=None, help="samples per compiled batch "
+                    "(default: montecarlo.chunk_size)")
+    mc.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
+    mc.add_argument("--devices", type=int, default=None, help="split the CPU into this many XLA devices")
+    mc.set_defaults(handler=montecarlo_command)
     return parser
 
 

@@ -233,7 +233,8 @@ class _Chunks:
         metrics, (pos_err, att_err) = multihost_utils.process_allgather(out, tiled=True)
         keep = indices < n_samples
         columns = {"index": indices[keep]}
-        columns.update({name: np.asarray(value)[keep] for name, value in drawn.items()})
+        drawn_names = [d.name for d in self.dispersions] + [n for n in (sampling.ATTITUDE_AXIS,) if n in drawn]
+        columns.update({name: np.asarray(drawn[name])[keep] for name in drawn_names})
         columns.update({name: np.asarray(value)[keep] for name, value in metrics._asdict().items()})
         columns.update({SERIES[0]: pos_err[keep], SERIES[1]: att_err[keep]})
         return columns

@@ -155,12 +155,13 @@ def _check(name: str, value, key: Key):
             _check_number(name, item, key, value)
     else:  # vec2, vec3, vec4
         size = int(key.type[-1])
+        shown = value
         if key.type == "vec3" and isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value] * 3
         if not isinstance(value, list) or len(value) != size:
-            _fail(name, value, key)
+            _fail(name, shown, key)
         for item in value:
-            _check_number(name, item, key, value)
+            _check_number(name, item, key, shown)
 
 
 def _check_section(doc: dict, path: str, keys: dict):

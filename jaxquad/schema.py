@@ -192,8 +192,8 @@ KINDED = {
 
 # Scalar metrics that can rank the worst samples (tests check each is a scalar field of metrics.Metrics).
 RANKING_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_deg", "att_rms_window_deg",
-                   "att_max_deg", "att_max_window_deg", "thrust_peak", "thrust_rms", "torque_variation_rate",
-                   "s_bar_flip_rate", "guard_fraction")
+                   "att_max_deg", "att_max_window_deg", "thrust_peak", "thrust_rms", "s_bar_flip_rate",
+                   "guard_fraction")
 
 SECTIONS["montecarlo"] = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),

@@ -1,0 +1,238 @@
+"""Monte Carlo studies: files, reproducibility, chunking, resuming, sharding, divergence, CLI."""
+
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy import stats
+
+from jaxquad import montecarlo, scenario, schema
+from jaxquad.metrics import Metrics
+from jaxquad.rollout import Simulator
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ["integration.duration=2", "metrics.window=1", "metrics.settle_time=1", "montecarlo.record_every=0.25"]
+DISTRIBUTIONS = [
+    "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 0.3 }",
+    "montecarlo.truth.inertia.phase={ kind = 'normal', mean = 0.0, std = 1.0 }",
+    "montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.5 }",
+    "montecarlo.initial.attitude_deg={ kind = 'uniform', low = 0.0, high = 30.0 }",
+]
+# mu1 = 2 breaks the loop (equations.md, section 5): those samples diverge at about 1.2 s.
+BREAKING = ["montecarlo.controller.attitude.mu1={ kind = 'choice', values = [2.0, 10.0], weights = [1.0, 2.0] }"]
+N, SEED, CHUNK = 10, 3, 4  # three chunks, the last one padded
+
+
+def _doc(overrides=()):
+    return scenario.load(overrides=SHORT + DISTRIBUTIONS + BREAKING + list(overrides))
+
+
+def _same_columns(a: dict, b: dict, rtol=0.0):
+    """Equal columns: bitwise (``rtol = 0``), or to a relative tolerance (NaN equal to NaN)."""
+    assert sorted(a) == sorted(b)
+    for name in a:
+        if rtol:
+            np.testing.assert_allclose(a[name], b[name], rtol=rtol, atol=rtol, err_msg=name)
+        else:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study")
+    return out, montecarlo.montecarlo(_doc(), N, SEED, out_dir=out, chunk_size=CHUNK)
+
+
+def test_study_writes_columns_summary_and_figures(study):
+    out, result = study
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == result.summary
+    assert summary["samples"] == N and summary["parameters"] == [
+        "truth.mass.amplitude", "truth.inertia.phase", "initial.position", "initial.attitude_deg",
+        "controller.attitude.mu1"]
+    for name in ("pos_rms_window", "att_rms_window_deg", "thrust_peak"):
+        entry = summary["metrics"][name]
+        assert set(entry) == set(montecarlo.STATISTICS)
+        assert entry["p5"] <= entry["median"] <= entry["p95"] <= entry["p99"] <= entry["max"]
+    assert len(summary["metrics"]["torque_peak"]["p95"]) == 3
+    assert len(summary["worst"]["indices"]) == 5
+    with np.load(out / "samples.npz") as data:
+        _same_columns({k: data[k] for k in data.files if k != "t"}, result.columns)
+        np.testing.assert_allclose(data["t"], np.arange(8) * 0.25)
+        assert data["pos_err_series"].shape == (N, 8)
+        np.testing.assert_allclose(data["pos_err_series"][:, 0],
+                                   np.linalg.norm([-4.0, 3.0, 2.5] + data["initial.position"], axis=1), rtol=1e-12)
+    header, *rows = (out / "samples.csv").read_text().splitlines()
+    assert len(rows) == N and header.startswith("index,truth.mass.amplitude,truth.inertia.phase[0]")
+    assert sorted(p.name for p in (out / "chunks").iterdir()) == [f"chunk_00000{i}.npz" for i in range(3)]
+    for name in ("envelopes.png", "worst.png", "metrics.png"):
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert not list(out.rglob(".*"))  # no temporary files left behind
+
+
+def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study):
+    out, result = study
+    columns, summary = result.columns, result.summary
+    breaking = columns["controller.attitude.mu1"] == 2.0
+    diverged = columns["diverged"]
+    assert diverged.sum() >= 2 and not np.any(diverged & ~breaking)
+    assert np.all(columns["diverge_time"][diverged] < 2.0) and np.all(np.isnan(columns["diverge_time"][~diverged]))
+    assert np.all(np.isnan(columns["pos_err_series"][diverged, -1]))
+    assert summary["diverged"]["count"] == int(diverged.sum())
+    assert summary["diverged"]["indices"] == np.flatnonzero(diverged).tolist()
+    assert summary["diverged"]["wilson95"] == list(montecarlo.wilson_interval(int(diverged.sum()), N))
+    # Statistics are over the non-diverged samples alone.
+    assert summary["metrics"]["pos_rms_window"]["median"] == np.median(columns["pos_rms_window"][~diverged])
+    assert summary["metrics"]["thrust_peak"]["max"] == np.max(columns["thrust_peak"][~diverged])
+    assert set(summary["worst"]["indices"]).isdisjoint(np.flatnonzero(diverged))
+    # The same study without the breaking gains: every other sample is bitwise the same.
+    clean = montecarlo.montecarlo(scenario.load(overrides=SHORT + DISTRIBUTIONS), N, SEED, chunk_size=CHUNK)
+    assert not clean.columns["diverged"].any()
+    for name in Metrics._fields + montecarlo.SERIES:
+        np.testing.assert_array_equal(columns[name][~breaking], clean.columns[name][~breaking], err_msg=name)
+
+
+def test_same_seed_gives_a_bitwise_identical_summary(study, tmp_path):
+    out, _ = study
+    montecarlo.montecarlo(_doc(), N, SEED, out_dir=tmp_path, chunk_size=CHUNK)
+    assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
+    other = montecarlo.montecarlo(_doc(), N, SEED + 1, chunk_size=CHUNK)
+    assert other.summary["metrics"] != json.loads((out / "summary.json").read_text())["metrics"]
+
+
+def test_chunked_equals_unchunked(study):
+    """The draws are bitwise equal; the simulated values to rounding, as XLA vectorises a batch of
+    another width differently (a study is bitwise reproducible for a given chunk size)."""
+    _, result = study
+    whole = montecarlo.montecarlo(_doc(), N, SEED, chunk_size=N)
+    for name in result.summary["parameters"] + ["initial.attitude_axis", "index"]:
+        np.testing.assert_array_equal(whole.columns[name], result.columns[name])
+    _same_columns(whole.columns, result.columns, rtol=1e-12)
+    assert whole.summary["diverged"] == result.summary["diverged"]
+
+
+def test_resumed_equals_uninterrupted(study, tmp_path, capsys):
+    out, _ = study
+    # An interrupted run: study.json and the first chunk were written, nothing else.
+    (tmp_path / "chunks").mkdir()
+    shutil.copy(out / "study.json", tmp_path / "study.json")
+    shutil.copy(out / "chunks" / "chunk_000000.npz", tmp_path / "chunks" / "chunk_000000.npz")
+    first = (tmp_path / "chunks" / "chunk_000000.npz").stat().st_mtime_ns
+    montecarlo.montecarlo(_doc(), N, SEED, out_dir=tmp_path, chunk_size=CHUNK, progress=True)
+    err = capsys.readouterr().err
+    assert "chunk 1/3  4/10 samples  (loaded from an earlier run)" in err and "chunk 3/3  10/10 samples" in err
+    assert (tmp_path / "chunks" / "chunk_000000.npz").stat().st_mtime_ns == first
+    for name in ("summary.json", "samples.csv"):
+        assert (tmp_path / name).read_bytes() == (out / name).read_bytes()
+
+
+def test_a_directory_of_another_study_is_refused_before_compiling(study):
+    out, _ = study
+    tic = time.perf_counter()
+    with pytest.raises(montecarlo.StudyError, match=r"^--out = .*: holds a study of another configuration"):
+        montecarlo.montecarlo(_doc(), N, SEED + 1, out_dir=out, chunk_size=CHUNK)
+    assert time.perf_counter() - tic < 5.0
+
+
+def test_a_sample_alone_gives_the_studys_metrics(study):
+    out, result = study
+    record = montecarlo.read_study(out)
+    setup = scenario.build(record["config"], jnp.float64)
+    simulator = Simulator(setup.controller, dataclasses.replace(setup.config, log_every=0))
+    columns = result.columns
+    for k in (int(np.argmax(columns["diverged"])), int(np.argmin(columns["diverged"]))):
+        one = montecarlo.sample_setup(record, setup, k)
+        metrics = simulator.run(one.gains, one.plant, one.reference, one.x0).metrics
+        for name, value in metrics._asdict().items():
+            np.testing.assert_allclose(value, columns[name][k], rtol=0, atol=1e-10, err_msg=f"sample {k}: {name}")
+
+
+def test_wilson_interval_against_known_values():
+    # Wilson (1927) score interval, 95 %: 0/10 -> [0, 0.2775]; 5/10 -> [0.2366, 0.7634].
+    np.testing.assert_allclose(montecarlo.wilson_interval(0, 10), (0.0, 0.27753), atol=1e-5)
+    np.testing.assert_allclose(montecarlo.wilson_interval(5, 10), (0.23659, 0.76341), atol=1e-5)
+    for k, n in ((1, 1000), (37, 250), (999, 1000)):
+        ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        np.testing.assert_allclose(montecarlo.wilson_interval(k, n), (ci.low, ci.high), rtol=1e-9)
+
+
+def test_ranking_metrics_are_scalar_metrics(study):
+    _, result = study
+    for name in schema.RANKING_METRICS:
+        assert name in Metrics._fields and result.columns[name].shape == (N,), name
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(n_samples=0), "montecarlo.samples = 0: expected an integer >= 1"),
+    (dict(chunk_size=0), "montecarlo.chunk_size = 0: expected an integer >= 1"),
+    (dict(seed=-1), "montecarlo.seed = -1: expected an integer >= 0"),
+])
+def test_bad_arguments_are_errors_naming_the_key(kwargs, message):
+    with pytest.raises(scenario.ScenarioError) as info:
+        montecarlo.montecarlo(_doc(), **{"n_samples": N, **kwargs})
+    assert str(info.value) == message
+
+
+def test_record_interval_must_fit_the_run():
+    with pytest.raises(scenario.ScenarioError, match=r"^montecarlo.record_every = 0.3: expected a multiple of the "
+                                                     r"step 0.001 s that divides integration.duration = 2 s$"):
+        montecarlo.montecarlo(_doc(["montecarlo.record_every=0.3"]), N)
+
+
+def _cli(*args):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("XLA_FLAGS", None)
+    return subprocess.run([sys.executable, "-m", "jaxquad.cli", *args], capture_output=True, text=True, cwd=ROOT,
+                          env=env, timeout=900)
+
+
+def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sample(study, tmp_path):
+    out, result = study
+    sets = [item for override in SHORT + DISTRIBUTIONS + BREAKING for item in ("--set", override)]
+    proc = _cli("montecarlo", "--samples", str(N), "--seed", str(SEED), "--chunk-size", str(CHUNK), "--x64",
+                "--devices", "2", "--out", str(tmp_path / "mc"), *sets)
+    assert proc.returncode == 0, proc.stderr
+    assert "2 device(s) (cpu), process 0 of 1" in proc.stderr and "samples/s  ETA" in proc.stderr
+    assert "Wilson 95 % interval" in proc.stdout
+    # Two devices run half a chunk each: equal to rounding (see test_chunked_equals_unchunked).
+    sharded = json.loads((tmp_path / "mc" / "summary.json").read_text())
+    assert sharded["fingerprint"] == result.summary["fingerprint"]
+    assert sharded["diverged"] == result.summary["diverged"] and sharded["worst"]["indices"] == \
+        result.summary["worst"]["indices"]
+    with np.load(tmp_path / "mc" / "samples.npz") as data:
+        _same_columns({k: data[k] for k in data.files if k != "t"}, result.columns, rtol=1e-12)
+
+    k = result.summary["worst"]["indices"][0]
+    proc = _cli("simulate", "--study", str(tmp_path / "mc"), "--sample", str(k))
+    assert proc.returncode == 0, proc.stderr
+    single = json.loads((tmp_path / "mc" / f"sample_{k}" / "summary.json").read_text())
+    assert single["dtype"] == "float64" and single["study"]["sample"] == k
+    for name in ("pos_rms", "pos_rms_window", "att_rms_window_deg", "thrust_peak", "torque_peak", "psi_hat_final"):
+        np.testing.assert_allclose(single["metrics"][name], result.columns[name][k], rtol=0, atol=1e-10)
+    assert (tmp_path / "mc" / f"sample_{k}" / "errors.png").is_file()
+
+
+@pytest.mark.parametrize("args, line", [
+    (("montecarlo", "--samples", "0"), "jaxquad montecarlo: error: montecarlo.samples = 0: expected an integer >= 1"),
+    (("montecarlo", "--devices", "0"), "jaxquad montecarlo: error: --devices = 0: expected an integer >= 1"),
+    (("montecarlo", "--set", "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.3, high = 0.1 }"),
+     "jaxquad montecarlo: error: montecarlo.truth.mass.amplitude.high = 0.1: expected >= "
+     "montecarlo.truth.mass.amplitude.low = 0.3 in every component"),
+    (("simulate", "--study", "nowhere", "--sample", "0"),
+     "jaxquad simulate: error: --study = 'nowhere': no study.json there (not a Monte Carlo study directory)"),
+])
+def test_cli_rejects_bad_input_in_one_line_before_compiling(args, line, tmp_path):
+    proc = _cli(*args, *(("--out", str(tmp_path / "out")) if args[0] == "montecarlo" else ()))
+    assert proc.returncode == 2
+    assert [text for text in proc.stderr.splitlines() if text.strip()] == [line]
+    assert not (tmp_path / "out").exists()

@@ -1,0 +1,126 @@
+"""Monte Carlo sampling: reproducible keys, each distribution's law, what a drawn value changes.
+
+Bad distributions are among the bad inputs of test_scenario.py."""
+
+import functools
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxquad import quaternion as quat
+from jaxquad import sampling, scenario, schema
+
+DISPERSED = [
+    "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 0.3 }",
+    "montecarlo.truth.inertia.phase={ kind = 'normal', mean = 0.0, std = 1.0, low = -1.5, high = [1.5, 2.0, 2.5] }",
+    "montecarlo.truth.mass.walk_sigma={ kind = 'uniform', low = 0.0, high = 0.02 }",
+    "montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.5 }",
+    "montecarlo.initial.attitude_deg={ kind = 'uniform', low = 0.0, high = 30.0 }",
+    "montecarlo.controller.attitude.mu1={ kind = 'choice', values = [2.0, 10.0], weights = [1.0, 3.0] }",
+    "montecarlo.controller.attitude.lambda={ kind = 'uniform', low = 0.1, high = 0.3 }",
+]
+
+
+@functools.lru_cache(maxsize=1)
+def _setup():
+    return scenario.build(scenario.load(), jnp.float64)  # the [montecarlo] section does not change it
+
+
+def _draw(items, indices, seed=0):
+    doc = scenario.load(overrides=list(items))
+    setup = _setup()
+    nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
+    batch, drawn = sampling.draw(jax.random.key(seed), sampling.dispersions(doc), nominal, np.asarray(indices),
+                                 setup.config.duration)
+    return setup, batch, {k: np.asarray(v) for k, v in drawn.items()}
+
+
+@pytest.fixture(scope="module")
+def large():
+    return _draw(DISPERSED, np.arange(2000))
+
+
+def test_a_sample_depends_only_on_seed_and_index():
+    _, whole, drawn = _draw(DISPERSED, np.arange(8))
+    _, part, drawn_part = _draw(DISPERSED, np.arange(3, 6))
+    for a, b in zip(jax.tree.leaves((whole, drawn)), jax.tree.leaves((part, drawn_part))):
+        np.testing.assert_array_equal(np.asarray(a)[3:6], np.asarray(b))
+    _, _, other_seed = _draw(DISPERSED, np.arange(8), seed=1)
+    assert not np.array_equal(other_seed["truth.mass.amplitude"], drawn["truth.mass.amplitude"])
+
+
+def test_adding_a_distribution_leaves_the_other_draws_unchanged():
+    _, _, fewer = _draw(DISPERSED[:2], np.arange(16))
+    _, _, more = _draw(DISPERSED, np.arange(16))
+    for name in fewer:
+        np.testing.assert_array_equal(fewer[name], more[name])
+
+
+def test_each_distribution_follows_its_law(large):
+    _, _, drawn = large
+    amplitude = drawn["truth.mass.amplitude"]
+    assert amplitude.min() >= 0.1 and amplitude.max() < 0.3
+    assert abs(amplitude.mean() - 0.2) < 0.005 and abs(amplitude.std() - 0.2 / np.sqrt(12)) < 0.003
+    phase = drawn["truth.inertia.phase"]
+    assert phase.shape == (2000, 3)
+    assert np.all(phase >= -1.5) and np.all(phase <= [1.5, 2.0, 2.5])
+    assert np.abs(phase.min(axis=0) + 1.5).max() < 0.02  # the truncation is reached
+    offset = drawn["initial.position"]  # untruncated normal, per component
+    np.testing.assert_allclose(offset.std(axis=0), 0.5, rtol=0.06)
+    np.testing.assert_allclose(offset.mean(axis=0), 0.0, atol=0.04)
+    assert abs(np.corrcoef(offset[:, 0], offset[:, 1])[0, 1]) < 0.08
+    mu1 = drawn["controller.attitude.mu1"]
+    assert set(np.unique(mu1)) == {2.0, 10.0}
+    assert abs(np.mean(mu1 == 2.0) - 0.25) < 0.03
+
+
+def test_attitude_is_turned_by_the_drawn_angle_about_a_uniform_axis(large):
+    setup, batch, drawn = large
+    axis = drawn[sampling.ATTITUDE_AXIS]
+    np.testing.assert_allclose(np.linalg.norm(axis, axis=1), 1.0, rtol=1e-14)
+    np.testing.assert_allclose(axis.mean(axis=0), 0.0, atol=0.05)
+    np.testing.assert_allclose((axis**2).mean(axis=0), 1.0 / 3.0, atol=0.03)
+    turn = jax.vmap(lambda q: quat.multiply(quat.conjugate(setup.x0.quat), q))(batch.x0.quat)
+    np.testing.assert_allclose(np.degrees(jax.vmap(quat.angle)(turn)), drawn["initial.attitude_deg"], atol=1e-9)
+    np.testing.assert_allclose(turn[:, 1:] / np.linalg.norm(turn[:, 1:], axis=1, keepdims=True), axis, atol=1e-9)
+
+
+def test_drawn_values_replace_truth_and_gains_and_offset_the_initial_state(large):
+    setup, batch, drawn = large
+    truth = batch.plant.truth
+    np.testing.assert_array_equal(truth.mass.amplitude, drawn["truth.mass.amplitude"])
+    np.testing.assert_array_equal(truth.mass.frequency, 0.5)  # the scenario's, not dispersed
+    np.testing.assert_array_equal(truth.inertia.phase, drawn["truth.inertia.phase"])
+    np.testing.assert_array_equal(truth.inertia.amplitude, 0.2)
+    np.testing.assert_allclose(batch.x0.pos, setup.x0.pos + drawn["initial.position"], rtol=1e-15)
+    np.testing.assert_array_equal(batch.x0.vel, np.broadcast_to(setup.x0.vel, (2000, 3)))
+    np.testing.assert_array_equal(batch.gains.attitude.mu1, drawn["controller.attitude.mu1"])
+    np.testing.assert_array_equal(batch.gains.attitude.lam, drawn["controller.attitude.lambda"])
+    np.testing.assert_array_equal(batch.gains.attitude.gamma1, 10.0)
+    np.testing.assert_array_equal(batch.plant.vehicle.mass, 3.5)
+
+
+def test_a_drawn_walk_intensity_draws_a_new_walk_per_sample(large):
+    _, batch, drawn = large
+    walk = np.asarray(batch.plant.truth.mass.walk_amplitude)  # (N, K)
+    sigma = drawn["truth.mass.walk_sigma"]
+    assert walk.shape == (2000, 16) and not np.array_equal(walk[0], walk[1])
+    k = np.arange(1, 17) - 0.5
+    z = walk * k * np.pi / (sigma[:, None] * np.sqrt(2.0 * 100.0))  # the standard normals behind each walk
+    np.testing.assert_allclose(z.std(), 1.0, rtol=0.02)
+    np.testing.assert_array_equal(batch.plant.truth.inertia.walk_amplitude, 0.0)
+
+
+def test_every_dispersed_parameter_reaches_the_sample():
+    """Each parameter of schema.DISPERSED, given a distribution, changes its own leaf of the sample."""
+    for group, parameters in schema.DISPERSED.items():
+        for name, key in parameters.items():
+            low = 1.5 if key.low is not None and key.low >= 0 else 0.5
+            item = f"montecarlo.{group}.{name}={{ kind = 'uniform', low = {low}, high = {low + 0.2} }}"
+            _, batch, drawn = _draw([item], np.arange(2))
+            _, plain, _ = _draw([], np.arange(2))
+            changed = [a for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(plain))
+                       if not np.array_equal(np.asarray(a), np.asarray(b))]
+            assert changed, f"{group}.{name} changed nothing"
+            assert f"{group}.{name}" in drawn
