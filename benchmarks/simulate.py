@@ -89,6 +89,32 @@ def _git_state() -> dict:
             "jaxquad_modified": None if status is None else [line[3:] for line in status.splitlines() if line]}
 
 
+def _environment(benchmark: str, mode: str, started, load_before) -> dict:
+    """Where and how a benchmark ran: command, date, versions, platform, CPUs, load, git state."""
+    import jax
+
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except AttributeError:
+        affinity = None
+    return {
+        "benchmark": benchmark,
+        "command": " ".join(shlex.quote(a) for a in [Path(sys.executable).name] + sys.argv),
+        "mode": mode,
+        "date": started.isoformat(timespec="seconds"),
+        "jax_version": jax.__version__,
+        "jaxlib_version": getattr(__import__("jaxlib"), "__version__", None),
+        "python_version": platform.python_version(),
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor(),
+        "cpu_count": os.cpu_count(),
+        "cpu_affinity": affinity,
+        "load_average_1_5_15min": {"start": load_before, "end": _loadavg()},
+        "git": _git_state(),
+    }
+
+
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -321,25 +347,8 @@ def parent(args) -> int:
 
     f32 = results.get("float32", {}).get("default_run")
     ratio = None if f32 is None else f32["run_s_extrapolated_to_100s"] / TARGET_SECONDS
-    try:
-        affinity = len(os.sched_getaffinity(0))
-    except AttributeError:
-        affinity = None
     data = {
-        "benchmark": "simulate",
-        "command": " ".join(shlex.quote(a) for a in [Path(sys.executable).name] + sys.argv),
-        "mode": mode,
-        "date": started.isoformat(timespec="seconds"),
-        "jax_version": jax.__version__,
-        "jaxlib_version": getattr(__import__("jaxlib"), "__version__", None),
-        "python_version": platform.python_version(),
-        "platform": platform.platform(),
-        "machine": platform.machine(),
-        "processor": platform.processor(),
-        "cpu_count": os.cpu_count(),
-        "cpu_affinity": affinity,
-        "load_average_1_5_15min": {"start": load_before, "end": _loadavg()},
-        "git": _git_state(),
+        **_environment("simulate", mode, started, load_before),
         "jaxquad_source_sha256": sorted({r.get("jaxquad_source_sha256") for r in results.values()} - {None}),
         "seed": SEED,
         "plan": {k: (list(v) if isinstance(v, tuple) else v) for k, v in plan.items()},
