@@ -273,6 +273,7 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         carry, record = one_step(carry, ks[0])
         return unlogged(carry, ks[1:]), record
 
+    @jax.checkpoint  # and per chunk: reverse mode keeps one carry per chunk plus one chunk's steps
     def one_chunk(carry, chunk):
         if progress is not None:
             jax.debug.callback(progress, chunk * per_chunk * block)

@@ -44,8 +44,9 @@ def fractional_power(x, power, eps, patch="c1"):
     magnitude = jnp.abs(x)
     outside = magnitude > eps
     safe_mag = jnp.where(outside, magnitude, 1.0)  # |x|^(c-1) is evaluated only where |x| > ε
-    rho_out = jnp.sign(x) * safe_mag**power
-    drho_out = power * safe_mag ** (power - 1.0)
+    magnitude_power = safe_mag**power  # one power for both: |x|^(c−1) = |x|^c / |x|
+    rho_out = jnp.sign(x) * magnitude_power
+    drho_out = power * magnitude_power / safe_mag
     if patch == "c1":
         r1 = (2.0 - power) * eps ** (power - 1.0)
         r2 = (power - 1.0) * eps ** (power - 2.0)
