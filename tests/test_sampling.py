@@ -51,7 +51,7 @@ def test_a_sample_depends_only_on_seed_and_index():
 
 
 def test_adding_a_distribution_leaves_the_other_draws_unchanged():
-    _, _, fewer = _draw(DISPERSED[:2], np.arange(16))
+    _, _, fewer = _draw(DISPERSED[:2] + DISPERSED[3:5], np.arange(16))  # all of the scenario's own, set here
     _, _, more = _draw(DISPERSED, np.arange(16))
     for name in fewer:
         np.testing.assert_array_equal(fewer[name], more[name])

@@ -48,7 +48,7 @@ BAD_INPUTS = [
      "montecarlo.truth.inertia.phase.high", "> montecarlo.truth.inertia.phase.low"),
     ("montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 2.0 }",
      "montecarlo.truth.mass.amplitude.high", "<= 1"),
-    ("montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1 }", "montecarlo.truth.mass.amplitude.high",
+    ("montecarlo.truth.mass.frequency={ kind = 'uniform', low = 0.1 }", "montecarlo.truth.mass.frequency.high",
      "required with kind = 'uniform'"),
     ("montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.0 }", "montecarlo.initial.position.std",
      "> 0"),
