@@ -1,0 +1,120 @@
+"""Gain tuning: the parametrisation, gain names, errors before compiling, CVaR, gradients in both
+modes against central finite differences, and a resumed run equal to an uninterrupted one."""
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
+import numpy as np
+import pytest
+
+from components import arrays
+from jaxquad import scenario, tune
+from jaxquad.vector import Vector3
+
+F64 = jnp.float64
+HORIZON = 1.0  # [s]
+
+
+@pytest.fixture(scope="module")
+def problem():
+    """Two samples of the paper scenario (the second with a heavier, slower mass oscillation)."""
+    setup = scenario.build(scenario.load(), F64)
+    config = dataclasses.replace(setup.config, duration=HORIZON, metrics_window=HORIZON, settle_time=0.0,
+                                 log_every=0)
+    second = setup.plant.truth._replace(mass=setup.plant.truth.mass._replace(amplitude=jnp.asarray(0.3),
+                                                                             frequency=jnp.asarray(0.2)))
+    stack = lambda *trees: jax.tree.map(lambda *xs: jnp.stack(xs), *trees)  # noqa: E731
+    batch = tune.Batch(stack(setup.plant, setup.plant._replace(truth=second)), stack(setup.x0, setup.x0))
+    bounds = (tune.Bound(tune.resolve(setup.gains, "mu1"), 1.0, 50.0),
+              tune.Bound(tune.resolve(setup.gains, "theta"), 0.05, math.inf))
+    return setup, config, batch, bounds
+
+
+def test_parametrisation_round_trips_and_stays_in_bounds(problem):
+    setup, _, _, bounds = problem
+    params = tune.to_unconstrained(setup.gains, bounds)
+    back = tune.to_gains(params, setup.gains, bounds)
+    np.testing.assert_allclose(float(back.attitude.mu1), 10.0, rtol=1e-14)
+    np.testing.assert_allclose(arrays(back.position.theta), [0.8, 0.5, 0.4], rtol=1e-14)
+    for u in (-40.0, 40.0):
+        extreme = jax.tree.map(lambda leaf: jnp.full_like(leaf, u), params)
+        gains = tune.to_gains(extreme, setup.gains, bounds)
+        assert 1.0 <= float(gains.attitude.mu1) <= 50.0
+        assert np.all(arrays(gains.position.theta) >= 0.05)
+
+
+def test_gain_names_and_aliases(problem):
+    gains = problem[0].gains
+    assert tune.resolve(gains, "lambda") == ("attitude", "lam")
+    assert tune.resolve(gains, "c1/c2") == ("attitude", "power")
+    assert tune.resolve(gains, "psi_hat(0)") == ("position", "psi_hat0")
+    assert tune.resolve(gains, "position.theta") == ("position", "theta")
+    with pytest.raises(tune.TuneError, match=r"^tune.gains = 'kp': unknown gain; accepted: position.theta, "):
+        tune.resolve(gains, "kp")
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(bounds=(("attitude", "mu1"), 20.0, 50.0)), r"^attitude.mu1 = 10.0: outside its bounds"),
+    (dict(bounds=(("attitude", "mu1"), 5.0, 1.0)), r"^tune.bounds.attitude.mu1 = \[5.0, 1.0\]: expected 0 <= low"),
+    (dict(learning_rate=0.0), r"^tune.learning_rate = 0.0: expected a number > 0"),
+    (dict(learning_rate=-1e-3), r"^tune.learning_rate = -0.001: expected a number > 0"),
+    (dict(gradient="central"), r"^tune.gradient = 'central': expected one of"),
+])
+def test_bad_settings_fail_before_compiling(problem, change, message):
+    setup, config, batch, bounds = problem
+    if "bounds" in change:
+        bounds = (tune.Bound(*change.pop("bounds")),)
+    settings = dataclasses.replace(tune.Settings(iterations=1), **change)
+    with pytest.raises(tune.TuneError, match=message):
+        tune.tune(setup.controller, config, setup.gains, bounds, settings, setup.reference, batch)
+
+
+def test_cvar_is_the_mean_of_the_worst_tail():
+    costs = jnp.asarray([1.0, 5.0, 2.0, 9.0, 3.0, 7.0, 4.0, 8.0, 6.0, 0.5], F64)
+    objective = tune.Objective(aggregate="cvar", alpha=0.7)  # worst ceil(0.3 · 10) = 3
+    assert float(tune.aggregate(costs, objective)) == pytest.approx((9.0 + 8.0 + 7.0) / 3.0)
+    assert float(tune.aggregate(costs, tune.Objective())) == pytest.approx(float(jnp.mean(costs)))
+
+
+@pytest.mark.slow  # about 2 minutes: compiles both gradient modes
+def test_forward_and_reverse_gradients_agree_with_finite_differences(problem):
+    setup, config, batch, bounds = problem
+    objective = tune.Objective(attitude=0.1, aggregate="cvar", alpha=0.5)
+    loss = tune.make_loss(setup.controller, config, setup.gains, bounds, objective, setup.reference)
+    params = tune.to_unconstrained(setup.gains, bounds)
+    grads = {mode: jax.jit(tune.make_gradient(loss, params, mode))(params, batch.plants, batch.x0s)[1]
+             for mode in ("forward", "reverse")}
+    flat = lambda tree: ravel_pytree(tree)[0]  # noqa: E731
+    np.testing.assert_allclose(flat(grads["forward"]), flat(grads["reverse"]), rtol=1e-9, atol=1e-12)
+    vector, unravel = ravel_pytree(params)
+    value = jax.jit(lambda v: loss(unravel(v), batch.plants, batch.x0s)[0])
+    h = 1e-5
+    central = np.array([(value(vector + h * e) - value(vector - h * e)) / (2 * h) for e in np.eye(vector.size)])
+    np.testing.assert_allclose(flat(grads["reverse"]), central, rtol=1e-4, atol=1e-8)
+
+
+@pytest.mark.slow  # about 3 minutes: three tuning runs
+def test_resumed_run_ends_with_the_same_gains(problem, tmp_path):
+    setup, config, batch, bounds = problem
+    settings = tune.Settings(iterations=4, learning_rate=0.1, checkpoint_every=2, validate_every=2)
+    args = (setup.controller, config, setup.gains, bounds)
+    whole = tune.tune(*args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "whole")
+
+    def interrupt(record):
+        if record["iteration"] == 3:  # killed during iteration 3: the last checkpoint is iteration 2's
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune.tune(*args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part",
+                  progress=interrupt)
+    resumed = tune.tune(*args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part",
+                        resume=True)
+    for a, b in zip(jax.tree.leaves(whole["params"]), jax.tree.leaves(resumed["params"])):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert [r["loss"] for r in whole["history"]] == [r["loss"] for r in resumed["history"]]
+    assert whole["history"][-1]["loss"] < whole["history"][0]["loss"]  # it descends
+    assert "validation" in whole["history"][1] and (tmp_path / "whole" / "history.json").exists()
+    assert isinstance(whole["gains"].position.theta, Vector3)
