@@ -235,7 +235,7 @@ RANKING_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_
 SECTIONS["montecarlo"] = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
     "seed": Key("int", 0, "-", "PRNG seed; sample i is drawn from fold_in(key(seed), i)", low=0, open_low=False),
-    "chunk_size": Key("int", 256, "samples", "samples per compiled batch; a multiple of the device count", low=1,
+    "chunk_size": Key("int", 1024, "samples", "samples per compiled batch; a multiple of the device count", low=1,
                       open_low=False),
     "record_every": _positive(0.5, "s", "interval of the per-sample error series; a multiple of the step that "
                               "divides integration.duration"),
