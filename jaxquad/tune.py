@@ -330,9 +330,8 @@ def tune(controller, config, base_gains, bounds, settings: Settings, reference, 
         one record per iteration (``iteration``, ``loss``, ``grad_norm``, ``gains`` by name,
         ``seconds``; ``validation`` metric means where validated).
     """
-    check_settings(settings)
+    optimizer = make_optimizer(settings)  # checks the settings
     check_bounds(base_gains, bounds)
-    optimizer = make_optimizer(settings)
     objective = settings.objective
     quiet = dataclasses.replace(config, log_every=0)
     loss = make_loss(controller, quiet, base_gains, bounds, objective, reference)
@@ -362,7 +361,9 @@ def tune(controller, config, base_gains, bounds, settings: Settings, reference, 
     for iteration in range(start, settings.iterations):
         (value, _), grads = value_and_grad(params, train.plants, train.x0s)
         params, opt_state = apply(grads, opt_state, params)
-        record = {"iteration": iteration + 1, "loss": float(value), "grad_norm": float(ravel_pytree(grads)[0] @ ravel_pytree(grads)[0]) ** 0.5,
+        flat_grads = ravel_pytree(grads)[0]
+        record = {"iteration": iteration + 1, "loss": float(value),
+                  "grad_norm": float(jnp.sqrt(flat_grads @ flat_grads)),
                   "gains": gains_of(params), "seconds": time.perf_counter() - tic}
         last = iteration + 1 == settings.iterations
         if evaluate is not None and ((iteration + 1) % settings.validate_every == 0 or last):

@@ -129,7 +129,7 @@ def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controlle
     def step(gains: CascadeGains, state: CascadeState, x, ref, t):
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
         des = desired_attitude(vehicle, options, gains, y, ref, t)
-        torque, Lambda_rate, s_bar, _ = qasmc.attitude_torque(
+        torque, Lambda_rate, s_bar = qasmc.attitude_torque(
             gains.attitude, options.attitude, vehicle.inertia, state.Lambda_hat, x.quat, x.omega, des.quat_des,
             des.omega_des, des.omega_des_dot)
         rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)

@@ -91,7 +91,7 @@ def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lam
         q_des: Quaternion Q_d; omega_des: Vector3 ω_d [rad/s]; omega_des_dot: Vector3 ω̇_d [rad/s²].
 
     Returns:
-        torque (Vector3, {B}) [N m], Λ̂̇ (Vector3) [N m/s], s̄ (Vector3) [rad/s], Q̃ (Quaternion).
+        torque (Vector3, {B}) [N m], Λ̂̇ (Vector3) [N m/s], s̄ (Vector3) [rad/s].
     """
     paper = options.surface == "paper"
     if options.surface not in SURFACES:
@@ -126,4 +126,4 @@ def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lam
         - gains.mu1 * surface
         - Lambda_hat * surface.map(lambda s: switch(s, options.switching, gains.phi))
     )
-    return torque, Lambda_rate, surface, q_err
+    return torque, Lambda_rate, surface
