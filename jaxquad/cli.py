@@ -1,14 +1,19 @@
-"""Command line: ``jaxquad simulate`` and ``jaxquad montecarlo``.
+"""Command line: ``jaxquad simulate``, ``jaxquad montecarlo`` and ``jaxquad tune``.
 
 ``jaxquad simulate [--config FILE] [--set key=value ...] [--out DIR] [--x64]`` runs one scenario
 (the built-in "paper" scenario by default), shows progress, prints a table of metrics and writes
-DIR/summary.json, DIR/trajectory.npz and the figures. ``jaxquad simulate --study DIR --sample K``
+DIR/summary.json, DIR/trajectory.npz and the figures; ``--gains FILE`` lays a gains file over the
+scenario. ``jaxquad simulate --study DIR --sample K``
 does the same for sample K of a Monte Carlo study (its scenario, seed and dtype from DIR/study.json).
 
 ``jaxquad montecarlo [--samples N] [--config FILE] [--set key=value ...] [--seed S] [--out DIR]
 [--chunk-size C] [--x64] [--devices D]`` runs a Monte Carlo study (``jaxquad.montecarlo``) and prints
 its failure rate and metric statistics. ``--devices D`` splits the CPU into D XLA devices (it sets
 ``--xla_force_host_platform_device_count`` before JAX starts); the study is sharded over all devices.
+
+``jaxquad tune [--config FILE] [--set key=value ...] [--out DIR] [--resume] [--x64] [--no-evaluate]``
+tunes the gains named in the scenario's ``[tune.bounds]`` (``jaxquad.tune_study``), printing one line
+per iteration, and writes DIR/gains.toml, which ``jaxquad simulate --gains DIR/gains.toml`` flies.
 """
 
 from __future__ import annotations
@@ -20,6 +25,9 @@ import time
 from pathlib import Path
 
 __all__ = ["main"]
+
+CONFIG_HELP = ("scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier "
+               "ones)")
 
 
 def _progress_printer(total_steps: int, step_seconds: float, stream=sys.stderr):
@@ -65,9 +73,10 @@ def _scenario_and_precision(args):
     if args.study is None:
         if args.sample is not None:
             raise scenario_lib.ScenarioError(f"--sample = {args.sample}: expected --study DIR with it")
-        return scenario_lib.load(args.config, args.set), bool(args.x64), None
-    if args.config is not None or args.set:
-        raise scenario_lib.ScenarioError("--study: expected no --config or --set with it (the study fixes the scenario)")
+        return scenario_lib.load(args.config, args.set, args.gains), bool(args.x64), None
+    if args.config is not None or args.set or args.gains is not None:
+        raise scenario_lib.ScenarioError("--study: expected no --config, --gains or --set with it (the study fixes "
+                                         "the scenario)")
     study = montecarlo.read_study(args.study)
     if args.sample is None or not 0 <= args.sample < study["samples"]:
         raise scenario_lib.ScenarioError(f"--sample = {args.sample}: expected an integer in [0, {study['samples']}) "
@@ -202,13 +211,90 @@ def montecarlo_command(args) -> int:
     return 0
 
 
+def _tune_printer(iterations: int, stream=sys.stderr):
+    """A ``progress(record)`` callback of ``tune.tune``: iteration, loss, gradient norm, validation
+    and ETA, one line per iteration."""
+    first = {}
+
+    def report(record):
+        first.setdefault("start", (record["iteration"] - 1, record["seconds"]))
+        done, seconds = record["iteration"] - first["start"][0], record["seconds"] - first["start"][1]
+        # The first iteration of a run also compiles; later ones give the rate.
+        rate = seconds / (done - 1) if done > 1 else float("nan")
+        eta = rate * (iterations - record["iteration"])
+        line = (f"  iteration {record['iteration']:4d}/{iterations}  loss {record['loss']:.5g}  "
+                f"|grad| {record['grad_norm']:.3g}  {record['seconds']:7.1f} s  ETA {eta:6.0f} s")
+        if "validation" in record:
+            val = record["validation"]
+            line += (f"\n    validation: loss {val['loss']:.5g}  position RMS (window) {val['pos_rms_window']:.4g} m  "
+                     f"diverged {val['diverged']}")
+        print(line, file=stream, flush=True)
+
+    return report
+
+
+def _report_table(report: dict) -> str:
+    """The before/after validation table of ``jaxquad tune``'s report."""
+    rows = report["validation"]
+    names = list(rows)
+    metrics = [m for m in rows[names[0]] if m != "samples"]
+    lines = ["  " + "metric".ljust(20) + "".join(n.rjust(16) for n in names) + "tuned/default".rjust(15)]
+    for metric in metrics:
+        ratio = report["ratios_flown"].get(metric)
+        lines.append("  " + metric.ljust(20) + "".join(f"{rows[n][metric]:16.5g}" for n in names)
+                     + (f"{ratio:15.3f}" if ratio is not None else "".rjust(15)))
+    return "\n".join(lines)
+
+
+def tune_command(args) -> int:
+    """Run ``jaxquad tune`` (module docstring); returns the exit code."""
+    from jaxquad import scenario as scenario_lib
+
+    try:
+        doc = scenario_lib.load(args.config, args.set)
+    except scenario_lib.ScenarioError as err:
+        return _error("tune", err)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", bool(args.x64))
+    import jax.numpy as jnp
+
+    from jaxquad import tune, tune_study
+
+    dtype = jnp.float64 if args.x64 else jnp.float32
+    try:
+        tune_study.check(doc)
+    except (scenario_lib.ScenarioError, tune.TuneError) as err:
+        return _error("tune", err)
+    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
+    iterations = scenario_lib.values(doc, "tune")["iterations"]
+    print(f"jaxquad tune: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, into {out_dir}"
+          + (" (resuming)" if args.resume else ""), file=sys.stderr)
+    print("  compiling the gradient (the first iteration includes it) ...", file=sys.stderr)
+    tic = time.perf_counter()
+    try:
+        report = tune_study.run(doc, out_dir, dtype, resume=args.resume, progress=_tune_printer(iterations),
+                                evaluate=not args.no_evaluate)
+    except (scenario_lib.ScenarioError, tune.TuneError) as err:
+        return _error("tune", err)
+    if "validation" in report:
+        print(_report_table(report))
+    print(f"  done in {time.perf_counter() - tic:.1f} s; best validated iteration {report['best_iteration']}; wrote "
+          f"{out_dir}/gains.toml, history.json, report.json" + (", " + ", ".join(report["figures"])
+                                                               if "figures" in report else ""), file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxquad", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="simulate one scenario and write its results")
-    sim.add_argument("--config", type=Path, default=None, help="scenario TOML file (default: built-in 'paper')")
+    sim.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP)
     sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override one scenario key, e.g. --set controller.attitude.mu1=5 (repeatable)")
+    sim.add_argument("--gains", type=Path, default=None, help="a gains file (jaxquad tune's gains.toml) laid over "
+                     "the scenario")
     sim.add_argument("--out", type=Path, default=None, help="output directory (default: output.dir)")
     sim.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     sim.add_argument("--study", type=Path, default=None, help="a Monte Carlo study directory: simulate one of its "
@@ -218,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     mc = sub.add_parser("montecarlo", help="run a Monte Carlo study and write its results")
     mc.add_argument("--samples", type=int, default=None, help="number of samples (default: montecarlo.samples)")
-    mc.add_argument("--config", type=Path, default=None, help="scenario TOML file (default: built-in 'paper')")
+    mc.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP)
     mc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override one scenario key, e.g. --set montecarlo.truth.mass.amplitude.kind=uniform")
     mc.add_argument("--seed", type=int, default=None, help="PRNG seed (default: montecarlo.seed)")
@@ -229,6 +315,18 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     mc.add_argument("--devices", type=int, default=None, help="split the CPU into this many XLA devices")
     mc.set_defaults(handler=montecarlo_command)
+
+    tn = sub.add_parser("tune", help="tune gains by gradient descent over the scenario's uncertainty")
+    tn.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP + "; with [tune] "
+                    "sections")
+    tn.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override one key, e.g. --set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
+    tn.add_argument("--out", type=Path, default=None, help="output directory (default: tune.dir)")
+    tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
+    tn.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
+    tn.add_argument("--no-evaluate", action="store_true", help="skip the final before/after validation studies "
+                    "and figures")
+    tn.set_defaults(handler=tune_command)
     return parser
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "write_json", "write_npz", "write_csv", "to_jsonable"]
+__all__ = ["atomic_path", "write_json", "write_npz", "write_csv", "write_toml", "to_jsonable"]
 
 
 @contextmanager
@@ -79,3 +79,25 @@ def write_csv(path, columns: dict) -> None:
         blocks.append(arr.reshape(len(arr), -1).astype(np.float64))
     with atomic_path(path) as tmp:
         np.savetxt(tmp, np.hstack(blocks), fmt="%.17g", delimiter=",", header=",".join(names), comments="")
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a TOML basic string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    value = float(value) if not isinstance(value, int) else value
+    return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf" if value < 0 else "nan")
+
+
+def write_toml(path, tables: dict, header: str = "") -> None:
+    """Write ``{"section.sub": {key: value}}`` (numbers, strings, booleans and lists of them) as TOML,
+    atomically; ``header`` lines become ``#`` comments at the top."""
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    for section, keys in tables.items():
+        lines += ["", f"[{section}]"] + [f"{name} = {_toml_value(np.asarray(v).tolist() if hasattr(v, 'shape') else v)}"
+                                             for name, v in keys.items()]
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines).lstrip("\n") + "\n")

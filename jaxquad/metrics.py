@@ -10,6 +10,8 @@ these). With step index k, step length h and N steps:
   ``2 arccos|q̃0|`` in degrees.
 * chattering over the window: torque total variation per second ``Σ|τ_k − τ_{k−1}| / window``
   [N m/s] and sign flips of s̄ per second (summed over the three axes) [1/s].
+* peaks over the whole run: speed ‖v‖ [m/s] and body rate ‖ω‖ [rad/s] (what the divergence
+  bounds test), thrust and per-axis torque.
 * steps after a divergence are not counted.
 """
 
@@ -39,7 +41,8 @@ class MetricsWindow:
 
 class Sample(NamedTuple):
     """Values logged at the start of step ``index``: p̃ (Vector3) [m], attitude error () [rad],
-    thrust () [N], torque (Vector3) [N m], s̄ (Vector3) [rad/s], guard flag ()."""
+    thrust () [N], torque (Vector3) [N m], s̄ (Vector3) [rad/s], guard flag (), speed ‖v‖ () [m/s]
+    and body rate ‖ω‖ () [rad/s]."""
 
     index: jnp.ndarray
     pos_err: jnp.ndarray
@@ -48,6 +51,8 @@ class Sample(NamedTuple):
     torque: jnp.ndarray
     s_bar: jnp.ndarray
     guard: jnp.ndarray
+    speed: jnp.ndarray
+    rate: jnp.ndarray
 
 
 class Accumulator(NamedTuple):
@@ -72,6 +77,8 @@ class Accumulator(NamedTuple):
     guard_count: jnp.ndarray
     prev_torque: jnp.ndarray
     prev_s_bar: jnp.ndarray
+    speed_peak: jnp.ndarray
+    rate_peak: jnp.ndarray
 
 
 class Metrics(NamedTuple):
@@ -94,6 +101,8 @@ class Metrics(NamedTuple):
     torque_variation_rate: jnp.ndarray
     s_bar_flip_rate: jnp.ndarray
     guard_fraction: jnp.ndarray
+    speed_peak: jnp.ndarray
+    rate_peak: jnp.ndarray
     psi_hat_final: jnp.ndarray
     Lambda_hat_final: jnp.ndarray
     diverged: jnp.ndarray
@@ -105,7 +114,7 @@ def init_accumulator(dtype) -> Accumulator:
     zero = jnp.zeros((), dtype)
     three = Vector3(zero, zero, zero)
     return Accumulator(zero, zero, three, three, zero, zero, zero, zero, zero, zero, zero, three, three,
-                       three, zero, zero, three, three)
+                       three, zero, zero, three, three, zero, zero)
 
 
 def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -> Accumulator:
@@ -142,6 +151,8 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
         guard_count=acc.guard_count + use * sample.guard,
         prev_torque=keep(sample.torque, acc.prev_torque),
         prev_s_bar=keep(sample.s_bar, acc.prev_s_bar),
+        speed_peak=keep(jnp.maximum(acc.speed_peak, sample.speed), acc.speed_peak),
+        rate_peak=keep(jnp.maximum(acc.rate_peak, sample.rate), acc.rate_peak),
     )
 
 
@@ -171,6 +182,8 @@ def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diver
         torque_variation_rate=acc.torque_variation.stack() / window_seconds,
         s_bar_flip_rate=acc.s_bar_flips / window_seconds,
         guard_fraction=acc.guard_count / jnp.maximum(acc.count_all, 1.0),
+        speed_peak=acc.speed_peak,
+        rate_peak=acc.rate_peak,
         psi_hat_final=psi_hat.stack(),
         Lambda_hat_final=Lambda_hat.stack(),
         diverged=diverged,

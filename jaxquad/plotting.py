@@ -180,3 +180,95 @@ def save_study_figures(columns: dict, t, worst_rows, out_dir, title: str = "") -
     return [_save(envelope_figure(columns, t, (), title), out_dir / "envelopes.png"),
             _save(envelope_figure(columns, t, worst_rows, f"and the worst samples {title}"), out_dir / "worst.png"),
             _save(ecdf_figure(columns, title), out_dir / "metrics.png")]
+
+
+# Gain tuning -------------------------------------------------------------------------------------
+
+def loss_figure(history: list, title: str = ""):
+    """Training loss per iteration and the validation loss where validated (log scale)."""
+    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    ax.plot([r["iteration"] for r in history], [r["loss"] for r in history], "C0", lw=1.2, label="training")
+    validated = [r for r in history if "validation" in r]
+    ax.plot([r["iteration"] for r in validated], [r["validation"]["loss"] for r in validated], "C1o-", lw=1.2,
+            label="validation (flown law)")
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("objective")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.suptitle(f"Tuning loss {title}".strip())
+    return fig
+
+
+def gains_figure(history: list, title: str = ""):
+    """Every tuned gain (each component of a vector gain) over the iterations, one panel per gain."""
+    names = list(history[0]["gains"]) if history else []
+    columns = max(1, min(3, len(names)))
+    rows = max(1, -(-len(names) // columns))
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.0 * rows), squeeze=False,
+                             constrained_layout=True)
+    iterations = [r["iteration"] for r in history]
+    for ax, name in zip(axes.flat, names):
+        values = np.asarray([np.atleast_1d(r["gains"][name]) for r in history], dtype=np.float64)
+        for component in range(values.shape[1]):
+            label = "xyz"[component] if values.shape[1] == 3 else None
+            ax.plot(iterations, values[:, component], lw=1.2, label=label)
+        ax.set_title(name, fontsize="medium")
+        ax.set_xlabel("iteration")
+        ax.grid(alpha=0.3)
+        if values.shape[1] == 3:
+            ax.legend(fontsize="small")
+    for ax in list(axes.flat)[len(names):]:
+        ax.set_visible(False)
+    fig.suptitle(f"Tuned gains {title}".strip())
+    return fig
+
+
+def before_after_envelopes(studies: dict, title: str = ""):
+    """Validation error envelopes (median and 5-95 % band over the non-diverged samples) of each
+    labelled study ``{label: (columns, t)}``, overlaid."""
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True, constrained_layout=True)
+    for i, (label, (columns, t)) in enumerate(studies.items()):
+        ok = ~np.asarray(columns["diverged"], bool)
+        for ax, (name, ylabel) in zip(axes, STUDY_SERIES):
+            values = np.asarray(columns[name])[ok]
+            if len(values):
+                low, median, high = np.percentile(values, [5, 50, 95], axis=0)
+                ax.fill_between(t, low, high, color=f"C{i}", alpha=0.2, lw=0)
+                ax.plot(t, median, f"C{i}", lw=1.4, label=f"{label}: median, 5-95 % ({int(np.sum(ok))} samples, "
+                        f"{int(np.sum(~ok))} diverged)")
+            ax.set_yscale("log")
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3, which="both")
+    axes[0].legend(loc="upper right", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"Validation error envelopes before and after tuning {title}".strip())
+    return fig
+
+
+def before_after_trajectory(runs: dict, title: str = ""):
+    """The scenario's own run with each labelled gain set ``{label: trajectory}``: position error
+    norm, attitude error and thrust."""
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, constrained_layout=True)
+    for i, (label, traj) in enumerate(runs.items()):
+        t = traj["t"]
+        axes[0].semilogy(t, np.linalg.norm(traj["pos"] - traj["pos_des"], axis=-1), f"C{i}", lw=1, label=label)
+        axes[1].semilogy(t, np.rad2deg(traj["att_err"]), f"C{i}", lw=1, label=label)
+        axes[2].plot(t, traj["thrust"], f"C{i}", lw=1, label=label)
+    for ax, ylabel in zip(axes, ("||p - p_d|| [m]", "attitude error [deg]", "thrust [N]")):
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(loc="upper right", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"The scenario's run before and after tuning {title}".strip())
+    return fig
+
+
+def save_tuning_figures(history: list, studies: dict, runs: dict, out_dir, title: str = "") -> list:
+    """Write ``loss.png``, ``gains.png``, ``envelopes.png`` (``studies``) and ``trajectory.png``
+    (``runs``) to ``out_dir``; returns the paths written."""
+    out_dir = Path(out_dir)
+    return [_save(loss_figure(history, title), out_dir / "loss.png"),
+            _save(gains_figure(history, title), out_dir / "gains.png"),
+            _save(before_after_envelopes(studies, title), out_dir / "envelopes.png"),
+            _save(before_after_trajectory(runs, title), out_dir / "trajectory.png")]

@@ -241,7 +241,8 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         bad = bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
         valid = jnp.logical_not(carry.diverged)
         diverged = carry.diverged | bad
-        sample = metrics_lib.Sample(k, pos_err, att_err, command.thrust, command.torque, diag.s_bar, diag.guard)
+        sample = metrics_lib.Sample(k, pos_err, att_err, command.thrust, command.torque, diag.s_bar, diag.guard,
+                                    norm(x_in.vel), norm(x_in.omega))
         acc = metrics_lib.accumulate(carry.acc, sample, window, valid)
         record = Trajectory(t, x_in.pos, x_in.vel, x_in.quat, x_in.omega, diag.pos_des, diag.quat_des,
                             diag.omega_des, command.thrust, command.torque, c_in.psi_hat, c_in.Lambda_hat,

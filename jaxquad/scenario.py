@@ -29,7 +29,7 @@ from jaxquad.schema import KIND_DEFAULTS, KINDED, SECTIONS, Key
 from jaxquad.vector import Vector3
 from jaxquad.vehicle import Vehicle
 
-__all__ = ["ScenarioError", "Setup", "default_scenario", "load", "apply_overrides", "validate", "build"]
+__all__ = ["ScenarioError", "Setup", "default_scenario", "load", "apply_overrides", "validate", "values", "build"]
 
 
 class ScenarioError(ValueError):
@@ -79,19 +79,26 @@ def _overlay(base: dict, update: dict, path="") -> dict:
     return out
 
 
-def load(path=None, overrides=()) -> dict:
-    """Read a scenario: the built-in default, overlaid with the TOML file at ``path`` (if any) and
-    with ``overrides`` (strings ``"section.key=value"``, the value in TOML syntax). Validated."""
+def _read(path, option: str) -> dict:
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise ScenarioError(f"{option} = {str(path)!r}: no such file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{option} = {str(path)!r}: not valid TOML ({err})") from None
+
+
+def load(path=None, overrides=(), gains=None) -> dict:
+    """Read a scenario: the built-in default, overlaid with the TOML file at ``path`` (if any; a list
+    of paths overlays each in turn, later ones over earlier ones), then with the gains file
+    ``gains`` (a scenario fragment such as ``jaxquad tune``'s gains.toml) and with ``overrides``
+    (strings ``"section.key=value"``, the value in TOML syntax). Validated."""
     doc = default_scenario()
-    if path is not None:
-        try:
-            with open(path, "rb") as handle:
-                user = tomllib.load(handle)
-        except FileNotFoundError:
-            raise ScenarioError(f"--config = {str(path)!r}: no such file") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"--config = {str(path)!r}: not valid TOML ({err})") from None
-        doc = _overlay(doc, user)
+    paths = [] if path is None else list(path) if isinstance(path, (list, tuple)) else [path]
+    for option, file in [("--config", p) for p in paths] + [("--gains", gains)]:
+        if file is not None:
+            doc = _overlay(doc, _read(file, option))
     doc = apply_overrides(doc, overrides)
     validate(doc)
     return doc
@@ -267,7 +274,8 @@ def _defaults(path, kind=None) -> dict:
     return {name: key.default for name, key in keys.items()}
 
 
-def _values(doc, path) -> dict:
+def values(doc: dict, path: str) -> dict:
+    """The keys of section ``path`` of a scenario dict, with the defaults of those it does not give."""
     node = _section(doc, path)
     kind = node.get("kind") if path in KINDED else None
     return {**_defaults(path, kind), **node}
@@ -277,69 +285,69 @@ def _vec(value, dtype):
     return Vector3.from_array(jnp.asarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)), dtype))
 
 
-def _signal(values: dict, dtype, axis=None):
+def _signal(given: dict, dtype, axis=None):
     """The Signal of a truth or disturbance section; ``axis`` picks one component of vector keys."""
-    kind = values["kind"]
+    kind = given["kind"]
     pick = (lambda v: v) if axis is None else (lambda v: np.broadcast_to(np.asarray(v, np.float64), (3,))[axis])
-    seeded = lambda: jax.random.fold_in(jax.random.PRNGKey(values["seed"]), 0 if axis is None else axis)  # noqa: E731
+    seeded = lambda: jax.random.fold_in(jax.random.PRNGKey(given["seed"]), 0 if axis is None else axis)  # noqa: E731
     if kind in ("none", "constant"):
-        return signals.constant(pick(values.get("value", 0.0)), dtype)
+        return signals.constant(pick(given.get("value", 0.0)), dtype)
     if kind == "sinusoid":
-        return signals.sinusoid(pick(values["amplitude"]), pick(values["frequency"]), pick(values["phase"]),
-                                pick(values.get("offset", 0.0)), dtype)
+        return signals.sinusoid(pick(given["amplitude"]), pick(given["frequency"]), pick(given["phase"]),
+                                pick(given.get("offset", 0.0)), dtype)
     if kind == "step":
-        return signals.step(pick(values["time"]), pick(values["size"]), pick(values["rise"]), dtype)
+        return signals.step(pick(given["time"]), pick(given["size"]), pick(given["rise"]), dtype)
     if kind == "random_walk":
-        return signals.random_walk(seeded(), pick(values["sigma"]), values["horizon"], dtype)
-    gust = signals.filtered_noise(seeded(), pick(values["sigma"]), values["correlation_time"], dtype)  # "gust"
-    return gust._replace(offset=jnp.asarray(pick(values["mean"]), dtype))
+        return signals.random_walk(seeded(), pick(given["sigma"]), given["horizon"], dtype)
+    gust = signals.filtered_noise(seeded(), pick(given["sigma"]), given["correlation_time"], dtype)  # "gust"
+    return gust._replace(offset=jnp.asarray(pick(given["mean"]), dtype))
 
 
-def _per_axis_signals(values: dict, dtype) -> Vector3:
-    return Vector3(*(_signal(values, dtype, axis) for axis in range(3)))
+def _per_axis_signals(given: dict, dtype) -> Vector3:
+    return Vector3(*(_signal(given, dtype, axis) for axis in range(3)))
 
 
-def _reference(values: dict, dtype) -> trajectories.Reference:
-    yaw = (values["yaw"], values["yaw_rate"], values["yaw_amplitude"], values["yaw_frequency"], values["yaw_phase"])
-    kind = values["kind"]
+def _reference(given: dict, dtype) -> trajectories.Reference:
+    yaw = (given["yaw"], given["yaw_rate"], given["yaw_amplitude"], given["yaw_frequency"], given["yaw_phase"])
+    kind = given["kind"]
     if kind == "paper":
         return trajectories.paper_reference(dtype)._replace(yaw=trajectories.Yaw(*(jnp.asarray(c, dtype) for c in yaw)))
     if kind == "setpoint":
-        return trajectories.setpoint(values["position"], yaw, dtype)
+        return trajectories.setpoint(given["position"], yaw, dtype)
     if kind == "circle":
-        return trajectories.circle(values["center"], values["radius"], values["angular_rate"], yaw, dtype)
+        return trajectories.circle(given["center"], given["radius"], given["angular_rate"], yaw, dtype)
     if kind == "helix":
-        return trajectories.helix(values["center"], values["radius"], values["angular_rate"], values["climb_rate"],
+        return trajectories.helix(given["center"], given["radius"], given["angular_rate"], given["climb_rate"],
                                   yaw, dtype)
     if kind == "figure8":
-        return trajectories.figure8(values["center"], values["size"], values["angular_rate"], yaw, dtype)
-    return trajectories.lissajous(values["center"], values["amplitude"], values["frequency"], values["phase"],
+        return trajectories.figure8(given["center"], given["size"], given["angular_rate"], yaw, dtype)
+    return trajectories.lissajous(given["center"], given["amplitude"], given["frequency"], given["phase"],
                                   yaw, dtype)
 
 
 def build(doc: dict, dtype=jnp.float64) -> Setup:
     """The pytrees of a validated scenario, in ``dtype``."""
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
-    veh = _values(doc, "vehicle")
+    veh = values(doc, "vehicle")
     vehicle = Vehicle(mass=f(veh["mass"]), inertia=_vec(veh["inertia"], dtype), gravity=f(veh["gravity"]),
                       max_thrust=f(veh["max_thrust"]), max_torque=_vec(veh["max_torque"], dtype))
-    truth = uncertainty.TruthModel(mass=_signal(_values(doc, "truth.mass"), dtype),
-                                   inertia=_per_axis_signals(_values(doc, "truth.inertia"), dtype))
-    force, torque = (_values(doc, f"disturbance.{part}") for part in ("force", "torque"))
+    truth = uncertainty.TruthModel(mass=_signal(values(doc, "truth.mass"), dtype),
+                                   inertia=_per_axis_signals(values(doc, "truth.inertia"), dtype))
+    force, torque = (values(doc, f"disturbance.{part}") for part in ("force", "torque"))
     disturbance = None
     if (force["kind"], torque["kind"]) != ("none", "none"):
         disturbance = disturbances.Disturbance(force=_per_axis_signals(force, dtype),
                                                torque=_per_axis_signals(torque, dtype))
-    noise = _values(doc, "sensors")
+    noise = values(doc, "sensors")
     sigmas = (noise["position_sigma"], noise["velocity_sigma"], math.radians(noise["attitude_sigma_deg"]),
               noise["rate_sigma"])
     sensor_noise = None
     if any(sigma > 0.0 for sigma in sigmas):
         sensor_noise = sensors.SensorNoise(*(f(sigma) for sigma in sigmas), key=jax.random.PRNGKey(noise["seed"]))
-    reference = _reference(_values(doc, "reference"), dtype)
+    reference = _reference(values(doc, "reference"), dtype)
 
-    pos = _values(doc, "controller.position")
-    att = _values(doc, "controller.attitude")
+    pos = values(doc, "controller.position")
+    att = values(doc, "controller.attitude")
     gains = cascade.CascadeGains(
         position=qabc.PositionGains(theta=_vec(pos["theta"], dtype), eta=_vec(pos["eta"], dtype),
                                     psi_hat0=_vec(pos["psi_hat0"], dtype)),
@@ -356,7 +364,7 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     )
     controller = cascade.qabc_qasmc(vehicle, options)
 
-    integ, div, met, out = (_values(doc, s) for s in ("integration", "divergence", "metrics", "output"))
+    integ, div, met, out = (values(doc, s) for s in ("integration", "divergence", "metrics", "output"))
     substeps = int(round(integ["control_dt"] / integ["dt"])) if integ["mode"] == "sampled" else 1
     config = SimConfig(dt=integ["dt"], duration=integ["duration"], integrator=integ["method"], mode=integ["mode"],
                        control_substeps=substeps, log_every=out["log_every"] if out["trajectory"] else 0,
@@ -364,7 +372,7 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
                        max_position_error=div["max_position_error"], max_speed=div["max_speed"],
                        max_rate=div["max_rate"])
 
-    init = _values(doc, "initial")
+    init = values(doc, "initial")
     if init["quaternion"] is not None:
         q0 = quat.normalize(quat.Quaternion(*(f(c) for c in init["quaternion"])))
     else:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 __all__ = ["Key", "SECTIONS", "KINDED", "KIND_DEFAULTS", "DISPERSED", "DISTRIBUTIONS", "OFFSET_GROUPS",
-           "RANKING_METRICS", "markdown"]
+           "RANKING_METRICS", "TUNABLE", "markdown"]
 
 INF = math.inf
 
@@ -230,7 +230,7 @@ KINDED = {
 # Scalar metrics that can rank the worst samples (tests check each is a scalar field of metrics.Metrics).
 RANKING_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_deg", "att_rms_window_deg",
                    "att_max_deg", "att_max_window_deg", "thrust_peak", "thrust_rms", "s_bar_flip_rate",
-                   "guard_fraction")
+                   "guard_fraction", "speed_peak", "rate_peak")
 
 SECTIONS["montecarlo"] = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
@@ -272,6 +272,82 @@ DISPERSED = {
     "controller.attitude": {k: SECTIONS["controller.attitude"][k] for k in ("gamma1", "mu1", "lambda", "Lambda_hat0")},
 }
 OFFSET_GROUPS = ("initial",)
+
+
+# ------------------------------------------------------------------------------------------------
+# Gain tuning (`jaxquad tune`): settings, the tuned gains' bounds, the samples and the objective.
+# ------------------------------------------------------------------------------------------------
+
+def _count(default, doc):
+    return Key("int", default, "-", doc, low=1, open_low=False)
+
+
+def _weight(default, unit, doc):
+    return Key("float", default, unit, doc, low=0.0, open_low=False)
+
+
+SECTIONS["tune"] = {
+    "iterations": _count(60, "optimiser iterations"),
+    "learning_rate": _positive(0.05, "-", "Adam's initial learning rate (in the unconstrained space), cosine-decayed"),
+    "final_fraction": Key("float", 0.1, "-", "learning rate at the end, as a fraction of the initial one", low=0.0,
+                          open_low=False, high=1.0),
+    "clip_norm": _positive(1.0, "-", "gradients are clipped to this global norm"),
+    "gradient": Key("choice", "auto", "-", "gradient mode: forward (one jvp per tuned component), reverse, or "
+                    "forward for at most 8 components", choices=("auto", "forward", "reverse")),
+    "switching": Key("choice", "tanh", "-", "smooth switching law flown while tuning (validation reports both "
+                     "it and controller.attitude.switching)", choices=("boundary_layer", "tanh")),
+    "phi_start": Key("float", None, "rad/s", "anneal phi geometrically from this to controller.attitude.phi over "
+                     "the iterations (default: no annealing)", low=0.0),
+    "safeguard": Key("bool", False, "-", "take back a step after which more training samples diverge, and halve "
+                     "the step size (stalls at a sample on the edge of divergence)"),
+    "validate_every": _count(10, "iterations between two validations (and the last one)"),
+    "checkpoint_every": _count(5, "iterations between two checkpoints (and the last one)"),
+    "dir": Key("str", "runs/tune", "-", "output directory of `jaxquad tune`"),
+}
+# Gains that `[tune.bounds]` can name: a key given there is tuned within [low, high] (high may be inf).
+TUNABLE = {
+    "theta": "controller.position", "eta": "controller.position", "psi_hat0": "controller.position",
+    "gamma1": "controller.attitude", "mu1": "controller.attitude", "lambda": "controller.attitude",
+    "Lambda_hat0": "controller.attitude", "eps": "controller.attitude", "phi": "controller.attitude",
+    "power": "controller.attitude",
+}
+SECTIONS["tune.bounds"] = {
+    name: Key("vec2", None, SECTIONS[section][name].unit if name in SECTIONS[section] else "-",
+              f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else ""), low=0.0,
+              open_low=False, allow_inf=True)
+    for name, section in TUNABLE.items()
+}
+SECTIONS["tune.train"] = {
+    "samples": _count(64, "training samples, drawn from the [montecarlo] distributions"),
+    "seed": Key("int", 1, "-", "PRNG seed of the training samples", low=0, open_low=False),
+    "duration": _positive(30.0, "s", "training horizon"),
+    "dt": _positive(None, "s", "integration step while training (default: integration.dt)"),
+    "divergence_margin": Key("float", 1.0, "-", "training counts a sample as diverged past this fraction of the "
+                             "[divergence] bounds (a margin for the validation runs)", low=0.0, high=1.0),
+}
+SECTIONS["tune.validation"] = {
+    "samples": _count(256, "validation samples, drawn from the [montecarlo] distributions"),
+    "seed": Key("int", 2, "-", "PRNG seed of the validation samples (must differ from tune.train.seed)", low=0,
+                open_low=False),
+    "duration": _positive(None, "s", "validation horizon (default: integration.duration)"),
+}
+SECTIONS["tune.objective"] = {
+    "position": _weight(1.0, "1/m", "weight of the position RMS"),
+    "attitude": _weight(0.0, "1/deg", "weight of the attitude RMS"),
+    "transient": _weight(0.0, "1/m", "weight of the whole run's position RMS (with window = final: the transient)"),
+    "effort": _weight(0.0, "1/(N m)", "weight of the torque RMS norm"),
+    "chattering": _weight(0.0, "s/(N m)", "weight of the torque total variation per second"),
+    "limits": _weight(0.0, "-", "weight of the limit violations: the guard's fraction of time, plus the peak body "
+                      "rate and the peak speed past rate_limit and speed_limit, relative to them"),
+    "rate_limit": _positive(10.0, "rad/s", "body rate that the limits term starts to penalise"),
+    "speed_limit": _positive(20.0, "m/s", "speed that the limits term starts to penalise"),
+    "divergence": _weight(10.0, "-", "cost added by a diverged sample"),
+    "window": Key("choice", "final", "-", "score the final metrics window or the whole run",
+                  choices=("final", "run")),
+    "aggregate": Key("choice", "mean", "-", "mean over the samples, or cvar: the mean of the worst 1 - alpha",
+                     choices=("mean", "cvar")),
+    "alpha": Key("float", 0.9, "-", "CVaR level, in [0, 1)", low=0.0, open_low=False, high=0.999),
+}
 
 
 def _distribution_keys(base: Key) -> dict:

@@ -79,18 +79,55 @@ def test_cvar_is_the_mean_of_the_worst_tail():
     assert float(tune.aggregate(costs, tune.Objective())) == pytest.approx(float(jnp.mean(costs)))
 
 
+def test_sample_cost_is_the_weighted_sum_of_its_metrics():
+    from jaxquad.metrics import Metrics
+
+    two = lambda a, b: jnp.asarray([a, b], F64)  # noqa: E731
+    three = lambda v: jnp.asarray([v, [0.0, 0.0, 0.0]], F64)  # noqa: E731
+    fields = {name: two(0.0, 0.0) for name in Metrics._fields}
+    fields.update(pos_rms=two(2.0, 1.0), pos_rms_window=two(0.3, 0.1), att_rms_window_deg=two(0.5, 0.0),
+                  torque_rms=three([3.0, 4.0, 0.0]), torque_variation_rate=three([0.0, 0.0, 2.0]),
+                  guard_fraction=two(0.25, 0.0), rate_peak=two(15.0, 5.0), speed_peak=two(30.0, 10.0),
+                  diverged=jnp.asarray([True, False]))
+    objective = tune.Objective(position=1.0, attitude=2.0, transient=0.1, effort=0.5, chattering=0.25, limits=4.0,
+                               divergence=10.0, rate_limit=10.0, speed_limit=20.0)
+    costs = tune.sample_costs(Metrics(**fields), objective)
+    first = 0.3 + 2 * 0.5 + 0.1 * 2.0 + 0.5 * 5.0 + 0.25 * 2.0 + 4 * (0.25 + 0.5 + 0.5) + 10.0
+    np.testing.assert_allclose(costs, [first, 0.1 + 0.1 * 1.0], rtol=1e-14)  # no limit crossed in the second
+
+
+def test_phi_is_annealed_geometrically_to_the_flown_value():
+    settings = tune.Settings(iterations=5, phi_start=0.8)
+    phis = [tune.phi_schedule(settings, 0.05, k) for k in range(5)]
+    assert phis[0] == pytest.approx(0.8) and phis[-1] == pytest.approx(0.05)
+    np.testing.assert_allclose(np.diff(np.log(phis)), np.log(0.05 / 0.8) / 4)  # equal ratios
+    assert tune.phi_schedule(tune.Settings(iterations=5), 0.05, 2) == 0.05  # no annealing by default
+
+
+def test_safeguard_takes_back_a_step_that_makes_a_sample_diverge():
+    start = ({"u": jnp.asarray(0.5)}, (), {"u": jnp.asarray(1.0)}, jnp.asarray(2.0), jnp.asarray(1))
+    worse = ({"u": jnp.asarray(0.9)}, (), {"u": jnp.asarray(3.0)}, jnp.asarray(9.0), jnp.asarray(2))
+    point, scale, rejected = tune.safeguard(start, worse, jnp.asarray(0.5))
+    assert rejected and point is start and float(scale) == 0.25
+    fine = worse[:4] + (jnp.asarray(1),)  # a higher loss alone is not a rejection
+    point, scale, rejected = tune.safeguard(start, fine, jnp.asarray(0.5))
+    assert not rejected and point is fine and float(scale) == 0.5
+    point, scale, rejected = tune.safeguard(start, worse, jnp.asarray(0.5), enabled=False)
+    assert not rejected and point is worse
+
+
 @pytest.mark.slow  # about 2 minutes: compiles both gradient modes
 def test_forward_and_reverse_gradients_agree_with_finite_differences(problem):
     setup, config, batch, bounds = problem
     objective = tune.Objective(attitude=0.1, aggregate="cvar", alpha=0.5)
-    loss = tune.make_loss(setup.controller, config, setup.gains, bounds, objective, setup.reference)
+    loss = tune.make_loss(setup.controller, config, bounds, objective, setup.reference)
     params = tune.to_unconstrained(setup.gains, bounds)
-    grads = {mode: jax.jit(tune.make_gradient(loss, params, mode))(params, batch.plants, batch.x0s)[1]
+    grads = {mode: jax.jit(tune.make_gradient(loss, params, mode))(params, setup.gains, batch.plants, batch.x0s)[1]
              for mode in ("forward", "reverse")}
     flat = lambda tree: ravel_pytree(tree)[0]  # noqa: E731
     np.testing.assert_allclose(flat(grads["forward"]), flat(grads["reverse"]), rtol=1e-9, atol=1e-12)
     vector, unravel = ravel_pytree(params)
-    value = jax.jit(lambda v: loss(unravel(v), batch.plants, batch.x0s)[0])
+    value = jax.jit(lambda v: loss(unravel(v), setup.gains, batch.plants, batch.x0s)[0])
     h = 1e-5
     central = np.array([(value(vector + h * e) - value(vector - h * e)) / (2 * h) for e in np.eye(vector.size)])
     np.testing.assert_allclose(flat(grads["reverse"]), central, rtol=1e-4, atol=1e-8)

@@ -1,0 +1,145 @@
+"""Cost of a gain gradient through the batched closed loop: reverse mode against forward mode.
+
+    python benchmarks/gradients.py [--quick] [--out benchmarks/results/gradients.json]
+
+The problem is the paper tuning study (``tuning/paper/tune.toml``: its tuned gains, objective and
+64 training samples, RK4 at its training step of 10 ms, float32). Each case runs in its own
+subprocess (this script re-invoked with ``--worker``), so that its peak resident memory
+(``ru_maxrss``, compilation included) is its own. Per case:
+
+* ``loss``: the objective alone (one batched forward simulation), the unit of the ratios;
+* ``reverse``: ``jax.value_and_grad`` through the checkpointed scan;
+* ``forward``: one ``jax.jvp`` per tuned component, vmapped (``tune.make_gradient(..., "forward")``);
+
+each with its compile time, best-of-N run time after compilation, the time relative to ``loss``,
+XLA's memory analysis of the compiled program (arguments, outputs, temporaries) and the process
+peak RSS. A last case takes a reverse-mode gradient over 100 s x 64 samples (the issue's memory
+target: below 4 GiB). ``--quick`` shortens every horizon tenfold (a smoke run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from simulate import _environment, _loadavg, _log, _source_fingerprint  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "results"
+CONFIG = Path(__file__).resolve().parent.parent / "tuning" / "paper" / "tune.toml"
+MEMORY_TARGET_GIB = 4.0
+# case: (gradient mode or None for the loss alone, horizon [s], repeats)
+CASES = {
+    "loss": (None, 30.0, 3),
+    "reverse": ("reverse", 30.0, 2),
+    "forward": ("forward", 30.0, 2),
+    "reverse_100s": ("reverse", 100.0, 1),
+}
+
+
+def worker(case: str, quick: bool) -> dict:
+    import jax
+    import jax.numpy as jnp
+
+    jax.config.update("jax_compilation_cache_dir", None)
+    from jaxquad import scenario, tune, tune_study
+
+    mode, horizon, repeats = CASES[case]
+    horizon = horizon / 10 if quick else horizon
+    doc = scenario.load(CONFIG, [f"tune.train.duration={horizon}"])
+    task = tune_study.problem(doc, jnp.float32)
+    setup = task.train_setup
+    loss = tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective, setup.reference)
+    params = tune.to_unconstrained(setup.gains, task.bounds)
+    fn = loss if mode is None else tune.make_gradient(loss, params, mode)
+    args = (params, setup.gains, task.train.plants, task.train.x0s)
+    tic = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - tic
+    memory = compiled.memory_analysis()
+    times = []
+    for _ in range(repeats):
+        tic = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        times.append(time.perf_counter() - tic)
+    n_samples = task.train.x0s.pos.x.shape[0]
+    return {
+        "case": case, "mode": mode, "horizon_s": horizon, "dt_s": setup.config.dt, "samples": n_samples,
+        "tuned_components": int(sum(leaf.size for leaf in jax.tree.leaves(params))),
+        "compile_s": compile_s, "run_s": min(times), "runs_s": times,
+        "xla_memory_bytes": None if memory is None else {
+            "arguments": memory.argument_size_in_bytes, "outputs": memory.output_size_in_bytes,
+            "temporaries": memory.temp_size_in_bytes},
+        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "source": _source_fingerprint(),
+    }
+
+
+def _run_worker(case: str, quick: bool) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", case] + (["--quick"] if quick else [])
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
+    if proc.returncode != 0:
+        return {"case": case, "error": f"worker exited with status {proc.returncode}"}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _table(results: dict) -> str:
+    loss = results["loss"]["run_s"]
+    lines = ["| case | horizon x samples | tuned | compile [s] | run [s] | / loss | XLA temporaries [MiB] | "
+             "peak RSS [GiB] |", "|---|---|---|---|---|---|---|---|"]
+    for case, r in results.items():
+        if "error" in r:
+            lines.append(f"| {case} | {r['error']} |")
+            continue
+        temp = r["xla_memory_bytes"]["temporaries"] / 2**20 if r["xla_memory_bytes"] else float("nan")
+        same = r["horizon_s"] == results["loss"]["horizon_s"]
+        ratio = f"{r['run_s'] / loss:.1f}" if same else "-"
+        lines.append(f"| {case} | {r['horizon_s']:g} s x {r['samples']} | {r['tuned_components']} | "
+                     f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {ratio} | {temp:.1f} | "
+                     f"{r['peak_rss_bytes'] / 2**30:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="horizons / 10 (a smoke run)")
+    parser.add_argument("--out", type=Path, default=None, help="JSON output (default: benchmarks/results/"
+                        "gradients.json, or gradients_quick.json with --quick)")
+    parser.add_argument("--worker", choices=tuple(CASES), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        sys.stdout.write(json.dumps(worker(args.worker, args.quick)) + "\n")
+        return 0
+    started, load_before = datetime.datetime.now(datetime.timezone.utc), _loadavg()
+    results = {}
+    for case in CASES:
+        _log(f"gradients: {case} ...")
+        results[case] = _run_worker(case, args.quick)
+    table = _table(results)
+    print(table)
+    big = results["reverse_100s"]
+    verdict = ("error" not in big) and big["peak_rss_bytes"] / 2**30 < MEMORY_TARGET_GIB
+    print(f"\nreverse-mode gradient over {big.get('horizon_s')} s x {big.get('samples')} samples: peak RSS "
+          f"{big.get('peak_rss_bytes', float('nan')) / 2**30:.2f} GiB (target < {MEMORY_TARGET_GIB} GiB: "
+          f"{'met' if verdict else 'not met'})")
+    from jaxquad import io
+
+    mode = "quick" if args.quick else "full"
+    out = args.out or RESULTS / ("gradients_quick.json" if args.quick else "gradients.json")
+    io.write_json(out, {**_environment("gradients", mode, started, load_before), "results": results,
+                        "ratios_to_loss": {c: r["run_s"] / results["loss"]["run_s"] for c, r in results.items()
+                                           if "error" not in r and "error" not in results["loss"]
+                                           and r["horizon_s"] == results["loss"]["horizon_s"]},
+                        "memory_target_gib": MEMORY_TARGET_GIB, "memory_target_met": verdict, "table": table})
+    _log(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,263 @@
+"""A gain-tuning study of a scenario file: what ``jaxquad tune`` runs.
+
+The scenario's ``[tune]`` sections (``schema.SECTIONS``) say which gains are tuned
+(``[tune.bounds]``: one ``[low, high]`` per tuned gain), the optimiser settings, the objective and
+the samples. Training and validation samples are drawn from the scenario's ``[montecarlo]``
+distributions with two different seeds, so validation sample i is sample i of a Monte Carlo study
+with the validation seed. Training flies the smooth law ``tune.switching`` (φ annealed from
+``tune.phi_start`` when given) over ``tune.train.duration`` with step ``tune.train.dt``; validation
+flies the scenario's own law and step over ``tune.validation.duration``. Training counts a sample
+as diverged past ``tune.train.divergence_margin`` times the ``[divergence]`` bounds, so that the
+descent, which the safeguard keeps on the near side of divergence, keeps a margin from it.
+
+Files in ``out_dir``:
+
+* ``checkpoint.npz`` and ``history.json`` (``tune.tune``; rerunning with ``resume`` continues);
+* ``gains.toml``: the tuned gains (the best validated iterate) as ``[controller.position]`` and
+  ``[controller.attitude]`` tables, a scenario file of its own (``jaxquad simulate --config``) or an
+  overlay of one (``jaxquad simulate --config FILE --gains gains.toml``);
+* ``validation/default_flown``, ``tuned_flown``, ``tuned_smooth``: Monte Carlo studies of the
+  validation samples with the default and the tuned gains under the flown switching law, and with
+  the tuned gains under the training law;
+* ``report.json``: those studies' mean metrics and the tuned-to-default ratios;
+* ``loss.png``, ``gains.png``, ``envelopes.png`` (validation error envelopes before and after) and
+  ``trajectory.png`` (the scenario's own run before and after).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Callable, NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxquad import io, montecarlo, plotting, sampling, tune
+from jaxquad import scenario as scenario_lib
+from jaxquad.rollout import rollout
+from jaxquad.schema import TUNABLE
+
+__all__ = ["Problem", "problem", "check", "settings_of", "bounds_of", "training_document", "validation_document", "draw_batch",
+           "gains_tables", "run", "REPORTED"]
+
+# Validation metrics compared before and after tuning (means over the non-diverged samples).
+REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
+
+
+def settings_of(doc: dict) -> tune.Settings:
+    """The Settings (with its Objective) of a validated scenario's ``[tune]`` sections."""
+    section, weights = scenario_lib.values(doc, "tune"), scenario_lib.values(doc, "tune.objective")
+    objective = tune.Objective(**{name: weights[name] for name in
+                                  ("position", "attitude", "transient", "effort", "chattering", "limits", "divergence",
+                                   "rate_limit", "speed_limit", "window",
+                                   "aggregate", "alpha")})
+    return tune.Settings(iterations=section["iterations"], learning_rate=section["learning_rate"],
+                         final_fraction=section["final_fraction"], clip_norm=section["clip_norm"],
+                         gradient=section["gradient"], validate_every=section["validate_every"],
+                         checkpoint_every=section["checkpoint_every"], phi_start=section["phi_start"],
+                         safeguard=section["safeguard"], objective=objective)
+
+
+def bounds_of(doc: dict, gains) -> tuple:
+    """One tune.Bound per key of ``[tune.bounds]``; TuneError when none is given."""
+    given = {name: value for name, value in doc.get("tune", {}).get("bounds", {}).items()}
+    if not given:
+        raise tune.TuneError("tune.bounds = {}: expected at least one tuned gain, e.g. theta = [0.05, 10.0]; "
+                             "accepted: " + ", ".join(TUNABLE))
+    return tuple(tune.Bound(tune.resolve(gains, name), float(low), float(high)) for name, (low, high) in given.items())
+
+
+def _with(doc: dict, changes: dict) -> dict:
+    """A deep copy of ``doc`` with ``{"section.key": value}`` set."""
+    doc = copy.deepcopy(doc)
+    for dotted, value in changes.items():
+        section, _, key = dotted.rpartition(".")
+        node = doc
+        for part in section.split("."):
+            node = node.setdefault(part, {})
+        node[key] = value
+    return doc
+
+
+def _horizon_changes(doc: dict, duration: float, dt: Optional[float] = None) -> dict:
+    """Integration and metrics settings of a run over ``duration`` (the metrics window and the
+    settling time are shortened to fit it)."""
+    metrics = scenario_lib.values(doc, "metrics")
+    changes = {"integration.duration": duration, "metrics.window": min(metrics["window"], duration),
+               "metrics.settle_time": min(metrics["settle_time"], duration), "output.trajectory": False}
+    if dt is not None:
+        changes["integration.dt"] = dt
+    return changes
+
+
+def training_document(doc: dict) -> dict:
+    """The scenario of the training runs (module docstring), validated."""
+    train = scenario_lib.values(doc, "tune.train")
+    changes = _horizon_changes(doc, train["duration"], train["dt"])
+    changes["controller.attitude.switching"] = scenario_lib.values(doc, "tune")["switching"]
+    bounds = scenario_lib.values(doc, "divergence")
+    changes.update({f"divergence.{name}": train["divergence_margin"] * value for name, value in bounds.items()})
+    out = _with(doc, changes)
+    _validate(out, "tune.train")
+    return out
+
+
+def validation_document(doc: dict, switching: Optional[str] = None) -> dict:
+    """The scenario of the validation runs (its own law, or ``switching``), validated."""
+    validation = scenario_lib.values(doc, "tune.validation")
+    duration = validation["duration"] or scenario_lib.values(doc, "integration")["duration"]
+    changes = _horizon_changes(doc, duration)
+    changes.update({"montecarlo.samples": validation["samples"], "montecarlo.seed": validation["seed"]})
+    if switching is not None:
+        changes["controller.attitude.switching"] = switching
+    out = _with(doc, changes)
+    _validate(out, "tune.validation")
+    return out
+
+
+def _validate(doc: dict, section: str) -> None:
+    """Validate a derived scenario; its errors name the ``[tune]`` key that caused them."""
+    try:
+        scenario_lib.validate(doc)
+    except scenario_lib.ScenarioError as err:
+        raise scenario_lib.ScenarioError(f"[{section}] gives a run that is not accepted: {err}") from None
+
+
+def draw_batch(doc: dict, setup: scenario_lib.Setup, seed: int, n_samples: int) -> tune.Batch:
+    """Samples 0 … n − 1 of the scenario's distributions under ``seed``, for ``setup``'s horizon."""
+    nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
+    batch, _ = jax.jit(sampling.draw, static_argnums=(1, 4))(
+        jax.random.key(seed), sampling.dispersions(doc), nominal, np.arange(n_samples), setup.config.duration)
+    return tune.Batch(batch.plant, batch.x0)
+
+
+def gains_tables(gains, doc: dict) -> dict:
+    """``{"controller.position": {...}, "controller.attitude": {...}}`` of a gains pytree, in the
+    scenario file's keys (``power`` becomes ``c1``/``c2`` with the scenario's ``c2``)."""
+    pos, att = gains.position, gains.attitude
+    c2 = scenario_lib.values(doc, "controller.attitude")["c2"]
+    vector = lambda v: [float(c) for c in v]  # noqa: E731
+    return {
+        "controller.position": {"theta": vector(pos.theta), "eta": vector(pos.eta), "psi_hat0": vector(pos.psi_hat0)},
+        "controller.attitude": {"gamma1": float(att.gamma1), "c1": float(att.power) * c2, "c2": c2,
+                                "mu1": float(att.mu1), "lambda": float(att.lam),
+                                "Lambda_hat0": vector(att.Lambda_hat0), "eps": float(att.eps), "phi": float(att.phi)},
+    }
+
+
+def _overlay(doc: dict, tables: dict) -> dict:
+    return _with(doc, {f"{section}.{key}": value for section, keys in tables.items() for key, value in keys.items()})
+
+
+def check(doc: dict) -> None:
+    """Raise ScenarioError or TuneError, naming the key, at the first ``[tune]`` setting that is not
+    accepted: the schema, the relations between keys, the derived runs and the bounds (nothing is
+    compiled)."""
+    scenario_lib.validate(doc)
+    train, validation = scenario_lib.values(doc, "tune.train"), scenario_lib.values(doc, "tune.validation")
+    if train["seed"] == validation["seed"]:
+        raise tune.TuneError(f"tune.validation.seed = {validation['seed']!r}: expected a seed other than "
+                             f"tune.train.seed = {train['seed']!r} (validation samples must be held out)")
+    tune.check_settings(settings_of(doc))
+    training_document(doc)
+    validation_document(doc)
+    gains = scenario_lib.build(doc, jax.dtypes.canonicalize_dtype(jnp.float64)).gains
+    tune.check_bounds(gains, bounds_of(doc, gains))
+
+
+def _scenario_trajectory(doc: dict, dtype) -> dict:
+    """The trajectory of the scenario's own run, as NumPy arrays."""
+    setup = scenario_lib.build(_with(doc, {"output.trajectory": True}), dtype)
+    result = jax.jit(rollout, static_argnums=(0, 1))(setup.controller, setup.config, setup.gains, setup.plant,
+                                                     setup.reference, setup.x0)
+    return {name: np.asarray(value) for name, value in result.trajectory._asdict().items()}
+
+
+class Problem(NamedTuple):
+    """A tuning problem: the training and validation (flown) setups, the tuned gains' bounds, the
+    settings and the two batches of samples."""
+
+    train_setup: scenario_lib.Setup
+    flown_setup: scenario_lib.Setup
+    bounds: tuple
+    settings: tune.Settings
+    train: tune.Batch
+    validation: tune.Batch
+
+
+def problem(doc: dict, dtype=jnp.float32) -> Problem:
+    """The Problem of a scenario's ``[tune]`` sections (``check`` first: errors before compiling)."""
+    check(doc)
+    train_setup = scenario_lib.build(training_document(doc), dtype)
+    flown_setup = scenario_lib.build(validation_document(doc), dtype)
+    train_values, validation_values = scenario_lib.values(doc, "tune.train"), scenario_lib.values(doc, "tune.validation")
+    return Problem(train_setup, flown_setup, bounds_of(doc, train_setup.gains), settings_of(doc),
+                   draw_batch(doc, train_setup, train_values["seed"], train_values["samples"]),
+                   draw_batch(doc, flown_setup, validation_values["seed"], validation_values["samples"]))
+
+
+def run(doc: dict, out_dir, dtype=jnp.float32, resume: bool = False,
+        progress: Optional[Callable] = None, evaluate: bool = True) -> dict:
+    """Tune the gains of a scenario (module docstring) and return the report (``report.json``).
+
+    Raises ScenarioError or TuneError, naming the key, before anything is compiled.
+    """
+    doc = copy.deepcopy(doc)
+    task = problem(doc, dtype)
+    settings, bounds, train_setup, flown_setup = task.settings, task.bounds, task.train_setup, task.flown_setup
+    out_dir = Path(out_dir)
+    result = tune.tune(train_setup.controller, train_setup.config, train_setup.gains, bounds, settings,
+                       train_setup.reference, task.train, validation=task.validation,
+                       validation_config=flown_setup.config, validation_controller=flown_setup.controller,
+                       out_dir=out_dir, resume=resume, progress=progress)
+    best = result["best"]
+    tables = gains_tables(best["gains"], doc)
+    header = (f"Gains tuned by `jaxquad tune` (iteration {best['iteration']} of {settings.iterations}, the best "
+              f"validated).\nTuned: {', '.join('.'.join(b.path) for b in bounds)}.\nUse: jaxquad simulate --config "
+              "SCENARIO --gains gains.toml")
+    io.write_toml(out_dir / "gains.toml", tables, header)
+    report = {"best_iteration": best["iteration"], "iterations": settings.iterations,
+              "tuned": [".".join(b.path) for b in bounds], "gains": tables,
+              "seconds": result["history"][-1]["seconds"] if result["history"] else 0.0}
+    if evaluate:
+        report.update(_evaluate(doc, tables, dtype, out_dir, result["history"]))
+    io.write_json(out_dir / "report.json", report)
+    return report
+
+
+def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> dict:
+    """Monte Carlo studies of the validation samples (module docstring) and the figures."""
+    smooth = scenario_lib.values(doc, "tune")["switching"]
+    flown = scenario_lib.values(doc, "controller.attitude")["switching"]
+    studies, rows = {}, {}
+    for label, gains_doc, law, switching in (("default", {}, "flown", None), ("tuned", tables, "flown", None),
+                                             ("tuned", tables, "smooth", smooth)):
+        name = f"{label}_{law}"
+        study_doc = _overlay(validation_document(doc, switching), gains_doc)
+        studies[name] = montecarlo.montecarlo(study_doc, out_dir=out_dir / "validation" / name, dtype=dtype,
+                                              figures=False)
+        rows[name] = _row(studies[name].columns)
+    ratios = {metric: rows["tuned_flown"][metric] / rows["default_flown"][metric]
+              for metric in REPORTED if metric != "diverged" and rows["default_flown"][metric]}
+    runs = {"default": _scenario_trajectory(doc, dtype), "tuned": _scenario_trajectory(_overlay(doc, tables), dtype)}
+    figures = plotting.save_tuning_figures(history, {label: (studies[f"{label}_flown"].columns,
+                                                             studies[f"{label}_flown"].t)
+                                                     for label in ("default", "tuned")}, runs, out_dir)
+    return {"laws": {"flown": flown, "smooth": smooth}, "validation": rows, "ratios_flown": ratios,
+            "figures": [p.name for p in figures]}
+
+
+def _row(columns: dict) -> dict:
+    """Mean of each REPORTED metric over the non-diverged samples, and the diverged count."""
+    ok = ~np.asarray(columns["diverged"], bool)
+    row = {"diverged": int(np.sum(~ok)), "samples": int(ok.size)}
+    for metric in REPORTED:
+        if metric == "diverged":
+            continue
+        values = np.asarray(columns[metric])
+        values = np.linalg.norm(values, axis=-1) if values.ndim > 1 else values
+        row[metric] = float(np.mean(values[ok])) if ok.any() else math.nan
+    return row

@@ -1,0 +1,109 @@
+"""`jaxquad tune` from a scenario file: errors before compiling, the gains file read back as a
+scenario, and one small end-to-end run whose gains `jaxquad simulate --gains` flies."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxquad import io, scenario, tune, tune_study
+from jaxquad.schema import TUNABLE
+
+
+def _doc(*overrides):
+    return scenario.load(None, ["tune.bounds.mu1=[1.0, 50.0]", *overrides])
+
+
+@pytest.mark.parametrize("overrides, error, message", [
+    (["tune.bounds.kp=[1.0, 2.0]"], scenario.ScenarioError,
+     r"^tune.bounds.kp = \[1.0, 2.0\]: unknown key; accepted keys here: Lambda_hat0, eps, eta, gamma1, lambda, "),
+    (["tune.learning_rate=0"], scenario.ScenarioError, r"^tune.learning_rate = 0: expected a finite number > 0$"),
+    (["tune.learning_rate=-0.01"], scenario.ScenarioError, r"^tune.learning_rate = -0.01: expected a finite number > 0"),
+    (["tune.bounds.mu1=[20.0, 50.0]"], tune.TuneError,
+     r"^attitude.mu1 = 10.0: outside its bounds; expected 20.0 < value < 50.0$"),
+    (["tune.bounds.theta=[0.5, 0.1]"], tune.TuneError, r"^tune.bounds.position.theta = \[0.5, 0.1\]: expected 0 <= low"),
+    (["tune.validation.seed=1"], tune.TuneError, r"^tune.validation.seed = 1: expected a seed other than "
+                                                r"tune.train.seed = 1 \(validation samples must be held out\)$"),
+    (["tune.train.dt=0.007"], scenario.ScenarioError,
+     r"^\[tune.train\] gives a run that is not accepted: integration.dt = 0.007: must divide integration.duration"),
+    (["tune.gradient='central'"], scenario.ScenarioError, r"^tune.gradient = 'central': expected one of 'auto', "),
+])
+def test_bad_tuning_settings_name_the_key(overrides, error, message):
+    with pytest.raises(error, match=message):
+        tune_study.check(_doc(*overrides))
+
+
+def test_a_study_without_tuned_gains_is_refused():
+    with pytest.raises(tune.TuneError, match=r"^tune.bounds = \{\}: expected at least one tuned gain"):
+        tune_study.check(scenario.load())
+
+
+def test_every_tunable_name_resolves(paper_setup):
+    for name in TUNABLE:
+        assert tune.resolve(paper_setup.gains, name)[-1] in (name, "lam", "power")
+
+
+def test_gains_file_is_a_scenario_that_rebuilds_the_gains(tmp_path, paper_setup):
+    gains = paper_setup.gains
+    changed = gains._replace(position=gains.position._replace(theta=gains.position.theta * 1.7),
+                             attitude=gains.attitude._replace(mu1=jnp.asarray(23.5), power=jnp.asarray(0.55)))
+    path = tmp_path / "gains.toml"
+    io.write_toml(path, tune_study.gains_tables(changed, scenario.load()), "tuned\ngains")
+    assert path.read_text().startswith("# tuned\n# gains\n\n[controller.position]\ntheta = [")
+    rebuilt = scenario.build(scenario.load(None, (), path), jnp.float64).gains
+    for a, b in zip(jax.tree.leaves(rebuilt), jax.tree.leaves(changed)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-15)
+    alone = scenario.build(scenario.load(path), jnp.float64).gains  # a scenario file by itself
+    assert float(alone.attitude.mu1) == 23.5
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "jaxquad.cli", *args], capture_output=True, text=True, timeout=1200)
+
+
+def test_cli_rejects_bad_tuning_input_in_one_line_before_compiling(tmp_path):
+    proc = _cli("tune", "--out", str(tmp_path / "out"), "--set", "tune.bounds.mu1=[1.0, 50.0]",
+                "--set", "tune.learning_rate=0")
+    assert proc.returncode == 2
+    assert [line for line in proc.stderr.splitlines() if line.strip()] == [
+        "jaxquad tune: error: tune.learning_rate = 0: expected a finite number > 0"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
+    """Two iterations on two 1-s samples: the files, the progress lines, the before/after report
+    (a run of the validation studies agrees with the validation inside the loop), and the gains
+    flown by `jaxquad simulate --gains`."""
+    out = tmp_path / "tuned"
+    short = ["--set", "tune.iterations=2", "--set", "tune.validate_every=1", "--set", "tune.train.samples=2",
+             "--set", "tune.validation.samples=2", "--set", "tune.train.duration=1.0",
+             "--set", "tune.validation.duration=1.0", "--set", "metrics.window=0.5", "--set", "metrics.settle_time=0.5",
+             "--set", "tune.bounds.mu1=[1.0, 50.0]", "--set", "tune.learning_rate=0.2", "--set", "tune.gradient=forward"]
+    proc = _cli("tune", "--x64", "--out", str(out), *short)
+    assert proc.returncode == 0, proc.stderr
+    assert "iteration    2/2" in proc.stderr and "ETA" in proc.stderr and "validation: loss" in proc.stderr
+    history = json.loads((out / "history.json").read_text())
+    report = json.loads((out / "report.json").read_text())
+    assert [r["iteration"] for r in history] == [1, 2]
+    assert history[1]["gains"]["attitude.mu1"] != 10.0
+    best = min(history, key=lambda r: r["validation"]["loss"])
+    assert report["best_iteration"] == best["iteration"]
+    tuned = report["validation"]["tuned_flown"]
+    np.testing.assert_allclose(tuned["pos_rms_window"], best["validation"]["pos_rms_window"], rtol=1e-6)
+    assert set(report["validation"]) == {"default_flown", "tuned_flown", "tuned_smooth"}
+    for name in ("loss.png", "gains.png", "envelopes.png", "trajectory.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    mu1 = best["gains"]["attitude.mu1"]
+    assert f"mu1 = {mu1!r}" in (out / "gains.toml").read_text()
+
+    flown = tmp_path / "flown"
+    proc = _cli("simulate", "--x64", "--gains", str(out / "gains.toml"), "--out", str(flown),
+                "--set", "integration.duration=1.0", "--set", "metrics.window=0.5", "--set", "metrics.settle_time=0.5",
+                "--set", "output.figures=false")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((flown / "summary.json").read_text())
+    assert summary["config"]["controller"]["attitude"]["mu1"] == mu1
