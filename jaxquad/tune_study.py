@@ -7,8 +7,8 @@ distributions with two different seeds, so validation sample i is sample i of a 
 with the validation seed. Training flies the smooth law ``tune.switching`` (φ annealed from
 ``tune.phi_start`` when given) over ``tune.train.duration`` with step ``tune.train.dt``; validation
 flies the scenario's own law and step over ``tune.validation.duration``. Training counts a sample
-as diverged past ``tune.train.divergence_margin`` times the ``[divergence]`` bounds, so that the
-descent, which the safeguard keeps on the near side of divergence, keeps a margin from it.
+as diverged past ``tune.train.divergence_margin`` times the ``[divergence]`` bounds (a margin for
+the validation runs).
 
 Files in ``out_dir``:
 
@@ -40,8 +40,8 @@ from jaxquad import scenario as scenario_lib
 from jaxquad.rollout import rollout
 from jaxquad.schema import TUNABLE
 
-__all__ = ["Problem", "problem", "check", "settings_of", "bounds_of", "training_document", "validation_document", "draw_batch",
-           "gains_tables", "run", "REPORTED"]
+__all__ = ["Problem", "problem", "check", "settings_of", "bounds_of", "training_document", "validation_document",
+           "draw_batch", "gains_tables", "run", "REPORTED"]
 
 # Validation metrics compared before and after tuning (means over the non-diverged samples).
 REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
@@ -50,10 +50,7 @@ REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "to
 def settings_of(doc: dict) -> tune.Settings:
     """The Settings (with its Objective) of a validated scenario's ``[tune]`` sections."""
     section, weights = scenario_lib.values(doc, "tune"), scenario_lib.values(doc, "tune.objective")
-    objective = tune.Objective(**{name: weights[name] for name in
-                                  ("position", "attitude", "transient", "effort", "chattering", "limits", "divergence",
-                                   "rate_limit", "speed_limit", "window",
-                                   "aggregate", "alpha")})
+    objective = tune.Objective(**{name: weights[name] for name in tune.Objective.__dataclass_fields__})
     return tune.Settings(iterations=section["iterations"], learning_rate=section["learning_rate"],
                          final_fraction=section["final_fraction"], clip_norm=section["clip_norm"],
                          gradient=section["gradient"], validate_every=section["validate_every"],

@@ -40,7 +40,8 @@ METHODS = ("gradient", "cmaes", "random")
 
 
 class Trace:
-    """Best training cost so far against wall-clock time, and the candidate that reached it."""
+    """Best training cost so far against wall-clock time, the candidate that reached it, and the
+    number of objective evaluations (each over every training sample)."""
 
     def __init__(self):
         self.start = time.perf_counter()
@@ -74,7 +75,7 @@ def run_gradient(task, budget, u0, unravel, log):
     def progress(record):
         trace.times.append(record["seconds"])
         trace.costs.append(min(record["loss"], trace.costs[-1] if trace.costs else math.inf))
-        trace.evaluations += task.train.x0s.pos.x.shape[0]
+        trace.evaluations += 1  # one objective value with its gradient
         log(f"gradient  iteration {record['iteration']:3d}  loss {record['loss']:.5g}  {record['seconds']:6.0f} s")
 
     result = tune.tune(setup.controller, setup.config, setup.gains, task.bounds, task.settings, setup.reference,
@@ -197,13 +198,14 @@ def main(argv=None) -> int:
 
 def _table(rows: dict, budget: float) -> str:
     lines = [f"Budget {budget:.0f} s of wall-clock per method (compilation included).", "",
-             "| method | rollouts | training cost | validation cost | validation position RMS (window) [m] | "
-             "torque RMS [N m] | diverged |", "|---|---|---|---|---|---|---|"]
+             "| method | objective evaluations | training cost | validation cost | validation position RMS "
+             "(window) [m] | position RMS (run) [m] | thrust RMS [N] | torque RMS [N m] | diverged |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, row in rows.items():
         v = row["validation"]
         training = "-" if row["training"] is None else f"{row['training']:.4f}"
         lines.append(f"| {name} | {row['evaluations']} | {training} | {v['loss']:.4f} | {v['pos_rms_window']:.4f} | "
-                     f"{v['torque_rms']:.3f} | {v['diverged']} |")
+                     f"{v['pos_rms']:.4f} | {v['thrust_rms']:.2f} | {v['torque_rms']:.3f} | {v['diverged']} |")
     return "\n".join(lines)
 
 
