@@ -197,9 +197,6 @@ def _chunk_rollout(scenario_json: str, dtype_name: str, record_steps: int):
     return jax.jit(simulate)
 
 
-_draw = jax.jit(sampling.draw, static_argnums=(1, 4))
-
-
 class _Chunks:
     """Draws and simulates the chunks of a study, sharded over a 1-D mesh of all devices."""
 
@@ -226,7 +223,7 @@ class _Chunks:
     def run(self, chunk: int, n_samples: int) -> dict:
         """Columns of chunk ``chunk`` (padding dropped): index, drawn values, metrics, series."""
         indices = chunk * self.size + np.arange(self.size)
-        batch, drawn = _draw(self.key, self.dispersions, self.nominal, indices, self.horizon)
+        batch, drawn = sampling.draw_jit(self.key, self.dispersions, self.nominal, indices, self.horizon)
         batch = jax.tree.map(self._global, jax.device_get(batch))
         reference = jax.device_put(self.reference, self.replicated)
         out = self.simulate(batch.gains, batch.plant, reference, batch.x0)

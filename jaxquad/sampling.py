@@ -35,7 +35,7 @@ from jaxquad.rollout import Plant
 from jaxquad.schema import DISPERSED
 from jaxquad.vector import Vector3
 
-__all__ = ["Dispersion", "Sample", "dispersions", "draw", "ATTITUDE_AXIS"]
+__all__ = ["Dispersion", "Sample", "dispersions", "draw", "draw_jit", "ATTITUDE_AXIS"]
 
 ATTITUDE_AXIS = "initial.attitude_axis"  # the column of the drawn rotation axes
 GUST_CORRELATION_TIME = 1.0  # [s], of the gusts drawn by montecarlo.disturbance.*.gust_sigma
@@ -228,3 +228,7 @@ def draw(key, dispersions: tuple, nominal: Sample, indices, horizon: float):
         return _assemble(nominal, values, sample_key, horizon), values
 
     return jax.vmap(one)(jnp.asarray(indices, jnp.uint32))
+
+
+# ``draw`` compiled once per (dispersions, horizon), shared by every caller.
+draw_jit = jax.jit(draw, static_argnums=(1, 4))

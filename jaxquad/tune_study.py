@@ -27,7 +27,6 @@ Files in ``out_dir``:
 from __future__ import annotations
 
 import copy
-import math
 from pathlib import Path
 from typing import Callable, NamedTuple, Optional
 
@@ -37,13 +36,14 @@ import numpy as np
 
 from jaxquad import io, montecarlo, plotting, sampling, tune
 from jaxquad import scenario as scenario_lib
+from jaxquad.metrics import Metrics
 from jaxquad.rollout import rollout
 from jaxquad.schema import TUNABLE
 
 __all__ = ["Problem", "problem", "check", "settings_of", "bounds_of", "training_document", "validation_document",
            "draw_batch", "gains_tables", "run", "REPORTED"]
 
-# Validation metrics compared before and after tuning (means over the non-diverged samples).
+# Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
 REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
 
 
@@ -126,8 +126,8 @@ def _validate(doc: dict, section: str) -> None:
 def draw_batch(doc: dict, setup: scenario_lib.Setup, seed: int, n_samples: int) -> tune.Batch:
     """Samples 0 … n − 1 of the scenario's distributions under ``seed``, for ``setup``'s horizon."""
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-    batch, _ = jax.jit(sampling.draw, static_argnums=(1, 4))(
-        jax.random.key(seed), sampling.dispersions(doc), nominal, np.arange(n_samples), setup.config.duration)
+    batch, _ = sampling.draw_jit(jax.random.key(seed), sampling.dispersions(doc), nominal, np.arange(n_samples),
+                                 setup.config.duration)
     return tune.Batch(batch.plant, batch.x0)
 
 
@@ -248,13 +248,6 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
 
 
 def _row(columns: dict) -> dict:
-    """Mean of each REPORTED metric over the non-diverged samples, and the diverged count."""
-    ok = ~np.asarray(columns["diverged"], bool)
-    row = {"diverged": int(np.sum(~ok)), "samples": int(ok.size)}
-    for metric in REPORTED:
-        if metric == "diverged":
-            continue
-        values = np.asarray(columns[metric])
-        values = np.linalg.norm(values, axis=-1) if values.ndim > 1 else values
-        row[metric] = float(np.mean(values[ok])) if ok.any() else math.nan
-    return row
+    """``tune.mean_metrics`` of a study's columns, and the number of samples."""
+    metrics = Metrics(**{name: columns[name] for name in Metrics._fields})
+    return {**tune.mean_metrics(metrics), "samples": int(np.size(columns["diverged"]))}
