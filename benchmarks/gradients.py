@@ -48,7 +48,9 @@ def worker(case: str, quick: bool) -> dict:
     import jax.numpy as jnp
 
     jax.config.update("jax_compilation_cache_dir", None)
-    from jaxquad import scenario, tune, tune_study
+    from jaxquad.config import scenario
+    from jaxquad.studies import tuning as tune
+    from jaxquad.app import tune_study
 
     mode, horizon, repeats = CASES[case]
     horizon = horizon / 10 if quick else horizon
@@ -128,7 +130,7 @@ def main(argv=None) -> int:
     print(f"\nreverse-mode gradient over {big.get('horizon_s')} s x {big.get('samples')} samples: peak RSS "
           f"{big.get('peak_rss_bytes', float('nan')) / 2**30:.2f} GiB (target < {MEMORY_TARGET_GIB} GiB: "
           f"{'met' if verdict else 'not met'})")
-    from jaxquad import io
+    from jaxquad.app import io
 
     mode = "quick" if args.quick else "full"
     out = args.out or RESULTS / ("gradients_quick.json" if args.quick else "gradients.json")

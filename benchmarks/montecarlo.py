@@ -2,7 +2,7 @@
 
     python benchmarks/montecarlo.py [--quick | --gpu] [--out benchmarks/results/montecarlo.json]
 
-Measures sample-steps per second (samples x RK4 steps / seconds) of ``jaxquad.montecarlo`` on the
+Measures sample-steps per second (samples x RK4 steps / seconds) of ``jaxquad.studies.montecarlo`` on the
 default "paper" scenario (full QABC + QASMC loop, controller at every RK4 stage, dt = 1 ms) with
 dispersed mass, inertia and initial state, for each batch size (one chunk of that many samples),
 each precision (float32, float64) and each number of devices:
@@ -64,7 +64,8 @@ def worker(precision: str, mode: str) -> dict:
     jax.config.update("jax_enable_x64", precision == "float64")
     import jax.numpy as jnp
 
-    from jaxquad import montecarlo, scenario
+    from jaxquad.studies import montecarlo
+    from jaxquad.config import scenario
 
     plan = MODES[mode]
     out = {"precision": precision, "devices": jax.device_count(), "device_kind": jax.devices()[0].device_kind,
@@ -149,7 +150,7 @@ def _table(runs: list, numpy: dict) -> str:
 def parent(args) -> int:
     import jax
 
-    from jaxquad import io
+    from jaxquad.app import io
 
     mode = "gpu" if args.gpu else "quick" if args.quick else "full"
     plan = MODES[mode]

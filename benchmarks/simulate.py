@@ -17,7 +17,7 @@ Measures, for each precision:
 ``jax_enable_x64`` is a process-wide switch, so each precision runs in its own subprocess (this
 script re-invoked with ``--worker --precision P``; it prints one JSON object on stdout). The
 parent prints a table (rows: measurements, columns: float32 / float64) and writes the JSON
-atomically with ``jaxquad.io.write_json``. JAX's persistent compilation cache is switched off in
+atomically with ``jaxquad.app.io.write_json``. JAX's persistent compilation cache is switched off in
 the workers so that compile times are true cold-compile times.
 
 Target: the default 100 s run in under 1 s after compilation on the 2-core CPU; the JSON records
@@ -129,7 +129,7 @@ def _perturbed_batch(setup, size: int, dtype, seed: int):
     import jax.numpy as jnp
     import numpy as np
 
-    from jaxquad.vector import Vector3
+    from jaxquad.math.vector import Vector3
 
     rng = np.random.default_rng(seed)
     stack = lambda leaf: jnp.broadcast_to(leaf, (size,) + leaf.shape)  # noqa: E731
@@ -172,8 +172,8 @@ def worker(precision: str, mode: str) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from jaxquad import scenario
-    from jaxquad.rollout import Simulator, rollout
+    from jaxquad.config import scenario
+    from jaxquad.sim.rollout import Simulator, rollout
 
     plan = MODES[mode]
     dtype = jnp.dtype(precision)
@@ -333,7 +333,7 @@ def _table(results: dict, plan: dict) -> str:
 def parent(args) -> int:
     import jax
 
-    from jaxquad import io
+    from jaxquad.app import io
 
     mode = "quick" if args.quick else "full"
     plan = MODES[mode]

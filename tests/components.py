@@ -3,8 +3,8 @@
 import jax
 import jax.numpy as jnp
 
-from jaxquad.quaternion import Quaternion
-from jaxquad.vector import Vector3
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.vector import Vector3
 
 
 def components(array):

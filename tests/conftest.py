@@ -10,6 +10,6 @@ jax.config.update("jax_numpy_dtype_promotion", "strict")
 @pytest.fixture(scope="session")
 def paper_setup():
     """The built-in paper scenario as float64 pytrees (scenario.Setup)."""
-    from jaxquad import scenario
+    from jaxquad.config import scenario
 
     return scenario.build(scenario.load(), jax.numpy.float64)

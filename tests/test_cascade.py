@@ -5,12 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import quaternion as quat
-from jaxquad import scenario, trajectories
+from jaxquad.math import quaternion as quat
+from jaxquad.config import scenario
+from jaxquad import trajectories
 from jaxquad.controllers import cascade, qabc
-from jaxquad.dynamics import Command, PlantState, plant_derivative
-from jaxquad.rollout import Simulator
-from jaxquad.smooth import switch
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
+from jaxquad.sim.rollout import Simulator
+from jaxquad.math.smooth import switch
 
 from components import arrays, components
 

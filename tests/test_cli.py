@@ -10,7 +10,7 @@ import numpy as np
 def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
-        [sys.executable, "-m", "jaxquad.cli", "simulate", "--x64", "--out", str(out),
+        [sys.executable, "-m", "jaxquad.app.cli", "simulate", "--x64", "--out", str(out),
          "--set", "integration.duration=4", "--set", "metrics.window=2", "--set", "metrics.settle_time=2",
          "--set", "output.log_every=10"],
         capture_output=True, text=True, timeout=900)

@@ -7,7 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from jaxquad import compare, laws, scenario
+from jaxquad.studies import compare
+from jaxquad.config import laws
+from jaxquad.config import scenario
 
 SHORT = """
 name = "short"
@@ -60,7 +62,7 @@ def test_compare_writes_one_row_per_law_on_the_same_samples(tmp_path):
     config = tmp_path / "compare.toml"
     config.write_text(f'[compare]\ncontrollers = ["qabc_qasmc", "euler_fts"]\nscenarios = ["{path}"]\n'
                       f'samples = 3\ndir = "{out}"\n')
-    run = subprocess.run([sys.executable, "-m", "jaxquad.cli", "compare", "--config", str(config), "--x64"],
+    run = subprocess.run([sys.executable, "-m", "jaxquad.app.cli", "compare", "--config", str(config), "--x64"],
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     rows = json.loads((out / "comparison.json").read_text())["rows"]

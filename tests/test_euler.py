@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import euler
-from jaxquad import quaternion as quat
+from jaxquad.math import euler
+from jaxquad.math import quaternion as quat
 
 from components import arrays, components
 

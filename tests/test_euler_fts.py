@@ -7,12 +7,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import scenario, trajectories
-from jaxquad import quaternion as quat
+from jaxquad.config import scenario
+from jaxquad import trajectories
+from jaxquad.math import quaternion as quat
 from jaxquad.controllers import euler_fts, qabc
-from jaxquad.dynamics import PlantState, plant_derivative, translational_acceleration
-from jaxquad.rollout import Simulator, rollout
-from jaxquad.smooth import switch
+from jaxquad.plant.dynamics import PlantState, plant_derivative, translational_acceleration
+from jaxquad.sim.rollout import Simulator, rollout
+from jaxquad.math.smooth import switch
 
 from components import arrays, components
 

@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import scenario
-from jaxquad.rollout import rollout
-from jaxquad.vector import Vector3
+from jaxquad.config import scenario
+from jaxquad.sim.rollout import rollout
+from jaxquad.math.vector import Vector3
 
 HORIZON = 10.0  # [s]; the loss is the position RMS over the last 10 s, i.e. the whole run
 

@@ -17,13 +17,13 @@ from jax.flatten_util import ravel_pytree
 from scipy.integrate import solve_ivp
 
 from components import components
-from jaxquad import quaternion as quat
-from jaxquad import scenario
-from jaxquad.dynamics import Command, PlantState, plant_derivative, saturate
-from jaxquad.integrators import euler_step, rk4_step
-from jaxquad.uncertainty import paper_truth, true_parameters
-from jaxquad.vector import Vector3
-from jaxquad.vehicle import paper_vehicle
+from jaxquad.math import quaternion as quat
+from jaxquad.config import scenario
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative, saturate
+from jaxquad.sim.integrators import euler_step, rk4_step
+from jaxquad.plant.truth_model import paper_truth, true_parameters
+from jaxquad.math.vector import Vector3
+from jaxquad.plant.vehicle import paper_vehicle
 
 F64 = jnp.float64
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-12)

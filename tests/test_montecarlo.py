@@ -14,9 +14,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jaxquad import montecarlo, scenario, schema
-from jaxquad.metrics import Metrics
-from jaxquad.rollout import Simulator
+from jaxquad.studies import montecarlo
+from jaxquad.config import scenario
+from jaxquad.config import schema
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["integration.duration=2", "metrics.window=1", "metrics.settle_time=1", "montecarlo.record_every=0.25"]
@@ -191,7 +193,7 @@ def test_record_interval_must_fit_the_run():
 def _cli(*args):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("XLA_FLAGS", None)
-    return subprocess.run([sys.executable, "-m", "jaxquad.cli", *args], capture_output=True, text=True, cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "jaxquad.app.cli", *args], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=900)
 
 

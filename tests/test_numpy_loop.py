@@ -6,8 +6,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import scenario
-from jaxquad.rollout import Simulator
+from jaxquad.config import scenario
+from jaxquad.sim.rollout import Simulator
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import numpy_loop  # noqa: E402

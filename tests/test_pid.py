@@ -8,12 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import quaternion as quat
-from jaxquad import scenario, signals, trajectories, uncertainty, vehicle
+from jaxquad.math import quaternion as quat
+from jaxquad.config import scenario
+from jaxquad.plant import signals
+from jaxquad import trajectories
+from jaxquad.plant import truth_model
+from jaxquad.plant import vehicle
 from jaxquad.controllers import pid
-from jaxquad.dynamics import PlantState
-from jaxquad.rollout import Plant, SimConfig, rollout
-from jaxquad.vector import Vector3
+from jaxquad.plant.dynamics import PlantState
+from jaxquad.sim.rollout import Plant, SimConfig, rollout
+from jaxquad.math.vector import Vector3
 
 from components import components
 
@@ -52,7 +56,7 @@ def test_integral_removes_the_offset_of_a_constant_mass_mismatch(with_integral):
     """
     veh = vehicle.paper_vehicle()
     excess = 0.2
-    truth = uncertainty.TruthModel(mass=signals.constant(excess),
+    truth = truth_model.TruthModel(mass=signals.constant(excess),
                                    inertia=signals.per_axis(signals.constant, 0.0))
     gains = _default_gains()
     if not with_integral:
@@ -87,7 +91,7 @@ def test_attitude_step_decays_like_the_predicted_second_order_system(axis):
     direction[axis] = 1.0
     x0 = _at_rest(quat.from_axis_angle(components(direction), jnp.asarray(angle0)))
     config = SimConfig(dt=0.002, duration=1.5, log_every=5, metrics_window=0.5, settle_time=0.0)
-    traj = _run(gains, Plant(veh, uncertainty.nominal_truth()), x0, config).trajectory
+    traj = _run(gains, Plant(veh, truth_model.nominal_truth()), x0, config).trajectory
     q = np.asarray(traj.quat)
     angle = 2.0 * np.arctan2(q[:, 1 + axis], q[:, 0])
     k_att, k_rate = float(gains.k_att[axis]), float(gains.k_rate[axis])

@@ -11,8 +11,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from components import arrays, components
-from jaxquad import quaternion as quat
-from jaxquad.quaternion import Quaternion
+from jaxquad.math import quaternion as quat
+from jaxquad.math.quaternion import Quaternion
 
 F64 = jnp.float64
 TOL = 1e-12

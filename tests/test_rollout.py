@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from components import components
-from jaxquad import scenario
-from jaxquad.rollout import Plant, Simulator, rollout
+from jaxquad.config import scenario
+from jaxquad.sim.rollout import Plant, Simulator, rollout
 
 HORIZON = 2.0
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxquad.dynamics import Command
-from jaxquad.integrators import rk4_step
-from jaxquad.rotors import allocation, hover_speed, mix, motor_rate, plus_layout, wrench, x_layout
-from jaxquad.vector import Vector3
+from jaxquad.plant.dynamics import Command
+from jaxquad.sim.integrators import rk4_step
+from jaxquad.plant.rotors import allocation, hover_speed, mix, motor_rate, plus_layout, wrench, x_layout
+from jaxquad.math.vector import Vector3
 
 F64 = jnp.float64
 RNG = np.random.RandomState(11)

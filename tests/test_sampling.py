@@ -8,8 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import quaternion as quat
-from jaxquad import sampling, scenario, schema
+from jaxquad.math import quaternion as quat
+from jaxquad.studies import sampling
+from jaxquad.config import scenario
+from jaxquad.config import schema
 
 DISPERSED = [
     "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 0.3 }",

@@ -8,7 +8,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import pytest
 
-from jaxquad import scenario, schema
+from jaxquad.config import scenario
+from jaxquad.config import schema
 
 BAD_INPUTS = [
     # (override, key named in the message, words of what is accepted)
@@ -117,7 +118,7 @@ def test_readme_reference_is_generated_from_the_schema():
 
 def test_cli_rejects_bad_input_before_compiling(tmp_path):
     tic = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "jaxquad.cli", "simulate", "--set", "vehicle.mass=-1",
+    proc = subprocess.run([sys.executable, "-m", "jaxquad.app.cli", "simulate", "--set", "vehicle.mass=-1",
                            "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]

@@ -9,11 +9,14 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxquad import quaternion as quat
-from jaxquad import scenario, trajectories, uncertainty, vehicle
+from jaxquad.math import quaternion as quat
+from jaxquad.config import scenario
+from jaxquad import trajectories
+from jaxquad.plant import truth_model
+from jaxquad.plant import vehicle
 from jaxquad.controllers import qabc, se3
-from jaxquad.dynamics import PlantState, translational_acceleration
-from jaxquad.rollout import Plant, SimConfig, rollout
+from jaxquad.plant.dynamics import PlantState, translational_acceleration
+from jaxquad.sim.rollout import Plant, SimConfig, rollout
 
 from components import arrays, components
 
@@ -22,7 +25,7 @@ from components import arrays, components
 def nominal():
     """The paper's vehicle on the nominal plant, the SE(3) controller, its default gains, a figure-8."""
     veh = vehicle.paper_vehicle()
-    plant = Plant(veh, uncertainty.nominal_truth())
+    plant = Plant(veh, truth_model.nominal_truth())
     ref = trajectories.figure8(center=(0.0, 0.0, -3.0), size=(3.0, 1.5), angular_rate=0.5)
     return veh, plant, se3.se3(veh), se3.default_gains(veh, jnp.float64), ref
 

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from components import arrays, components
-from jaxquad import quaternion as quat
-from jaxquad import scenario, sensors
-from jaxquad.dynamics import PlantState
-from jaxquad.rollout import Simulator
+from jaxquad.math import quaternion as quat
+from jaxquad.config import scenario
+from jaxquad.plant import sensors
+from jaxquad.plant.dynamics import PlantState
+from jaxquad.sim.rollout import Simulator
 
 F64 = jnp.float64
 STATE = PlantState(components([1.0, 2.0, -3.0]), components([0.5, -0.5, 0.1]),

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxquad.smooth import SWITCHING_KINDS, fractional_power, safe_sqrt, switch
+from jaxquad.math.smooth import SWITCHING_KINDS, fractional_power, safe_sqrt, switch
 
 F64 = jnp.float64
 RNG = np.random.RandomState(7)

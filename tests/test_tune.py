@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from components import arrays
-from jaxquad import scenario, tune
-from jaxquad.vector import Vector3
+from jaxquad.config import scenario
+from jaxquad.studies import tuning as tune
+from jaxquad.math.vector import Vector3
 
 F64 = jnp.float64
 HORIZON = 1.0  # [s]
@@ -80,7 +81,7 @@ def test_cvar_is_the_mean_of_the_worst_tail():
 
 
 def test_sample_cost_is_the_weighted_sum_of_its_metrics():
-    from jaxquad.metrics import Metrics
+    from jaxquad.sim.metrics import Metrics
 
     two = lambda a, b: jnp.asarray([a, b], F64)  # noqa: E731
     three = lambda v: jnp.asarray([v, [0.0, 0.0, 0.0]], F64)  # noqa: E731

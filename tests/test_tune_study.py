@@ -10,8 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import io, laws, scenario, tune, tune_study
-from jaxquad.schema import TUNABLE
+from jaxquad.app import io
+from jaxquad.config import laws
+from jaxquad.config import scenario
+from jaxquad.studies import tuning as tune
+from jaxquad.app import tune_study
+from jaxquad.config.schema import TUNABLE
 
 
 def _doc(*overrides):
@@ -76,7 +80,7 @@ def test_gains_file_is_a_scenario_that_rebuilds_the_gains(tmp_path, paper_setup)
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "jaxquad.cli", *args], capture_output=True, text=True, timeout=1200)
+    return subprocess.run([sys.executable, "-m", "jaxquad.app.cli", *args], capture_output=True, text=True, timeout=1200)
 
 
 def test_cli_rejects_bad_tuning_input_in_one_line_before_compiling(tmp_path):

@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import scenario
-from jaxquad.rollout import Simulator
+from jaxquad.config import scenario
+from jaxquad.sim.rollout import Simulator
 
 HORIZON = 30.0  # [s]; metrics over the last 10 s
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from components import arrays, components
-from jaxquad.vector import Vector3, cross, dot, norm, where
+from jaxquad.math.vector import Vector3, cross, dot, norm, where
 
 F64 = jnp.float64
 RNG = np.random.RandomState(3)

@@ -1,7 +1,7 @@
 """Real-vehicle features: the Crazyflie and Lee presets fly, rotor saturation, motor lag, sampled-data
 control and its delay, and the validation of their scenario keys.
 
-The presets (``jaxquad/scenarios/crazyflie.toml``, ``lee434.toml``) are flown for a short horizon in
+The presets (``jaxquad/config/scenarios/crazyflie.toml``, ``lee434.toml``) are flown for a short horizon in
 their own loop (500 Hz controller, one-period delay, measurement noise, rotor limits). The three
 cases of each (hover, its figure-8, the figure-8 at ``FAST`` times the rate) are flown by one compiled
 rollout, under the loosest divergence bounds of the two presets; each preset's own bounds
@@ -16,12 +16,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import quaternion as quat
-from jaxquad import laws, rotors, scenario, trajectories
+from jaxquad.math import quaternion as quat
+from jaxquad.config import laws
+from jaxquad.plant import rotors
+from jaxquad.config import scenario
+from jaxquad import trajectories
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.dynamics import Command, PlantState
-from jaxquad.rollout import Plant, Simulator
-from jaxquad.vector import Vector3
+from jaxquad.plant.dynamics import Command, PlantState
+from jaxquad.sim.rollout import Plant, Simulator
+from jaxquad.math.vector import Vector3
 
 F64 = jnp.float64
 PRESETS = ("crazyflie", "lee434")
@@ -288,7 +291,7 @@ def test_bad_delay_and_too_slow_rotors_are_refused_by_name(base, override, key):
 
 
 def test_the_cli_refuses_a_bad_delay_in_one_line(capsys):
-    from jaxquad import cli
+    from jaxquad.app import cli
 
     assert cli.main(["simulate", "--config", "crazyflie", "--set", "integration.delay=0.003"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()

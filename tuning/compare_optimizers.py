@@ -1,11 +1,11 @@
 """Gradient descent against CMA-ES and random search at the same wall-clock budget.
 
-All three tune the same gains in the same unconstrained parametrisation (``jaxquad.tune``), on the
+All three tune the same gains in the same unconstrained parametrisation (``jaxquad.studies.tuning``), on the
 same training samples and objective, and each gets ``--budget`` seconds of wall-clock time from its
 own start, compilation included. Derivative-free candidates are evaluated a population at a time in
 one batched call (``vmap`` over candidates and samples), the fastest way to run them here:
 
-* gradient: ``jaxquad.tune.tune`` (Adam, cosine schedule, clipping), its last iterate;
+* gradient: ``jaxquad.studies.tuning.tune`` (Adam, cosine schedule, clipping), its last iterate;
 * CMA-ES: the ``cma`` package from the default gains with step size ``--sigma`` in u, population
   4 + 3 ln n (n tuned components), the best candidate evaluated;
 * random search: gains uniform within their bounds (the default gains first), the best candidate.
@@ -34,7 +34,10 @@ from jax.flatten_util import ravel_pytree
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from jaxquad import io, scenario, tune, tune_study  # noqa: E402
+from jaxquad.app import io
+from jaxquad.config import scenario
+from jaxquad.studies import tuning as tune
+from jaxquad.app import tune_study# noqa: E402
 
 METHODS = ("gradient", "cmaes", "random")
 

@@ -18,8 +18,8 @@ from typing import Callable, NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad.quaternion import Quaternion
-from jaxquad.vector import Vector3
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.vector import Vector3
 
 __all__ = ["Controller", "Diagnostics", "no_estimates"]
 

@@ -19,12 +19,12 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
+from jaxquad.math import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.dynamics import Command
-from jaxquad.vector import Vector3
+from jaxquad.plant.dynamics import Command
+from jaxquad.math.vector import Vector3
 
 __all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "desired_attitude", "qabc_qasmc"]
 

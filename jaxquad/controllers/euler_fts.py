@@ -1,5 +1,5 @@
 """Euler-angle baseline: QABC position control cascaded into an adaptive fast-terminal sliding-mode
-attitude law in ZYX Euler angles (``jaxquad.euler``), in the style of Labbadi & Cherkaoui, "Robust
+attitude law in ZYX Euler angles (``jaxquad.math.euler``), in the style of Labbadi & Cherkaoui, "Robust
 adaptive backstepping fast terminal sliding mode controller for uncertain quadrotor UAV", Aerospace
 Science and Technology 93 (2019), the design the paper's Fig. 7 compares against.
 
@@ -40,12 +40,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import euler, trajectories
+from jaxquad.math import euler
+from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.dynamics import Command
-from jaxquad.smooth import fractional_power, safe_sqrt, switch
-from jaxquad.vector import Vector3, cross, norm
+from jaxquad.plant.dynamics import Command
+from jaxquad.math.smooth import fractional_power, safe_sqrt, switch
+from jaxquad.math.vector import Vector3, cross, norm
 
 __all__ = ["EulerAttitudeGains", "EulerFTSGains", "EulerFTSOptions", "EulerFTSState", "desired_euler",
            "attitude_torque", "euler_fts"]

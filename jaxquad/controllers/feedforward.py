@@ -19,7 +19,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
+from jaxquad.math import quaternion as quat
 
 __all__ = ["along", "body_rates"]
 

@@ -22,12 +22,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
+from jaxquad.math import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.dynamics import Command
-from jaxquad.vector import Vector3
+from jaxquad.plant.dynamics import Command
+from jaxquad.math.vector import Vector3
 
 __all__ = ["PIDGains", "PIDState", "position_command", "rate_setpoint",
            "attitude_torque", "pid"]

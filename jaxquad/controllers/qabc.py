@@ -22,11 +22,11 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
-from jaxquad.dynamics import translational_acceleration
-from jaxquad.quaternion import Quaternion
-from jaxquad.smooth import safe_sqrt
-from jaxquad.vector import Vector3
+from jaxquad.math import quaternion as quat
+from jaxquad.plant.dynamics import translational_acceleration
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.smooth import safe_sqrt
+from jaxquad.math.vector import Vector3
 
 __all__ = [
     "GuardOptions",

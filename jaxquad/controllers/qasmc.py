@@ -22,10 +22,10 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
-from jaxquad.quaternion import Quaternion
-from jaxquad.smooth import fractional_power, switch
-from jaxquad.vector import Vector3, cross, norm
+from jaxquad.math import quaternion as quat
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.smooth import fractional_power, switch
+from jaxquad.math.vector import Vector3, cross, norm
 
 __all__ = ["AttitudeGains", "AttitudeOptions", "attitude_error", "attitude_torque", "SURFACES", "RHO_PATCHES"]
 

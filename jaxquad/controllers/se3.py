@@ -36,12 +36,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
+from jaxquad.math import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.dynamics import Command, translational_acceleration
-from jaxquad.vector import Vector3, cross, dot
+from jaxquad.plant.dynamics import Command, translational_acceleration
+from jaxquad.math.vector import Vector3, cross, dot
 
 __all__ = ["SE3Gains", "SE3Target", "default_gains", "attitude_target", "nominal_field",
            "desired_attitude", "rotation_error", "attitude_torque", "se3"]

@@ -1,9 +1,9 @@
 """Scenario files: TOML in, validated plain dicts, then the pytrees a rollout takes.
 
-A scenario is the built-in "paper" scenario (``jaxquad/scenarios/paper.toml``) overlaid with a
-user's file (or a scenario of the library ``jaxquad/scenarios/``, by name) and ``--set key=value``
+A scenario is the built-in "paper" scenario (``jaxquad/config/scenarios/paper.toml``) overlaid with a
+user's file (or a scenario of the library ``jaxquad/config/scenarios/``, by name) and ``--set key=value``
 overrides. ``validate`` checks every key against
-``jaxquad.schema`` and raises ``ScenarioError`` with a one-line message naming the key, the value
+``jaxquad.config.schema`` and raises ``ScenarioError`` with a one-line message naming the key, the value
 and what is accepted, before anything is traced or compiled. ``build`` turns a valid scenario into
 ``Setup(controller, config, gains, plant, reference, x0)`` for a chosen float dtype.
 """
@@ -21,14 +21,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import quaternion as quat
-from jaxquad import disturbances, laws, rotors, sensors, signals, trajectories, uncertainty
+from jaxquad.math import quaternion as quat
+from jaxquad.plant import disturbances
+from jaxquad.config import laws
+from jaxquad.plant import rotors
+from jaxquad.plant import sensors
+from jaxquad.plant import signals
+from jaxquad import trajectories
+from jaxquad.plant import truth_model
 from jaxquad.controllers.base import Controller
-from jaxquad.dynamics import PlantState
-from jaxquad.rollout import Plant, SimConfig, rollout
-from jaxquad.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS, Key
-from jaxquad.vector import Vector3
-from jaxquad.vehicle import Vehicle
+from jaxquad.plant.dynamics import PlantState
+from jaxquad.sim.rollout import Plant, SimConfig, rollout
+from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS, Key
+from jaxquad.math.vector import Vector3
+from jaxquad.plant.vehicle import Vehicle
 
 __all__ = ["ScenarioError", "Setup", "default_scenario", "builtin_names", "load", "own_run", "apply_overrides", "validate", "values", "build"]
 
@@ -51,7 +57,7 @@ class Setup(NamedTuple):
 
 def default_scenario() -> dict:
     """The built-in "paper" scenario as a dict."""
-    text = resources.files("jaxquad").joinpath("scenarios/paper.toml").read_text()
+    text = resources.files("jaxquad.config").joinpath("scenarios/paper.toml").read_text()
     return tomllib.loads(text)
 
 
@@ -81,8 +87,8 @@ def _overlay(base: dict, update: dict, path="") -> dict:
 
 
 def builtin_names() -> tuple:
-    """Names of the scenario library (``jaxquad/scenarios/NAME.toml``), usable wherever a file is."""
-    return tuple(sorted(f.name[:-5] for f in resources.files("jaxquad").joinpath("scenarios").iterdir()
+    """Names of the scenario library (``jaxquad/config/scenarios/NAME.toml``), usable wherever a file is."""
+    return tuple(sorted(f.name[:-5] for f in resources.files("jaxquad.config").joinpath("scenarios").iterdir()
                         if f.name.endswith(".toml")))
 
 
@@ -90,7 +96,7 @@ def _read(path, option: str) -> dict:
     """A TOML file, or the library scenario of that name when no such file exists."""
     try:
         if not Path(path).exists() and str(path) in builtin_names():
-            return tomllib.loads(resources.files("jaxquad").joinpath(f"scenarios/{path}.toml").read_text())
+            return tomllib.loads(resources.files("jaxquad.config").joinpath(f"scenarios/{path}.toml").read_text())
         with open(path, "rb") as handle:
             return tomllib.load(handle)
     except FileNotFoundError:
@@ -390,7 +396,7 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     veh = values(doc, "vehicle")
     vehicle = Vehicle(mass=f(veh["mass"]), inertia=_vec(veh["inertia"], dtype), gravity=f(veh["gravity"]),
                       max_thrust=f(veh["max_thrust"]), max_torque=_vec(veh["max_torque"], dtype))
-    truth = uncertainty.TruthModel(mass=_signal(values(doc, "truth.mass"), dtype),
+    truth = truth_model.TruthModel(mass=_signal(values(doc, "truth.mass"), dtype),
                                    inertia=_per_axis_signals(values(doc, "truth.inertia"), dtype))
     force, torque = (values(doc, f"disturbance.{part}") for part in ("force", "torque"))
     disturbance = None

@@ -9,7 +9,7 @@ One convention, used everywhere in jaxquad:
 * Kinematics ``Q̇ = ½ Q ⊗ [0, ω]`` with ``ω`` in {B}, so ``Ṙ = R [ω]×`` (D2).
 
 A quaternion is a ``Quaternion(w, x, y, z)`` of same-shape arrays, in the component form of
-``jaxquad.vector``; ``from_array`` and ``stack`` convert to and from ``[..., 4]`` arrays.
+``jaxquad.math.vector``; ``from_array`` and ``stack`` convert to and from ``[..., 4]`` arrays.
 SciPy's ``Rotation`` stores quaternions scalar last: ``[q1, q2, q3, q0]``.
 """
 
@@ -19,9 +19,9 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad.smooth import safe_sqrt
-from jaxquad.vector import Vector3, cross, dot
-from jaxquad.vector import norm as vector_norm
+from jaxquad.math.smooth import safe_sqrt
+from jaxquad.math.vector import Vector3, cross, dot
+from jaxquad.math.vector import norm as vector_norm
 
 __all__ = [
     "Quaternion",

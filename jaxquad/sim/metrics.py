@@ -24,8 +24,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.smooth import safe_sqrt
-from jaxquad.vector import Vector3, norm
+from jaxquad.math.smooth import safe_sqrt
+from jaxquad.math.vector import Vector3, norm
 
 __all__ = ["MetricsWindow", "Sample", "Accumulator", "Metrics", "init_accumulator", "accumulate", "finalize"]
 

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.smooth import safe_sqrt
+from jaxquad.math.smooth import safe_sqrt
 
 __all__ = ["Vector3", "dot", "cross", "norm", "where"]
 

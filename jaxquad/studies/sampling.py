@@ -28,12 +28,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import quaternion as quat
-from jaxquad import disturbances, laws, signals, uncertainty
-from jaxquad.dynamics import PlantState
-from jaxquad.rollout import Plant
-from jaxquad.schema import DISPERSED
-from jaxquad.vector import Vector3
+from jaxquad.math import quaternion as quat
+from jaxquad.plant import disturbances
+from jaxquad.config import laws
+from jaxquad.plant import signals
+from jaxquad.plant import truth_model
+from jaxquad.plant.dynamics import PlantState
+from jaxquad.sim.rollout import Plant
+from jaxquad.config.schema import DISPERSED
+from jaxquad.math.vector import Vector3
 
 __all__ = ["Dispersion", "Sample", "dispersions", "draw", "draw_jit", "ATTITUDE_AXIS"]
 
@@ -171,7 +174,7 @@ def _assemble(nominal: Sample, values: dict, sample_key, horizon: float) -> Samp
     def per_axis(group, old: Vector3) -> Vector3:
         return Vector3(*(variation(group, s, axis) for axis, s in enumerate(old)))
 
-    truth = uncertainty.TruthModel(mass=variation("truth.mass", nominal.plant.truth.mass),
+    truth = truth_model.TruthModel(mass=variation("truth.mass", nominal.plant.truth.mass),
                                    inertia=per_axis("truth.inertia", nominal.plant.truth.inertia))
 
     plant = nominal.plant._replace(truth=truth, disturbance=_disturbance(nominal.plant.disturbance, values, sample_key,

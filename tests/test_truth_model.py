@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 
 from components import arrays, components
-from jaxquad import disturbances, scenario, signals, uncertainty
-from jaxquad.dynamics import Command, PlantState, plant_derivative
-from jaxquad.vector import Vector3
+from jaxquad.plant import disturbances
+from jaxquad.config import scenario
+from jaxquad.plant import signals
+from jaxquad.plant import truth_model
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
+from jaxquad.math.vector import Vector3
 
 
 def test_kinds_follow_their_formulas():
@@ -18,21 +21,21 @@ def test_kinds_follow_their_formulas():
     sine = signals.sinusoid(0.2, 0.5, 0.3, offset=1.0)
     np.testing.assert_allclose(signals.value(sine, t), 1.0 + 0.2 * np.sin(0.5 * 2.0 + 0.3), rtol=1e-15)
     hard = signals.step(1.0, 0.3)
-    assert float(uncertainty.factor(hard, jnp.asarray(0.999))) == 1.0
-    assert float(uncertainty.factor(hard, jnp.asarray(1.0))) == pytest.approx(1.3)
+    assert float(truth_model.factor(hard, jnp.asarray(0.999))) == 1.0
+    assert float(truth_model.factor(hard, jnp.asarray(1.0))) == pytest.approx(1.3)
     smooth = signals.step(1.0, 0.3, rise=0.5)
-    np.testing.assert_allclose(uncertainty.factor(smooth, jnp.asarray(1.25)), 1.15, rtol=1e-12)  # midpoint
+    np.testing.assert_allclose(truth_model.factor(smooth, jnp.asarray(1.25)), 1.15, rtol=1e-12)  # midpoint
     slope = jax.grad(lambda s: signals.value(smooth, s))
     assert float(slope(jnp.asarray(1.0))) == 0.0 and float(slope(jnp.asarray(1.5))) == 0.0  # C¹ ends
 
 
 def test_inertia_rate_is_the_exact_derivative():
-    truth = uncertainty.paper_truth()
+    truth = truth_model.paper_truth()
     m0, j0 = jnp.asarray(3.5), components([2.0, 2.0, 3.5])
     t, h = jnp.asarray(3.7), 1e-6
-    _, _, rate = uncertainty.true_parameters(truth, m0, j0, t)
-    _, j_plus, _ = uncertainty.true_parameters(truth, m0, j0, t + h)
-    _, j_minus, _ = uncertainty.true_parameters(truth, m0, j0, t - h)
+    _, _, rate = truth_model.true_parameters(truth, m0, j0, t)
+    _, j_plus, _ = truth_model.true_parameters(truth, m0, j0, t + h)
+    _, j_minus, _ = truth_model.true_parameters(truth, m0, j0, t - h)
     np.testing.assert_allclose(arrays(rate), arrays((j_plus - j_minus) / (2 * h)), rtol=1e-8)
 
 
@@ -82,7 +85,7 @@ def test_disturbance_enters_the_plant_as_force_over_mass_and_torque():
 def test_every_truth_kind_builds_from_a_scenario(kind, keys):
     overrides = [f"truth.inertia.kind='{kind}'"] + [f"truth.inertia.{k}" for k in keys]
     setup = scenario.build(scenario.load(overrides=overrides), jnp.float64)
-    inertia = uncertainty.true_parameters(setup.plant.truth, setup.plant.vehicle.mass,
+    inertia = truth_model.true_parameters(setup.plant.truth, setup.plant.vehicle.mass,
                                           setup.plant.vehicle.inertia, jnp.asarray(10.0))[1]
     assert arrays(inertia).shape == (3,) and np.all(arrays(inertia) > 0)
 

@@ -6,7 +6,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad.vector import Vector3
+from jaxquad.math.vector import Vector3
 
 __all__ = ["Vehicle", "paper_vehicle"]
 

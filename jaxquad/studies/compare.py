@@ -34,8 +34,11 @@ from typing import Callable, NamedTuple, Optional
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import io, laws, montecarlo, plotting
-from jaxquad import scenario as scenario_lib
+from jaxquad.app import io
+from jaxquad.config import laws
+from jaxquad.studies import montecarlo
+from jaxquad.app import plotting
+from jaxquad.config import scenario as scenario_lib
 
 __all__ = ["Comparison", "CompareError", "DEFAULTS", "settings", "compare", "markdown_table"]
 

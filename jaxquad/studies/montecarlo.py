@@ -1,6 +1,6 @@
 """Monte Carlo studies: N closed-loop samples in fixed-size chunks, sharded over devices, resumable.
 
-``montecarlo(doc, ...)`` draws the scenario's dispersed parameters (``jaxquad.sampling``) and
+``montecarlo(doc, ...)`` draws the scenario's dispersed parameters (``jaxquad.studies.sampling``) and
 simulates every sample with metrics and a coarse error series. Chunk ``c`` holds samples
 ``c·C … c·C + C − 1`` (C = chunk size); the last one is padded to C with samples beyond N, which
 are simulated and dropped, so every chunk reuses one compiled function and memory is bounded for
@@ -43,10 +43,12 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxquad import __version__, io, sampling
-from jaxquad import scenario as scenario_lib
-from jaxquad.metrics import Metrics
-from jaxquad.rollout import Simulator
+from jaxquad import __version__
+from jaxquad.app import io
+from jaxquad.studies import sampling
+from jaxquad.config import scenario as scenario_lib
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Simulator
 
 __all__ = ["Study", "StudyError", "montecarlo", "summarize", "wilson_interval", "read_study", "sample_setup",
            "SERIES", "STATISTICS"]
@@ -277,7 +279,7 @@ def _report(chunk_no: int, n_chunks: int, done: int, n_samples: int, loaded: boo
 
 
 def _write_outputs(out_dir: Path, columns: dict, t: np.ndarray, summary: dict, title: str, figures: bool) -> None:
-    from jaxquad import plotting
+    from jaxquad.app import plotting
 
     io.write_npz(out_dir / "samples.npz", {**columns, "t": t})
     flat = {name: value for name, value in columns.items() if name not in SERIES}

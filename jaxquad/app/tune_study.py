@@ -35,9 +35,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import io, laws, montecarlo, plotting, sampling, tune
-from jaxquad import scenario as scenario_lib
-from jaxquad.metrics import Metrics
+from jaxquad.app import io
+from jaxquad.config import laws
+from jaxquad.studies import montecarlo
+from jaxquad.app import plotting
+from jaxquad.studies import sampling
+from jaxquad.studies import tuning as tune
+from jaxquad.config import scenario as scenario_lib
+from jaxquad.sim.metrics import Metrics
 
 __all__ = ["Problem", "problem", "check", "settings_of", "bounds_of", "training_document", "validation_document",
            "draw_batch", "gains_tables", "run", "REPORTED"]

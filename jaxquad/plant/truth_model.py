@@ -1,7 +1,7 @@
 """Truth models for the unknown time-varying mass and inertia.
 
 Each uncertain scalar parameter follows ``value(t) = nominal · (1 + s(t))``, where the relative
-variation ``s(t)`` is a ``jaxquad.signals.Signal`` (constant, sinusoid, step, random walk, or a
+variation ``s(t)`` is a ``jaxquad.plant.signals.Signal`` (constant, sinusoid, step, random walk, or a
 mix), e.g. the default scenario's ``m(t) = m0 (1 + 0.2 sin 0.5t)``. ``J̇(t)`` is exact, by
 ``jax.jvp`` of ``J(t)``.
 """
@@ -13,9 +13,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import signals
-from jaxquad.signals import Signal
-from jaxquad.vector import Vector3
+from jaxquad.plant import signals
+from jaxquad.plant.signals import Signal
+from jaxquad.math.vector import Vector3
 
 __all__ = ["TruthModel", "factor", "true_parameters", "paper_truth", "nominal_truth"]
 

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
-from jaxquad.schema import LAW_SECTIONS, TUNABLE
-from jaxquad.vector import Vector3
+from jaxquad.config.schema import LAW_SECTIONS, TUNABLE
+from jaxquad.math.vector import Vector3
 
 __all__ = ["Law", "LAWS", "FIELD_NAMES", "gain_fields", "path_of", "get_field", "set_field", "tables",
            "tunable"]

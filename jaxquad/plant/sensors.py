@@ -18,9 +18,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
-from jaxquad.dynamics import PlantState
-from jaxquad.vector import Vector3
+from jaxquad.math import quaternion as quat
+from jaxquad.plant.dynamics import PlantState
+from jaxquad.math.vector import Vector3
 
 __all__ = ["SensorNoise", "Errors", "draw", "apply"]
 

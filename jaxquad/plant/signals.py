@@ -30,7 +30,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.vector import Vector3
+from jaxquad.math.vector import Vector3
 
 __all__ = [
     "Signal",

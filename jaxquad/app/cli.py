@@ -7,20 +7,20 @@ scenario. ``jaxquad simulate --study DIR --sample K``
 does the same for sample K of a Monte Carlo study (its scenario, seed and dtype from DIR/study.json).
 
 ``jaxquad montecarlo [--samples N] [--config FILE] [--set key=value ...] [--seed S] [--out DIR]
-[--chunk-size C] [--x64] [--devices D]`` runs a Monte Carlo study (``jaxquad.montecarlo``) and prints
+[--chunk-size C] [--x64] [--devices D]`` runs a Monte Carlo study (``jaxquad.studies.montecarlo``) and prints
 its failure rate and metric statistics. ``--devices D`` splits the CPU into D XLA devices (it sets
 ``--xla_force_host_platform_device_count`` before JAX starts); the study is sharded over all devices.
 
 ``jaxquad tune [--config FILE] [--set key=value ...] [--out DIR] [--resume] [--x64] [--no-evaluate]``
-tunes the gains named in the scenario's ``[tune.bounds]`` (``jaxquad.tune_study``), printing one line
+tunes the gains named in the scenario's ``[tune.bounds]`` (``jaxquad.app.tune_study``), printing one line
 per iteration, and writes DIR/gains.toml, which ``jaxquad simulate --gains DIR/gains.toml`` flies.
 
 ``jaxquad compare [--config FILE] [--controllers K ...] [--scenarios S ...] [--samples N] [--out DIR]
 [--x64]`` flies several control laws on the same scenarios and uncertainty samples
-(``jaxquad.compare``; FILE holds a ``[compare]`` table) and writes DIR/comparison.md, comparison.json
+(``jaxquad.studies.compare``; FILE holds a ``[compare]`` table) and writes DIR/comparison.md, comparison.json
 and the figures.
 
-A ``--config`` FILE may also name a scenario of the library (``jaxquad/scenarios/``), e.g. ``loop``.
+A ``--config`` FILE may also name a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
 """
 
 from __future__ import annotations
@@ -75,7 +75,8 @@ def _error(command: str, err: Exception) -> int:
 
 def _scenario_and_precision(args):
     """(doc, x64, study) of ``jaxquad simulate``: from --config/--set, or from --study/--sample."""
-    from jaxquad import montecarlo, scenario as scenario_lib
+    from jaxquad.studies import montecarlo
+    from jaxquad.config import scenario as scenario_lib
 
     if args.study is None:
         if args.sample is not None:
@@ -93,7 +94,8 @@ def _scenario_and_precision(args):
 
 def simulate(args) -> int:
     """Run ``jaxquad simulate`` (module docstring); returns the exit code."""
-    from jaxquad import montecarlo, scenario as scenario_lib
+    from jaxquad.studies import montecarlo
+    from jaxquad.config import scenario as scenario_lib
 
     try:
         doc, x64, study = _scenario_and_precision(args)
@@ -106,8 +108,9 @@ def simulate(args) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from jaxquad import io, plotting
-    from jaxquad.rollout import rollout
+    from jaxquad.app import io
+    from jaxquad.app import plotting
+    from jaxquad.sim.rollout import rollout
 
     dtype = jnp.float64 if x64 else jnp.float32
     setup = scenario_lib.build(doc, dtype)
@@ -186,7 +189,7 @@ def montecarlo_command(args) -> int:
             return 2
         flags = os.environ.get("XLA_FLAGS", "")
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={args.devices}".strip()
-    from jaxquad import scenario as scenario_lib
+    from jaxquad.config import scenario as scenario_lib
 
     settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
     overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
@@ -200,7 +203,7 @@ def montecarlo_command(args) -> int:
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
-    from jaxquad import montecarlo
+    from jaxquad.studies import montecarlo
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     out_dir = Path(args.out or doc.get("montecarlo", {}).get("dir", "runs/montecarlo"))
@@ -255,7 +258,7 @@ def _report_table(report: dict) -> str:
 
 def tune_command(args) -> int:
     """Run ``jaxquad tune`` (module docstring); returns the exit code."""
-    from jaxquad import scenario as scenario_lib
+    from jaxquad.config import scenario as scenario_lib
 
     try:
         doc = scenario_lib.load(args.config, args.set)
@@ -267,7 +270,8 @@ def tune_command(args) -> int:
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
-    from jaxquad import tune, tune_study
+    from jaxquad.studies import tuning as tune
+    from jaxquad.app import tune_study
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     try:
@@ -297,8 +301,8 @@ def compare_command(args) -> int:
     """Run ``jaxquad compare`` (module docstring); returns the exit code."""
     import tomllib
 
-    from jaxquad import compare as compare_lib
-    from jaxquad import scenario as scenario_lib
+    from jaxquad.studies import compare as compare_lib
+    from jaxquad.config import scenario as scenario_lib
 
     given = {}
     if args.config is not None:

@@ -31,18 +31,19 @@ from typing import Callable, NamedTuple, Optional
 import jax
 import jax.numpy as jnp
 
-from jaxquad import disturbances, rotors
-from jaxquad import metrics as metrics_lib
-from jaxquad import quaternion as quat
-from jaxquad import sensors
-from jaxquad.disturbances import Disturbance
-from jaxquad.dynamics import PlantState, plant_derivative, saturate
-from jaxquad.integrators import INTEGRATORS
-from jaxquad.rotors import Rotors
-from jaxquad.sensors import SensorNoise
-from jaxquad.uncertainty import TruthModel, true_parameters
-from jaxquad.vector import Vector3, norm, where
-from jaxquad.vehicle import Vehicle
+from jaxquad.plant import disturbances
+from jaxquad.plant import rotors
+from jaxquad.sim import metrics as metrics_lib
+from jaxquad.math import quaternion as quat
+from jaxquad.plant import sensors
+from jaxquad.plant.disturbances import Disturbance
+from jaxquad.plant.dynamics import PlantState, plant_derivative, saturate
+from jaxquad.sim.integrators import INTEGRATORS
+from jaxquad.plant.rotors import Rotors
+from jaxquad.plant.sensors import SensorNoise
+from jaxquad.plant.truth_model import TruthModel, true_parameters
+from jaxquad.math.vector import Vector3, norm, where
+from jaxquad.plant.vehicle import Vehicle
 
 __all__ = ["Plant", "SimConfig", "Trajectory", "Result", "Simulator", "rollout", "MODES"]
 

@@ -16,8 +16,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxquad import euler, quaternion  # noqa: E402
-from jaxquad.io import atomic_path  # noqa: E402
+from jaxquad.math import euler
+from jaxquad.math import quaternion# noqa: E402
+from jaxquad.app.io import atomic_path  # noqa: E402
 
 __all__ = ["tracking_figure", "error_figure", "input_figure", "adaptation_figure", "save_simulation_figures",
            "envelope_figure", "ecdf_figure", "save_study_figures", "save_figure", "comparison_errors_figure",

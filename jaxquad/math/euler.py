@@ -2,7 +2,7 @@
 
     R(η) = Rz(ψ) Ry(θ) Rx(φ),   φ, ψ ∈ (−π, π],   θ ∈ [−π/2, π/2]
 
-From a unit quaternion (the entries of R(Q), ``jaxquad.quaternion``), written homogeneous of degree
+From a unit quaternion (the entries of R(Q), ``jaxquad.math.quaternion``), written homogeneous of degree
 two in Q so that the angles do not change when Q is scaled:
 
     φ = atan2(R32, R33),   θ = atan2(−R31, √(R11² + R21²)),   ψ = atan2(R21, R11)
@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxquad.quaternion import Quaternion
-from jaxquad.smooth import safe_sqrt
-from jaxquad.vector import Vector3, dot
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.smooth import safe_sqrt
+from jaxquad.math.vector import Vector3, dot
 
 __all__ = ["from_quaternion", "to_quaternion", "rate_matrix", "inverse_rate_matrix", "apply", "euler_rates",
            "body_rates", "wrap"]

@@ -3,7 +3,7 @@
     m(t) v̇ = m(t) g e3 − ℑ R(Q) e3 + f_d(t),     J(t) ω̇ = (J ω) × ω + τ − J̇ ω + τ_d(t)
 
 A component can be constant (a steady wind load), sinusoidal, a step, or a gust: first-order
-filtered noise with the Dryden spectrum (``jaxquad.signals.filtered_noise``), drawn from a PRNG
+filtered noise with the Dryden spectrum (``jaxquad.plant.signals.filtered_noise``), drawn from a PRNG
 key. Unknown to the controller. ``Plant.disturbance = None`` (the default scenario) adds none.
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from jaxquad import signals
-from jaxquad.vector import Vector3
+from jaxquad.plant import signals
+from jaxquad.math.vector import Vector3
 
 __all__ = ["Disturbance", "at"]
 

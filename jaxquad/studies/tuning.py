@@ -36,9 +36,10 @@ import numpy as np
 import optax
 from jax.flatten_util import ravel_pytree
 
-from jaxquad import io, laws
-from jaxquad.rollout import rollout
-from jaxquad.vector import Vector3, norm
+from jaxquad.app import io
+from jaxquad.config import laws
+from jaxquad.sim.rollout import rollout
+from jaxquad.math.vector import Vector3, norm
 
 __all__ = [
     "TuneError",

@@ -30,9 +30,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.dynamics import Command
-from jaxquad.smooth import safe_sqrt
-from jaxquad.vector import Vector3
+from jaxquad.plant.dynamics import Command
+from jaxquad.math.smooth import safe_sqrt
+from jaxquad.math.vector import Vector3
 
 __all__ = ["Rotors", "x_layout", "plus_layout", "allocation", "wrench", "mix", "motor_rate", "hover_speed"]
 

@@ -6,7 +6,7 @@
     J(t) ω̇ = (J(t) ω) × ω + τ − J̇(t) ω               (eqRotate plus the −J̇ω term the paper omits)
 
 Frames: p, v in {I} (NED, z down); ω, τ, J in {B} (FRD); thrust ℑ acts along −z_B.
-A vehicle with a rotor model (``jaxquad.rotors``) adds the rotor speeds w to the state, with
+A vehicle with a rotor model (``jaxquad.plant.rotors``) adds the rotor speeds w to the state, with
 ẇ = (w_c − w)/τ_m; its (ℑ, τ) are then those of w.
 """
 
@@ -16,15 +16,15 @@ from typing import NamedTuple, Optional
 
 import jax.numpy as jnp
 
-from jaxquad import quaternion as quat
-from jaxquad.quaternion import Quaternion
-from jaxquad.vector import Vector3, cross
+from jaxquad.math import quaternion as quat
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.vector import Vector3, cross
 
 __all__ = ["PlantState", "Command", "translational_acceleration", "plant_derivative", "saturate"]
 
 
 class PlantState(NamedTuple):
-    """State of the rigid body, in component form (``jaxquad.vector``).
+    """State of the rigid body, in component form (``jaxquad.math.vector``).
 
     Attributes:
         pos: Vector3, position in {I} [m].
