@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from simulate import _environment, _loadavg, _log, _source_fingerprint  # noqa: E402
+from simulate import _environment, _loadavg, _log, _source_fingerprint
 
 RESULTS = Path(__file__).resolve().parent / "results"
 CONFIG = Path(__file__).resolve().parent.parent / "tuning" / "paper" / "tune.toml"
@@ -48,9 +48,9 @@ def worker(case: str, quick: bool) -> dict:
     import jax.numpy as jnp
 
     jax.config.update("jax_compilation_cache_dir", None)
+    from jaxquad.app import tune_study
     from jaxquad.config import scenario
     from jaxquad.studies import tuning as tune
-    from jaxquad.app import tune_study
 
     mode, horizon, repeats = CASES[case]
     horizon = horizon / 10 if quick else horizon
@@ -72,12 +72,22 @@ def worker(case: str, quick: bool) -> dict:
         times.append(time.perf_counter() - tic)
     n_samples = task.train.x0s.pos.x.shape[0]
     return {
-        "case": case, "mode": mode, "horizon_s": horizon, "dt_s": setup.config.dt, "samples": n_samples,
+        "case": case,
+        "mode": mode,
+        "horizon_s": horizon,
+        "dt_s": setup.config.dt,
+        "samples": n_samples,
         "tuned_components": int(sum(leaf.size for leaf in jax.tree.leaves(params))),
-        "compile_s": compile_s, "run_s": min(times), "runs_s": times,
-        "xla_memory_bytes": None if memory is None else {
-            "arguments": memory.argument_size_in_bytes, "outputs": memory.output_size_in_bytes,
-            "temporaries": memory.temp_size_in_bytes},
+        "compile_s": compile_s,
+        "run_s": min(times),
+        "runs_s": times,
+        "xla_memory_bytes": None
+        if memory is None
+        else {
+            "arguments": memory.argument_size_in_bytes,
+            "outputs": memory.output_size_in_bytes,
+            "temporaries": memory.temp_size_in_bytes,
+        },
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         "source": _source_fingerprint(),
     }
@@ -93,8 +103,11 @@ def _run_worker(case: str, quick: bool) -> dict:
 
 def _table(results: dict) -> str:
     loss = results["loss"]["run_s"]
-    lines = ["| case | horizon x samples | tuned | compile [s] | run [s] | / loss | XLA temporaries [MiB] | "
-             "peak RSS [GiB] |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | horizon x samples | tuned | compile [s] | run [s] | / loss | XLA temporaries [MiB] | "
+        "peak RSS [GiB] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for case, r in results.items():
         if "error" in r:
             lines.append(f"| {case} | {r['error']} |")
@@ -102,23 +115,29 @@ def _table(results: dict) -> str:
         temp = r["xla_memory_bytes"]["temporaries"] / 2**20 if r["xla_memory_bytes"] else float("nan")
         same = r["horizon_s"] == results["loss"]["horizon_s"]
         ratio = f"{r['run_s'] / loss:.1f}" if same else "-"
-        lines.append(f"| {case} | {r['horizon_s']:g} s x {r['samples']} | {r['tuned_components']} | "
-                     f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {ratio} | {temp:.1f} | "
-                     f"{r['peak_rss_bytes'] / 2**30:.2f} |")
+        lines.append(
+            f"| {case} | {r['horizon_s']:g} s x {r['samples']} | {r['tuned_components']} | "
+            f"{r['compile_s']:.1f} | {r['run_s']:.2f} | {ratio} | {temp:.1f} | "
+            f"{r['peak_rss_bytes'] / 2**30:.2f} |"
+        )
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="horizons / 10 (a smoke run)")
-    parser.add_argument("--out", type=Path, default=None, help="JSON output (default: benchmarks/results/"
-                        "gradients.json, or gradients_quick.json with --quick)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="JSON output (default: benchmarks/results/gradients.json, or gradients_quick.json with --quick)",
+    )
     parser.add_argument("--worker", choices=tuple(CASES), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
         sys.stdout.write(json.dumps(worker(args.worker, args.quick)) + "\n")
         return 0
-    started, load_before = datetime.datetime.now(datetime.timezone.utc), _loadavg()
+    started, load_before = datetime.datetime.now(datetime.UTC), _loadavg()
     results = {}
     for case in CASES:
         _log(f"gradients: {case} ...")
@@ -127,18 +146,32 @@ def main(argv=None) -> int:
     print(table)
     big = results["reverse_100s"]
     verdict = ("error" not in big) and big["peak_rss_bytes"] / 2**30 < MEMORY_TARGET_GIB
-    print(f"\nreverse-mode gradient over {big.get('horizon_s')} s x {big.get('samples')} samples: peak RSS "
-          f"{big.get('peak_rss_bytes', float('nan')) / 2**30:.2f} GiB (target < {MEMORY_TARGET_GIB} GiB: "
-          f"{'met' if verdict else 'not met'})")
+    print(
+        f"\nreverse-mode gradient over {big.get('horizon_s')} s x {big.get('samples')} samples: peak RSS "
+        f"{big.get('peak_rss_bytes', float('nan')) / 2**30:.2f} GiB (target < {MEMORY_TARGET_GIB} GiB: "
+        f"{'met' if verdict else 'not met'})"
+    )
     from jaxquad.app import io
 
     mode = "quick" if args.quick else "full"
     out = args.out or RESULTS / ("gradients_quick.json" if args.quick else "gradients.json")
-    io.write_json(out, {**_environment("gradients", mode, started, load_before), "results": results,
-                        "ratios_to_loss": {c: r["run_s"] / results["loss"]["run_s"] for c, r in results.items()
-                                           if "error" not in r and "error" not in results["loss"]
-                                           and r["horizon_s"] == results["loss"]["horizon_s"]},
-                        "memory_target_gib": MEMORY_TARGET_GIB, "memory_target_met": verdict, "table": table})
+    io.write_json(
+        out,
+        {
+            **_environment("gradients", mode, started, load_before),
+            "results": results,
+            "ratios_to_loss": {
+                c: r["run_s"] / results["loss"]["run_s"]
+                for c, r in results.items()
+                if "error" not in r
+                and "error" not in results["loss"]
+                and r["horizon_s"] == results["loss"]["horizon_s"]
+            },
+            "memory_target_gib": MEMORY_TARGET_GIB,
+            "memory_target_met": verdict,
+            "table": table,
+        },
+    )
     _log(f"wrote {out}")
     return 0
 

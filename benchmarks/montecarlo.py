@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from simulate import _environment, _loadavg, _log, _source_fingerprint  # noqa: E402
+from simulate import _environment, _loadavg, _log, _source_fingerprint
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PRECISIONS = ("float32", "float64")
@@ -64,20 +64,39 @@ def worker(precision: str, mode: str) -> dict:
     jax.config.update("jax_enable_x64", precision == "float64")
     import jax.numpy as jnp
 
-    from jaxquad.studies import montecarlo
     from jaxquad.config import scenario
+    from jaxquad.studies import montecarlo
 
     plan = MODES[mode]
-    out = {"precision": precision, "devices": jax.device_count(), "device_kind": jax.devices()[0].device_kind,
-           "backend": jax.default_backend(), "jaxquad_source_sha256": _source_fingerprint(), "batches": []}
+    out = {
+        "precision": precision,
+        "devices": jax.device_count(),
+        "device_kind": jax.devices()[0].device_kind,
+        "backend": jax.default_backend(),
+        "jaxquad_source_sha256": _source_fingerprint(),
+        "batches": [],
+    }
     for batch in plan["batches"]:
         steps = _steps(batch, plan)
         horizon = round(steps * 1e-3, 6)
-        doc = scenario.load(overrides=[f"integration.duration={horizon!r}", f"metrics.window={horizon!r}",
-                                       "metrics.settle_time=0", f"montecarlo.record_every={horizon!r}"] + DISPERSION)
+        doc = scenario.load(
+            overrides=[
+                f"integration.duration={horizon!r}",
+                f"metrics.window={horizon!r}",
+                "metrics.settle_time=0",
+                f"montecarlo.record_every={horizon!r}",
+            ]
+            + DISPERSION
+        )
         size = -(-batch // jax.device_count()) * jax.device_count()
-        call = lambda: montecarlo.montecarlo(doc, size, 0, chunk_size=size, dtype=jnp.dtype(precision),  # noqa: B023, E731
-                                             figures=False)
+        call = lambda: montecarlo.montecarlo(
+            doc,
+            size,
+            0,
+            chunk_size=size,
+            dtype=jnp.dtype(precision),  # noqa: B023
+            figures=False,
+        )
         tic = time.perf_counter()
         call()
         first = time.perf_counter() - tic
@@ -85,17 +104,26 @@ def worker(precision: str, mode: str) -> dict:
         study = call()
         seconds = time.perf_counter() - tic
         rate = size * steps / seconds
-        _log(f"[{precision}, {jax.device_count()} device(s)] batch {size:>7}: {steps} steps, first call {first:.1f} s, "
-             f"run {seconds:.3f} s, {rate:,.0f} sample-steps/s")
-        out["batches"].append({"batch": size, "steps": steps, "first_call_s": first, "run_s": seconds,
-                               "sample_steps_per_s": rate, "diverged": study.summary["diverged"]["count"]})
+        _log(
+            f"[{precision}, {jax.device_count()} device(s)] batch {size:>7}: {steps} steps, first call {first:.1f} s, "
+            f"run {seconds:.3f} s, {rate:,.0f} sample-steps/s"
+        )
+        out["batches"].append(
+            {
+                "batch": size,
+                "steps": steps,
+                "first_call_s": first,
+                "run_s": seconds,
+                "sample_steps_per_s": rate,
+                "diverged": study.summary["diverged"]["count"],
+            }
+        )
     return out
 
 
 def _numpy_rates(mode: str) -> dict:
     """Sample-steps/s of benchmarks/numpy_loop.py: one sample, then vectorised over batches (float64)."""
     import numpy as np
-
     import numpy_loop
 
     def rate(batch, steps):
@@ -142,8 +170,9 @@ def _table(runs: list, numpy: dict) -> str:
         lines.append(f"{batch:>8}  " + "  ".join(c.rjust(18) for c in cells))
     lines.append(f"numpy one-sample loop (float64): {numpy['one_sample_sample_steps_per_s']:,.0f} sample-steps/s")
     for entry in numpy["vectorised"]:
-        lines.append(f"numpy vectorised, batch {entry['batch']} (float64): {entry['sample_steps_per_s']:,.0f} "
-                     "sample-steps/s")
+        lines.append(
+            f"numpy vectorised, batch {entry['batch']} (float64): {entry['sample_steps_per_s']:,.0f} sample-steps/s"
+        )
     return "\n".join(lines)
 
 
@@ -154,9 +183,11 @@ def parent(args) -> int:
 
     mode = "gpu" if args.gpu else "quick" if args.quick else "full"
     plan = MODES[mode]
-    out_path = args.out or RESULTS / {"full": "montecarlo.json", "quick": "montecarlo_quick.json",
-                                      "gpu": "montecarlo_gpu.json"}[mode]
-    started = datetime.datetime.now(datetime.timezone.utc)
+    out_path = (
+        args.out
+        or RESULTS / {"full": "montecarlo.json", "quick": "montecarlo_quick.json", "gpu": "montecarlo_gpu.json"}[mode]
+    )
+    started = datetime.datetime.now(datetime.UTC)
     load_before = _loadavg()
     tic = time.perf_counter()
     runs = []
@@ -167,16 +198,25 @@ def parent(args) -> int:
     numpy = _numpy_rates(mode)
 
     most = max((r["devices"] for r in runs if "error" not in r), default=None)
-    candidates = [b["sample_steps_per_s"] for r in runs if "error" not in r and r["precision"] == "float32"
-                  and r["devices"] == most for b in r["batches"] if b["batch"] >= 4096]
+    candidates = [
+        b["sample_steps_per_s"]
+        for r in runs
+        if "error" not in r and r["precision"] == "float32" and r["devices"] == most
+        for b in r["batches"]
+        if b["batch"] >= 4096
+    ]
     best = max(candidates, default=None)
     best_numpy = max((v["sample_steps_per_s"] for v in numpy["vectorised"]), default=None)
-    ratios = None if best is None else {
-        "float32_best_sample_steps_per_s_batch_ge_4096": best,
-        "devices": most,
-        "over_numpy_loop": best / numpy["one_sample_sample_steps_per_s"],
-        "over_numpy_vectorised": None if best_numpy is None else best / best_numpy,
-    }
+    ratios = (
+        None
+        if best is None
+        else {
+            "float32_best_sample_steps_per_s_batch_ge_4096": best,
+            "devices": most,
+            "over_numpy_loop": best / numpy["one_sample_sample_steps_per_s"],
+            "over_numpy_vectorised": None if best_numpy is None else best / best_numpy,
+        }
+    )
     data = {
         **_environment("montecarlo", mode, started, load_before),
         "scenario": "paper, dt = 1 ms, RK4, controller at every stage; dispersion: " + "; ".join(DISPERSION),
@@ -188,16 +228,23 @@ def parent(args) -> int:
         "total_wall_s": time.perf_counter() - tic,
     }
     io.write_json(out_path, data)
-    print(f"\njaxquad Monte Carlo benchmark ({mode}), jax {jax.__version__}, {platform.platform()}, "
-          f"{os.cpu_count()} CPUs ({data['cpu_affinity']} usable), sample-steps/s:")
+    print(
+        f"\njaxquad Monte Carlo benchmark ({mode}), jax {jax.__version__}, {platform.platform()}, "
+        f"{os.cpu_count()} CPUs ({data['cpu_affinity']} usable), sample-steps/s:"
+    )
     print(_table(runs, numpy))
     if ratios is not None:
-        print(f"\nbest float32 rate at batch >= 4096 on {most} device(s): {best:,.0f} sample-steps/s "
-              f"(target {TARGETS['sample_steps_per_s']:,.0f}); {ratios['over_numpy_loop']:,.0f}x the NumPy "
-              f"one-sample loop (target {TARGETS['over_numpy_loop']:g}x)" +
-              ("" if ratios["over_numpy_vectorised"] is None else
-               f", {ratios['over_numpy_vectorised']:.2f}x vectorised NumPy (target "
-               f"{TARGETS['over_numpy_vectorised']:g}x)"))
+        print(
+            f"\nbest float32 rate at batch >= 4096 on {most} device(s): {best:,.0f} sample-steps/s "
+            f"(target {TARGETS['sample_steps_per_s']:,.0f}); {ratios['over_numpy_loop']:,.0f}x the NumPy "
+            f"one-sample loop (target {TARGETS['over_numpy_loop']:g}x)"
+            + (
+                ""
+                if ratios["over_numpy_vectorised"] is None
+                else f", {ratios['over_numpy_vectorised']:.2f}x vectorised NumPy (target "
+                f"{TARGETS['over_numpy_vectorised']:g}x)"
+            )
+        )
     print(f"wrote {out_path}")
     return 1 if any("error" in r for r in runs) else 0
 
@@ -207,8 +254,12 @@ def main(argv=None) -> int:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--quick", action="store_true", help="smoke run: batches 1, 64, 1024 over a few steps")
     group.add_argument("--gpu", action="store_true", help="every local accelerator, batches up to 10^6")
-    parser.add_argument("--out", type=Path, default=None, help="JSON output (default: benchmarks/results/"
-                        "montecarlo.json, montecarlo_quick.json or montecarlo_gpu.json)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="JSON output (default: benchmarks/results/montecarlo.json, montecarlo_quick.json or montecarlo_gpu.json)",
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--precision", choices=PRECISIONS, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--mode", choices=tuple(MODES), default=None, help=argparse.SUPPRESS)

@@ -29,16 +29,35 @@ __all__ = ["PAPER", "initial_state", "simulate"]
 
 # The default "paper" scenario (equations.md, section 5).
 PAPER = dict(
-    mass=3.5, inertia=np.array([2.0, 2.0, 3.5]), gravity=9.8,
-    mass_amplitude=0.2, mass_frequency=0.5, mass_phase=0.0,
-    inertia_amplitude=0.2, inertia_frequency=0.7, inertia_phase=np.array([0.0, 1.0, 2.0]),
-    ref_center=np.array([0.0, 0.0, -3.0]), ref_amplitude=np.array([3.0, 1.5, -1.0]),
+    mass=3.5,
+    inertia=np.array([2.0, 2.0, 3.5]),
+    gravity=9.8,
+    mass_amplitude=0.2,
+    mass_frequency=0.5,
+    mass_phase=0.0,
+    inertia_amplitude=0.2,
+    inertia_frequency=0.7,
+    inertia_phase=np.array([0.0, 1.0, 2.0]),
+    ref_center=np.array([0.0, 0.0, -3.0]),
+    ref_amplitude=np.array([3.0, 1.5, -1.0]),
     ref_frequency=np.array([0.3, 0.6, 0.15]),
-    theta=np.array([0.8, 0.5, 0.4]), eta=0.5, psi_hat0=2.0,
-    gamma1=10.0, power=0.6, mu1=10.0, lam=0.2, Lambda_hat0=1.0, eps=0.01, phi=0.05,
-    max_tilt=np.radians(80.0), vertical_margin=0.5,
-    position_error=np.array([-4.0, 3.0, 2.5]), velocity=np.array([1.0, -1.0, 0.5]),
-    attitude_axis=np.array([1.0, -0.6, 0.8]), attitude_angle=np.radians(100.0), omega=np.array([0.5, -0.8, 0.4]),
+    theta=np.array([0.8, 0.5, 0.4]),
+    eta=0.5,
+    psi_hat0=2.0,
+    gamma1=10.0,
+    power=0.6,
+    mu1=10.0,
+    lam=0.2,
+    Lambda_hat0=1.0,
+    eps=0.01,
+    phi=0.05,
+    max_tilt=np.radians(80.0),
+    vertical_margin=0.5,
+    position_error=np.array([-4.0, 3.0, 2.5]),
+    velocity=np.array([1.0, -1.0, 0.5]),
+    attitude_axis=np.array([1.0, -0.6, 0.8]),
+    attitude_angle=np.radians(100.0),
+    omega=np.array([0.5, -0.8, 0.4]),
 )
 STEP = 1e-4  # finite-difference step h [s]
 E3 = np.array([0.0, 0.0, 1.0])
@@ -113,13 +132,14 @@ def desired_rate(y, t, s=PAPER):
 def controller(y, lambda_hat, t, s=PAPER):
     """Thrust (..., 1) [N], torque (..., 3) [N m] and the rates of psi_hat and Lambda_hat."""
     omega_des, q_des, f = desired_rate(y, t, s)
-    omega_des_dot = (desired_rate(_shift(y, f, STEP), t + STEP, s)[0]
-                     - desired_rate(_shift(y, f, -STEP), t - STEP, s)[0]) / (2.0 * STEP)
+    omega_des_dot = (
+        desired_rate(_shift(y, f, STEP), t + STEP, s)[0] - desired_rate(_shift(y, f, -STEP), t - STEP, s)[0]
+    ) / (2.0 * STEP)
     _, thrust, vel_err = position_loop(y, t, s)
     q, omega = y[3], y[4]
     q_err = qmul(conj(q_des), q)
     q_err = np.where(q_err[..., :1] < 0.0, -q_err, q_err)
-    transport = lambda v: rotate(conj(q_err), v)  # noqa: E731  R~^T v
+    transport = lambda v: rotate(conj(q_err), v)
     omega_des_body = transport(omega_des)
     omega_err = omega - omega_des_body
     qv = q_err[..., 1:]
@@ -133,11 +153,13 @@ def controller(y, lambda_hat, t, s=PAPER):
     rho_slope = np.where(outside, c * safe ** (c - 1.0), r1 + 2.0 * r2 * mag)
     surface = s["gamma1"] * rho + omega_err
     inertia = s["inertia"]
-    torque = (-np.cross(inertia * omega, omega)
-              - inertia * (np.cross(omega, omega_des_body) - transport(omega_des_dot))
-              - s["gamma1"] * inertia * (rho_slope * qv_dot)
-              - s["mu1"] * surface
-              - lambda_hat * np.clip(surface / s["phi"], -1.0, 1.0))
+    torque = (
+        -np.cross(inertia * omega, omega)
+        - inertia * (np.cross(omega, omega_des_body) - transport(omega_des_dot))
+        - s["gamma1"] * inertia * (rho_slope * qv_dot)
+        - s["mu1"] * surface
+        - lambda_hat * np.clip(surface / s["phi"], -1.0, 1.0)
+    )
     return thrust, torque, s["eta"] * vel_err * vel_err, s["lam"] * np.abs(surface)
 
 
@@ -160,12 +182,18 @@ def initial_state(batch=(), position_offset=None, s=PAPER):
     axis = s["attitude_axis"] / np.linalg.norm(s["attitude_axis"])
     half = 0.5 * s["attitude_angle"]
     q0 = np.concatenate([[np.cos(half)], np.sin(half) * axis])
-    full = lambda v, n: np.broadcast_to(np.asarray(v, float), tuple(batch) + (n,)).copy()  # noqa: E731
+    full = lambda v, n: np.broadcast_to(np.asarray(v, float), tuple(batch) + (n,)).copy()
     pos = full(reference(0.0, s)[0] + s["position_error"], 3)
     if position_offset is not None:
         pos = pos + position_offset
-    return (pos, full(s["velocity"], 3), full(q0, 4), full(s["omega"], 3), full(s["psi_hat0"], 3),
-            full(s["Lambda_hat0"], 3))
+    return (
+        pos,
+        full(s["velocity"], 3),
+        full(q0, 4),
+        full(s["omega"], 3),
+        full(s["psi_hat0"], 3),
+        full(s["Lambda_hat0"], 3),
+    )
 
 
 def simulate(state, dt, n_steps, s=PAPER, record=False):

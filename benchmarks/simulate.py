@@ -46,10 +46,16 @@ SEED = 0
 
 # name: (default-run duration [s], default-run repeats, batch sizes, batch horizons [s], batch repeats)
 MODES = {
-    "full": dict(default_duration=100.0, default_repeats=3, batches=(1, 64, 1024),
-                 horizons={1: 1.0, 64: 1.0, 1024: 1.0}, batch_repeats=3),
-    "quick": dict(default_duration=10.0, default_repeats=2, batches=(1, 64),
-                  horizons={1: 0.5, 64: 0.5}, batch_repeats=2),
+    "full": dict(
+        default_duration=100.0,
+        default_repeats=3,
+        batches=(1, 64, 1024),
+        horizons={1: 1.0, 64: 1.0, 1024: 1.0},
+        batch_repeats=3,
+    ),
+    "quick": dict(
+        default_duration=10.0, default_repeats=2, batches=(1, 64), horizons={1: 0.5, 64: 0.5}, batch_repeats=2
+    ),
 }
 
 
@@ -85,8 +91,10 @@ def _git_state() -> dict:
 
     commit = git("rev-parse", "HEAD")
     status = git("status", "--porcelain", "--", "jaxquad")
-    return {"commit": None if commit is None else commit.strip(),
-            "jaxquad_modified": None if status is None else [line[3:] for line in status.splitlines() if line]}
+    return {
+        "commit": None if commit is None else commit.strip(),
+        "jaxquad_modified": None if status is None else [line[3:] for line in status.splitlines() if line],
+    }
 
 
 def _environment(benchmark: str, mode: str, started, load_before) -> dict:
@@ -123,6 +131,7 @@ def _log(message: str) -> None:
 # Worker: one precision, in its own process.
 # ----------------------------------------------------------------------------------------------
 
+
 def _perturbed_batch(setup, size: int, dtype, seed: int):
     """A batch of ``size`` plants and initial states; sample 0 is the scenario's own."""
     import jax
@@ -132,7 +141,7 @@ def _perturbed_batch(setup, size: int, dtype, seed: int):
     from jaxquad.math.vector import Vector3
 
     rng = np.random.default_rng(seed)
-    stack = lambda leaf: jnp.broadcast_to(leaf, (size,) + leaf.shape)  # noqa: E731
+    stack = lambda leaf: jnp.broadcast_to(leaf, (size,) + leaf.shape)
     plant = jax.tree.map(stack, setup.plant)
     x0 = jax.tree.map(stack, setup.x0)
     truth = plant.truth
@@ -142,8 +151,9 @@ def _perturbed_batch(setup, size: int, dtype, seed: int):
         scale = rng.uniform(0.5, 1.5, size)
         shift = rng.uniform(-np.pi, np.pi, size)
         scale[0], shift[0] = 1.0, 0.0
-        return profile._replace(amplitude=profile.amplitude * jnp.asarray(scale, dtype),
-                                phase=profile.phase + jnp.asarray(shift, dtype))
+        return profile._replace(
+            amplitude=profile.amplitude * jnp.asarray(scale, dtype), phase=profile.phase + jnp.asarray(shift, dtype)
+        )
 
     truth = truth._replace(mass=perturb(truth.mass), inertia=Vector3(*map(perturb, truth.inertia)))
     offset = rng.normal(0.0, 0.5, (size, 3))  # initial position perturbation [m]
@@ -177,9 +187,12 @@ def worker(precision: str, mode: str) -> dict:
 
     plan = MODES[mode]
     dtype = jnp.dtype(precision)
-    out: dict = {"precision": precision, "devices": [str(d) for d in jax.devices()],
-                 "jaxquad_source_sha256": _source_fingerprint(),
-                 "load_average_1_5_15min": {"start": _loadavg()}}
+    out: dict = {
+        "precision": precision,
+        "devices": [str(d) for d in jax.devices()],
+        "jaxquad_source_sha256": _source_fingerprint(),
+        "load_average_1_5_15min": {"start": _loadavg()},
+    }
 
     # --- Default scenario, metrics only -------------------------------------------------------
     duration = plan["default_duration"]
@@ -197,8 +210,10 @@ def worker(precision: str, mode: str) -> dict:
     tic = time.perf_counter()
     compiled = lowered.compile()
     compile_s = time.perf_counter() - tic
-    _log(f"[{precision}]   traced in {trace_s:.2f} s, compiled in {compile_s:.2f} s; running "
-         f"{plan['default_repeats']}x ...")
+    _log(
+        f"[{precision}]   traced in {trace_s:.2f} s, compiled in {compile_s:.2f} s; running "
+        f"{plan['default_repeats']}x ..."
+    )
     best, times, result = _best_of(lambda: compiled(*args), plan["default_repeats"])
     metrics = result.metrics
     _log(f"[{precision}]   best run {best:.3f} s (all: {', '.join(f'{t:.3f}' for t in times)})")
@@ -227,33 +242,41 @@ def worker(precision: str, mode: str) -> dict:
     out["batch"] = []
     for size in plan["batches"]:
         horizon = plan["horizons"][size]
-        bconfig = dataclasses.replace(setup.config, duration=horizon, log_every=0,
-                                      metrics_window=min(setup.config.metrics_window, horizon),
-                                      settle_time=min(setup.config.settle_time, horizon))
+        bconfig = dataclasses.replace(
+            setup.config,
+            duration=horizon,
+            log_every=0,
+            metrics_window=min(setup.config.metrics_window, horizon),
+            settle_time=min(setup.config.settle_time, horizon),
+        )
         sim = Simulator(setup.controller, bconfig, batch_axes=("plant", "x0"))
         plant, x0 = _perturbed_batch(setup, size, dtype, SEED)
-        call = lambda: sim.run_batch(setup.gains, plant, setup.reference, x0)  # noqa: B023, E731
+        call = lambda: sim.run_batch(setup.gains, plant, setup.reference, x0)  # noqa: B023
         _log(f"[{precision}] batch {size}: {horizon:g} s horizon, {bconfig.n_steps} steps; first call ...")
         tic = time.perf_counter()
         jax.block_until_ready(call())
         first_s = time.perf_counter() - tic
         best, times, result = _best_of(call, plan["batch_repeats"])
         steps = bconfig.n_steps
-        _log(f"[{precision}]   first call {first_s:.2f} s, best run {best:.3f} s, "
-             f"{size * steps / best:,.0f} sample-steps/s")
-        out["batch"].append({
-            "batch": size,
-            "horizon_s": horizon,
-            "n_steps": steps,
-            "first_call_s": first_s,
-            "compile_s_estimate": max(0.0, first_s - best),
-            "run_best_s": best,
-            "run_all_s": times,
-            "repeats": plan["batch_repeats"],
-            "sample_steps_per_s": size * steps / best,
-            "traces": sim.trace_count,
-            "diverged": int(np.sum(np.asarray(result.metrics.diverged))),
-        })
+        _log(
+            f"[{precision}]   first call {first_s:.2f} s, best run {best:.3f} s, "
+            f"{size * steps / best:,.0f} sample-steps/s"
+        )
+        out["batch"].append(
+            {
+                "batch": size,
+                "horizon_s": horizon,
+                "n_steps": steps,
+                "first_call_s": first_s,
+                "compile_s_estimate": max(0.0, first_s - best),
+                "run_best_s": best,
+                "run_all_s": times,
+                "repeats": plan["batch_repeats"],
+                "sample_steps_per_s": size * steps / best,
+                "traces": sim.trace_count,
+                "diverged": int(np.sum(np.asarray(result.metrics.diverged))),
+            }
+        )
     out["load_average_1_5_15min"]["end"] = _loadavg()
     return out
 
@@ -261,6 +284,7 @@ def worker(precision: str, mode: str) -> dict:
 # ----------------------------------------------------------------------------------------------
 # Parent: one subprocess per precision, then the table and the JSON.
 # ----------------------------------------------------------------------------------------------
+
 
 def _run_worker(precision: str, mode: str) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--precision", precision]
@@ -270,8 +294,7 @@ def _run_worker(precision: str, mode: str) -> dict:
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)  # stderr passes through (progress)
     wall = time.perf_counter() - tic
     if proc.returncode != 0:
-        return {"precision": precision, "error": f"worker exited with status {proc.returncode}",
-                "worker_wall_s": wall}
+        return {"precision": precision, "error": f"worker exited with status {proc.returncode}", "worker_wall_s": wall}
     lines = [line for line in proc.stdout.splitlines() if line.strip()]
     try:
         data = json.loads(lines[-1])
@@ -295,37 +318,65 @@ def _table(results: dict, plan: dict) -> str:
             return "-"
 
     duration = plan["default_duration"]
-    d = lambda key, fmt: lambda data: fmt.format(data["default_run"][key])  # noqa: E731
-    rows.append((f"default run ({duration:g} s): trace+lower [s]", [get(p, d("trace_lower_s", "{:.2f}")) for p in cols]))
+    d = lambda key, fmt: lambda data: fmt.format(data["default_run"][key])
+    rows.append(
+        (f"default run ({duration:g} s): trace+lower [s]", [get(p, d("trace_lower_s", "{:.2f}")) for p in cols])
+    )
     rows.append((f"default run ({duration:g} s): compile [s]", [get(p, d("compile_s", "{:.2f}")) for p in cols]))
-    rows.append((f"default run ({duration:g} s): run, best of {plan['default_repeats']} [s]",
-                 [get(p, d("run_best_s", "{:.3f}")) for p in cols]))
+    rows.append(
+        (
+            f"default run ({duration:g} s): run, best of {plan['default_repeats']} [s]",
+            [get(p, d("run_best_s", "{:.3f}")) for p in cols],
+        )
+    )
     if duration != 100.0:
-        rows.append(("default run: run extrapolated to 100 s [s]",
-                     [get(p, d("run_s_extrapolated_to_100s", "{:.2f}")) for p in cols]))
+        rows.append(
+            (
+                "default run: run extrapolated to 100 s [s]",
+                [get(p, d("run_s_extrapolated_to_100s", "{:.2f}")) for p in cols],
+            )
+        )
     rows.append(("default run: steps/s", [get(p, d("steps_per_s", "{:,.0f}")) for p in cols]))
-    rows.append(("default run: 100 s run / 1 s target",
-                 [get(p, lambda data: f"{data['default_run']['run_s_extrapolated_to_100s'] / TARGET_SECONDS:.2f}x")
-                  for p in cols]))
+    rows.append(
+        (
+            "default run: 100 s run / 1 s target",
+            [
+                get(p, lambda data: f"{data['default_run']['run_s_extrapolated_to_100s'] / TARGET_SECONDS:.2f}x")
+                for p in cols
+            ],
+        )
+    )
     rows.append(("default run: pos RMS, final window [m]", [get(p, d("pos_rms_window_m", "{:.4g}")) for p in cols]))
     for size in plan["batches"]:
         horizon = plan["horizons"][size]
-        entry = lambda data, s=size: next(b for b in data["batch"] if b["batch"] == s)  # noqa: E731
+        entry = lambda data, s=size: next(b for b in data["batch"] if b["batch"] == s)
         steps = next((b["n_steps"] for r in results.values() for b in r.get("batch", []) if b["batch"] == size), "?")
         label = f"batch {size} ({horizon:g} s, {steps} steps)"
-        rows.append((f"{label}: first call [s]",
-                     [get(p, lambda data: f"{entry(data)['first_call_s']:.2f}") for p in cols]))
-        rows.append((f"{label}: run, best of {plan['batch_repeats']} [s]",
-                     [get(p, lambda data: f"{entry(data)['run_best_s']:.3f}") for p in cols]))
-        rows.append((f"{label}: sample-steps/s",
-                     [get(p, lambda data: f"{entry(data)['sample_steps_per_s']:,.0f}") for p in cols]))
-        rows.append((f"{label}: diverged samples",
-                     [get(p, lambda data: f"{entry(data)['diverged']}/{size}") for p in cols]))
+        rows.append(
+            (f"{label}: first call [s]", [get(p, lambda data: f"{entry(data)['first_call_s']:.2f}") for p in cols])
+        )
+        rows.append(
+            (
+                f"{label}: run, best of {plan['batch_repeats']} [s]",
+                [get(p, lambda data: f"{entry(data)['run_best_s']:.3f}") for p in cols],
+            )
+        )
+        rows.append(
+            (
+                f"{label}: sample-steps/s",
+                [get(p, lambda data: f"{entry(data)['sample_steps_per_s']:,.0f}") for p in cols],
+            )
+        )
+        rows.append(
+            (f"{label}: diverged samples", [get(p, lambda data: f"{entry(data)['diverged']}/{size}") for p in cols])
+        )
 
     width = max(len(label) for label, _ in rows)
     colw = max([12] + [len(v) for _, vals in rows for v in vals])
-    lines = [f"{'measurement'.ljust(width)}  " + "  ".join(c.rjust(colw) for c in cols),
-             "-" * (width + (colw + 2) * len(cols))]
+    lines = [
+        f"{'measurement'.ljust(width)}  " + "  ".join(c.rjust(colw) for c in cols),
+        "-" * (width + (colw + 2) * len(cols)),
+    ]
     lines += [f"{label.ljust(width)}  " + "  ".join(v.rjust(colw) for v in vals) for label, vals in rows]
     return "\n".join(lines)
 
@@ -339,7 +390,7 @@ def parent(args) -> int:
     plan = MODES[mode]
     precisions = [args.precision] if args.precision else list(PRECISIONS)
     out_path = args.out or RESULTS / ("simulate_quick.json" if args.quick else "simulate.json")
-    started = datetime.datetime.now(datetime.timezone.utc)
+    started = datetime.datetime.now(datetime.UTC)
     load_before = _loadavg()
     tic = time.perf_counter()
     results = {}
@@ -365,31 +416,45 @@ def parent(args) -> int:
     io.write_json(out_path, data)
 
     print()
-    print(f"jaxquad simulate benchmark ({mode}), jax {jax.__version__}, {platform.platform()}, "
-          f"{os.cpu_count()} CPUs, load average {load_before} at start, {data['load_average_1_5_15min']['end']} at end")
+    print(
+        f"jaxquad simulate benchmark ({mode}), jax {jax.__version__}, {platform.platform()}, "
+        f"{os.cpu_count()} CPUs, load average {load_before} at start, {data['load_average_1_5_15min']['end']} at end"
+    )
     print(_table(results, plan))
     if ratio is not None:
         extrapolated = "" if f32["duration_s"] == 100.0 else f" (extrapolated from {f32['duration_s']:g} s)"
-        print(f"\ntarget: {TARGET}\nfloat32 100 s run{extrapolated}: {f32['run_s_extrapolated_to_100s']:.2f} s = "
-              f"{ratio:.2f}x the target ({'met' if ratio <= 1.0 else 'not met'})")
+        print(
+            f"\ntarget: {TARGET}\nfloat32 100 s run{extrapolated}: {f32['run_s_extrapolated_to_100s']:.2f} s = "
+            f"{ratio:.2f}x the target ({'met' if ratio <= 1.0 else 'not met'})"
+        )
     if len(data["jaxquad_source_sha256"]) > 1:
         print("WARNING: the jaxquad sources changed between the workers; the columns ran different code")
     if data["git"]["jaxquad_modified"]:
-        print(f"note: uncommitted changes in {', '.join(data['git']['jaxquad_modified'])} "
-              f"(commit {str(data['git']['commit'])[:10]})")
+        print(
+            f"note: uncommitted changes in {', '.join(data['git']['jaxquad_modified'])} "
+            f"(commit {str(data['git']['commit'])[:10]})"
+        )
     print(f"wrote {out_path}")
     return 1 if any("error" in r for r in results.values()) else 0
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true",
-                        help="smoke run: 10 s default run, batches 1 and 64 over 0.5 s, fewer repeats")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON output (default: benchmarks/results/simulate.json, "
-                             "or simulate_quick.json with --quick)")
-    parser.add_argument("--precision", choices=PRECISIONS, default=None,
-                        help="only this precision (default: both, each in its own subprocess)")
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke run: 10 s default run, batches 1 and 64 over 0.5 s, fewer repeats"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="JSON output (default: benchmarks/results/simulate.json, or simulate_quick.json with --quick)",
+    )
+    parser.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=None,
+        help="only this precision (default: both, each in its own subprocess)",
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:

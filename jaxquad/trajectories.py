@@ -21,18 +21,18 @@ import jax.numpy as jnp
 from jaxquad.math.vector import Vector3
 
 __all__ = [
+    "REFERENCE_KINDS",
     "Reference",
     "Yaw",
-    "position",
-    "yaw",
-    "time_derivatives",
-    "setpoint",
     "circle",
-    "helix",
     "figure8",
+    "helix",
     "lissajous",
     "paper_reference",
-    "REFERENCE_KINDS",
+    "position",
+    "setpoint",
+    "time_derivatives",
+    "yaw",
 ]
 
 REFERENCE_KINDS = ("setpoint", "circle", "helix", "figure8", "lissajous", "paper")
@@ -95,11 +95,24 @@ def time_derivatives(fn, t, order):
     return list(derivs(t, order))
 
 
-def _make(dtype, center=(0.0, 0.0, 0.0), amplitude=(0.0, 0.0, 0.0), frequency=(0.0, 0.0, 0.0),
-          phase=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), yaw_coeffs=(0.0, 0.0, 0.0, 0.0, 0.0)):
-    vec = lambda x: Vector3.from_array(jnp.asarray(x, dtype))  # noqa: E731
-    return Reference(vec(center), vec(amplitude), vec(frequency), vec(phase), vec(velocity),
-                     Yaw(*(jnp.asarray(c, dtype) for c in yaw_coeffs)))
+def _make(
+    dtype,
+    center=(0.0, 0.0, 0.0),
+    amplitude=(0.0, 0.0, 0.0),
+    frequency=(0.0, 0.0, 0.0),
+    phase=(0.0, 0.0, 0.0),
+    velocity=(0.0, 0.0, 0.0),
+    yaw_coeffs=(0.0, 0.0, 0.0, 0.0, 0.0),
+):
+    vec = lambda x: Vector3.from_array(jnp.asarray(x, dtype))
+    return Reference(
+        vec(center),
+        vec(amplitude),
+        vec(frequency),
+        vec(phase),
+        vec(velocity),
+        Yaw(*(jnp.asarray(c, dtype) for c in yaw_coeffs)),
+    )
 
 
 def setpoint(point, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
@@ -114,22 +127,33 @@ def circle(center, radius, angular_rate, yaw_coeffs=(0.0,) * 5, dtype=jnp.float6
 
 def helix(center, radius, angular_rate, climb_rate, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
     """Circle plus vertical drift ``climb_rate`` along +z (NED: negative climbs) [m/s]."""
-    return _make(dtype, center=center, amplitude=(radius, radius, 0.0),
-                 frequency=(angular_rate, angular_rate, 0.0), phase=(jnp.pi / 2, 0.0, 0.0),
-                 velocity=(0.0, 0.0, climb_rate), yaw_coeffs=yaw_coeffs)
+    return _make(
+        dtype,
+        center=center,
+        amplitude=(radius, radius, 0.0),
+        frequency=(angular_rate, angular_rate, 0.0),
+        phase=(jnp.pi / 2, 0.0, 0.0),
+        velocity=(0.0, 0.0, climb_rate),
+        yaw_coeffs=yaw_coeffs,
+    )
 
 
 def figure8(center, size, angular_rate, yaw_coeffs=(0.0,) * 5, dtype=jnp.float64) -> Reference:
     """Horizontal figure-8 ``c + [a sin ωt, b sin 2ωt, 0]``; size = (a, b) [m], ω [rad/s]."""
-    return _make(dtype, center=center, amplitude=(size[0], size[1], 0.0),
-                 frequency=(angular_rate, 2.0 * angular_rate, 0.0), yaw_coeffs=yaw_coeffs)
+    return _make(
+        dtype,
+        center=center,
+        amplitude=(size[0], size[1], 0.0),
+        frequency=(angular_rate, 2.0 * angular_rate, 0.0),
+        yaw_coeffs=yaw_coeffs,
+    )
 
 
-def lissajous(center, amplitude, frequency, phase=(0.0, 0.0, 0.0), yaw_coeffs=(0.0,) * 5,
-              dtype=jnp.float64) -> Reference:
+def lissajous(
+    center, amplitude, frequency, phase=(0.0, 0.0, 0.0), yaw_coeffs=(0.0,) * 5, dtype=jnp.float64
+) -> Reference:
     """General Lissajous curve ``c + A ∘ sin(Ω t + Φ)``."""
-    return _make(dtype, center=center, amplitude=amplitude, frequency=frequency, phase=phase,
-                 yaw_coeffs=yaw_coeffs)
+    return _make(dtype, center=center, amplitude=amplitude, frequency=frequency, phase=phase, yaw_coeffs=yaw_coeffs)
 
 
 def paper_reference(dtype=jnp.float64) -> Reference:

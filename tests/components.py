@@ -19,5 +19,8 @@ def components(array):
 
 def arrays(tree):
     """Every Vector3 / Quaternion in a pytree stacked into an array (component axis last)."""
-    return jax.tree.map(lambda v: v.stack() if isinstance(v, (Vector3, Quaternion)) else v, tree,
-                        is_leaf=lambda v: isinstance(v, (Vector3, Quaternion)))
+    return jax.tree.map(
+        lambda v: v.stack() if isinstance(v, (Vector3, Quaternion)) else v,
+        tree,
+        is_leaf=lambda v: isinstance(v, (Vector3, Quaternion)),
+    )

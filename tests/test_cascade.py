@@ -4,16 +4,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from components import arrays, components
 
-from jaxquad.math import quaternion as quat
-from jaxquad.config import scenario
 from jaxquad import trajectories
+from jaxquad.config import scenario
 from jaxquad.controllers import cascade, qabc
+from jaxquad.math import quaternion as quat
+from jaxquad.math.smooth import switch
 from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
 from jaxquad.sim.rollout import Simulator
-from jaxquad.math.smooth import switch
-
-from components import arrays, components
 
 
 @pytest.fixture(scope="module")
@@ -67,16 +66,14 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
         def s_bar_and_field(y, time):
             x, c = y
             command, c_rate, diag = ctrl.step(gains, c, x, setup.reference, time)
-            xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, components(np.zeros(3)),
-                                    vehicle.gravity)
+            xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, components(np.zeros(3)), vehicle.gravity)
             return diag.s_bar, ((xdot, c_rate), diag)
 
         s_bar, (ydot, diag) = s_bar_and_field((x, state), t)
         q_err = quat.multiply(quat.conjugate(diag.quat_des), x.quat)
         if np.min(np.abs(np.abs(arrays(q_err.vector)) - float(att.eps))) < 1e-3 or float(diag.guard) > 0:
             continue  # the patch's kink at |q̃_i| = ε, or the guard's, is not differentiable
-        _, s_bar_dot = jax.jvp(lambda y, time: s_bar_and_field(y, time)[0], ((x, state), t),
-                               (ydot, jnp.ones_like(t)))
+        _, s_bar_dot = jax.jvp(lambda y, time: s_bar_and_field(y, time)[0], ((x, state), t), (ydot, jnp.ones_like(t)))
         sw = s_bar.map(lambda s: switch(s, "boundary_layer", att.phi))
         expected = -(att.mu1 * s_bar + lambda_hat * sw) / vehicle.inertia
         np.testing.assert_allclose(arrays(s_bar_dot), arrays(expected), rtol=1e-10, atol=1e-10)
@@ -87,8 +84,7 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
 def test_desired_rate_derivative_ignores_the_omega_dot_entry(paper_setup):
     """ω̇_d needs Ṙ = R[ω]× but never ω̇: changing the ω̇ entry of the field changes it by 0."""
     setup = paper_setup
-    desired = lambda *args, **kw: cascade.desired_attitude(setup.plant.vehicle, cascade.CascadeOptions(),  # noqa: E731
-                                                          *args, **kw)
+    desired = lambda *args, **kw: cascade.desired_attitude(setup.plant.vehicle, cascade.CascadeOptions(), *args, **kw)
     rng = np.random.default_rng(2)
     for t, x, psi_hat, _ in _random_states(setup, 10, seed=3):
         y = (x.pos, x.vel, psi_hat, x.quat, x.omega)
@@ -115,11 +111,13 @@ def test_desired_rates_match_finite_differences_along_a_trajectory(nominal_setup
     np.testing.assert_allclose(omega_fd[skip:], omega_des[1:-1][skip:], rtol=0, atol=1e-4 * scale)
     k = 1500
     y = tuple(components(a[k]) for a in (traj.pos, traj.vel, traj.psi_hat, traj.quat, traj.omega))
-    des = cascade.desired_attitude(setup.plant.vehicle, cascade.CascadeOptions(), setup.gains, y, setup.reference,
-                                   traj.t[k])
+    des = cascade.desired_attitude(
+        setup.plant.vehicle, cascade.CascadeOptions(), setup.gains, y, setup.reference, traj.t[k]
+    )
     omega_dot_fd = (omega_des[k + 1] - omega_des[k - 1]) / (2 * h)
-    np.testing.assert_allclose(arrays(des.omega_des_dot), omega_dot_fd, rtol=0,
-                               atol=1e-3 * max(1.0, float(np.max(np.abs(omega_dot_fd)))))
+    np.testing.assert_allclose(
+        arrays(des.omega_des_dot), omega_dot_fd, rtol=0, atol=1e-3 * max(1.0, float(np.max(np.abs(omega_dot_fd))))
+    )
 
 
 @pytest.mark.parametrize("accel", [[0.0, 0.0, 9.8], [0.0, 0.0, 25.0], [30.0, -5.0, 9.0], [1e-9, 0.0, 9.8]])

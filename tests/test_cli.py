@@ -10,10 +10,27 @@ import numpy as np
 def test_simulate_writes_summary_trajectory_and_figures(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run(
-        [sys.executable, "-m", "jaxquad.app.cli", "simulate", "--x64", "--out", str(out),
-         "--set", "integration.duration=4", "--set", "metrics.window=2", "--set", "metrics.settle_time=2",
-         "--set", "output.log_every=10"],
-        capture_output=True, text=True, timeout=900)
+        [
+            sys.executable,
+            "-m",
+            "jaxquad.app.cli",
+            "simulate",
+            "--x64",
+            "--out",
+            str(out),
+            "--set",
+            "integration.duration=4",
+            "--set",
+            "metrics.window=2",
+            "--set",
+            "metrics.settle_time=2",
+            "--set",
+            "output.log_every=10",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "ETA" in proc.stderr and "compiled in" in proc.stderr
     assert "pos_rms_window" in proc.stdout

@@ -7,9 +7,8 @@ import sys
 import numpy as np
 import pytest
 
+from jaxquad.config import laws, scenario
 from jaxquad.studies import compare
-from jaxquad.config import laws
-from jaxquad.config import scenario
 
 SHORT = """
 name = "short"
@@ -22,17 +21,30 @@ settle_time = 0.5
 """
 
 
-@pytest.mark.parametrize("given, error, message", [
-    ({"samples": 0}, compare.CompareError, r"^compare.samples = 0: expected an integer >= 1$"),
-    ({"controllers": ["lqr"]}, compare.CompareError, r"^compare.controllers = \['lqr'\]: expected a non-empty list "),
-    ({"controllers": []}, compare.CompareError, r"^compare.controllers = \[\]: expected a non-empty list "),
-    ({"scenarios": "paper"}, compare.CompareError, r"^compare.scenarios = 'paper': expected a non-empty list "),
-    ({"gains": {"se3": "g.toml"}, "controllers": ["pid"]}, compare.CompareError,
-     r"^compare.gains = \{'se3': 'g.toml'\}: expected a table"),
-    ({"sample": 3}, compare.CompareError, r"^compare.sample = 3: unknown key; accepted keys: controllers, "),
-    ({"scenarios": ["no_such_scenario"]}, scenario.ScenarioError,
-     r"^--config = 'no_such_scenario': no such file, nor a library scenario \(one of .*inverted.*loop"),
-])
+@pytest.mark.parametrize(
+    "given, error, message",
+    [
+        ({"samples": 0}, compare.CompareError, r"^compare.samples = 0: expected an integer >= 1$"),
+        (
+            {"controllers": ["lqr"]},
+            compare.CompareError,
+            r"^compare.controllers = \['lqr'\]: expected a non-empty list ",
+        ),
+        ({"controllers": []}, compare.CompareError, r"^compare.controllers = \[\]: expected a non-empty list "),
+        ({"scenarios": "paper"}, compare.CompareError, r"^compare.scenarios = 'paper': expected a non-empty list "),
+        (
+            {"gains": {"se3": "g.toml"}, "controllers": ["pid"]},
+            compare.CompareError,
+            r"^compare.gains = \{'se3': 'g.toml'\}: expected a table",
+        ),
+        ({"sample": 3}, compare.CompareError, r"^compare.sample = 3: unknown key; accepted keys: controllers, "),
+        (
+            {"scenarios": ["no_such_scenario"]},
+            scenario.ScenarioError,
+            r"^--config = 'no_such_scenario': no such file, nor a library scenario \(one of .*inverted.*loop",
+        ),
+    ],
+)
 def test_bad_settings_name_the_key(given, error, message):
     with pytest.raises(error, match=message):
         compare.settings(given)
@@ -60,10 +72,14 @@ def test_compare_writes_one_row_per_law_on_the_same_samples(tmp_path):
     path.write_text(SHORT)
     out = tmp_path / "out"
     config = tmp_path / "compare.toml"
-    config.write_text(f'[compare]\ncontrollers = ["qabc_qasmc", "euler_fts"]\nscenarios = ["{path}"]\n'
-                      f'samples = 3\ndir = "{out}"\n')
-    run = subprocess.run([sys.executable, "-m", "jaxquad.app.cli", "compare", "--config", str(config), "--x64"],
-                         capture_output=True, text=True)
+    config.write_text(
+        f'[compare]\ncontrollers = ["qabc_qasmc", "euler_fts"]\nscenarios = ["{path}"]\nsamples = 3\ndir = "{out}"\n'
+    )
+    run = subprocess.run(
+        [sys.executable, "-m", "jaxquad.app.cli", "compare", "--config", str(config), "--x64"],
+        capture_output=True,
+        text=True,
+    )
     assert run.returncode == 0, run.stderr
     rows = json.loads((out / "comparison.json").read_text())["rows"]
     assert [r["controller"] for r in rows] == ["qabc_qasmc", "euler_fts"]

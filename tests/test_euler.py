@@ -3,17 +3,20 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from components import arrays, components
 
 from jaxquad.math import euler
 from jaxquad.math import quaternion as quat
 
-from components import arrays, components
-
 
 def _random_angles(rng, count, max_pitch):
     """Euler angles with φ, ψ uniform in (−π, π) and |θ| < max_pitch [rad]."""
-    return [components(np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-max_pitch, max_pitch),
-                                 rng.uniform(-np.pi, np.pi)])) for _ in range(count)]
+    return [
+        components(
+            np.array([rng.uniform(-np.pi, np.pi), rng.uniform(-max_pitch, max_pitch), rng.uniform(-np.pi, np.pi)])
+        )
+        for _ in range(count)
+    ]
 
 
 def _about(axis, angle):
@@ -31,8 +34,9 @@ def test_round_trips_away_from_gimbal_lock():
     """from_quaternion ∘ to_quaternion = id on η, and to_quaternion ∘ from_quaternion = ±id on Q."""
     rng = np.random.default_rng(1)
     for eta in _random_angles(rng, 50, np.radians(89.0)):
-        np.testing.assert_allclose(arrays(euler.from_quaternion(euler.to_quaternion(eta))), arrays(eta),
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            arrays(euler.from_quaternion(euler.to_quaternion(eta))), arrays(eta), rtol=0, atol=1e-12
+        )
     checked = 0
     for _ in range(100):
         q = quat.normalize(components(rng.normal(size=4)))
@@ -48,8 +52,9 @@ def test_round_trips_away_from_gimbal_lock():
 def test_angles_do_not_change_when_the_quaternion_is_scaled():
     """The angles are homogeneous of degree 0 in Q, so the tangent along Q̇ needs no renormalisation."""
     q = quat.normalize(components(np.random.default_rng(2).normal(size=4)))
-    np.testing.assert_allclose(arrays(euler.from_quaternion(q.scale(3.7))), arrays(euler.from_quaternion(q)),
-                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        arrays(euler.from_quaternion(q.scale(3.7))), arrays(euler.from_quaternion(q)), rtol=0, atol=1e-14
+    )
 
 
 def test_euler_kinematics_agree_with_the_quaternion_truth_away_from_the_singularity():

@@ -6,16 +6,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from components import arrays, components
 
-from jaxquad.config import scenario
 from jaxquad import trajectories
-from jaxquad.math import quaternion as quat
+from jaxquad.config import scenario
 from jaxquad.controllers import euler_fts, qabc
+from jaxquad.math import quaternion as quat
+from jaxquad.math.smooth import switch
 from jaxquad.plant.dynamics import PlantState, plant_derivative, translational_acceleration
 from jaxquad.sim.rollout import Simulator, rollout
-from jaxquad.math.smooth import switch
-
-from components import arrays, components
 
 YAW = ["reference.yaw_rate=0.1", "reference.yaw_amplitude=0.4", "reference.yaw_frequency=0.5"]
 
@@ -87,11 +86,16 @@ def test_desired_angle_derivatives_match_central_differences(nominal_setup):
     def field(y, t):
         _, vel, _, q, omega = y
         thrust, vel_err = desired(y, t)[3][:2]
-        return (vel, translational_acceleration(q, thrust, vehicle.mass, vehicle.gravity),
-                qabc.psi_hat_rate(gains.position, vel_err), quat.kinematics(q, omega), omega.map(jnp.zeros_like))
+        return (
+            vel,
+            translational_acceleration(q, thrust, vehicle.mass, vehicle.gravity),
+            qabc.psi_hat_rate(gains.position, vel_err),
+            quat.kinematics(q, omega),
+            omega.map(jnp.zeros_like),
+        )
 
     def flow(y, t, h):  # one RK4 step of the nominal field
-        add = lambda y, k, a: jax.tree.map(lambda u, v: u + a * v, y, k)  # noqa: E731
+        add = lambda y, k, a: jax.tree.map(lambda u, v: u + a * v, y, k)
         k1 = field(y, t)
         k2 = field(add(y, k1, h / 2), t + h / 2)
         k3 = field(add(y, k2, h / 2), t + h / 2)
@@ -104,10 +108,18 @@ def test_desired_angle_derivatives_match_central_differences(nominal_setup):
         _, eta_dot, eta_ddot, (*_, guard) = desired(y, t)
         assert float(guard) == 0.0
         (eta_p, eta_dot_p, *_), (eta_m, eta_dot_m, *_) = (desired(*flow(y, t, s)) for s in (h, -h))
-        np.testing.assert_allclose(arrays((eta_p - eta_m) / (2 * h)), arrays(eta_dot), rtol=0,
-                                   atol=1e-6 * max(1.0, np.max(np.abs(arrays(eta_dot)))))
-        np.testing.assert_allclose(arrays((eta_dot_p - eta_dot_m) / (2 * h)), arrays(eta_ddot), rtol=0,
-                                   atol=1e-6 * max(1.0, np.max(np.abs(arrays(eta_ddot)))))
+        np.testing.assert_allclose(
+            arrays((eta_p - eta_m) / (2 * h)),
+            arrays(eta_dot),
+            rtol=0,
+            atol=1e-6 * max(1.0, np.max(np.abs(arrays(eta_dot)))),
+        )
+        np.testing.assert_allclose(
+            arrays((eta_dot_p - eta_dot_m) / (2 * h)),
+            arrays(eta_ddot),
+            rtol=0,
+            atol=1e-6 * max(1.0, np.max(np.abs(arrays(eta_ddot)))),
+        )
 
 
 @pytest.fixture(scope="module")
@@ -134,8 +146,9 @@ def hard_starts(paper_setup, paper_euler):
     """Metrics of 1 s of the Euler law from large initial attitudes (axis, angle [deg]), with the body-rate
     bound lifted to 1000 rad/s so that a divergence is a non-finite state or a speed past 30 m/s."""
     ctrl, gains = paper_euler
-    config = dataclasses.replace(paper_setup.config, duration=1.0, metrics_window=0.5, settle_time=0.0,
-                                 log_every=0, max_rate=1000.0)
+    config = dataclasses.replace(
+        paper_setup.config, duration=1.0, metrics_window=0.5, settle_time=0.0, log_every=0, max_rate=1000.0
+    )
     sim = Simulator(ctrl, config)
     runs = {}
     for name, (axis, angle) in STARTS.items():
@@ -173,12 +186,14 @@ def test_gradients_with_respect_to_the_attitude_gains_are_finite(paper_setup, pa
     """Reverse-mode d(final-window position RMS)/d(attitude gains) of a 0.5 s rollout (explicit Euler steps, which
     compile faster than RK4): finite, and not all zero."""
     ctrl, gains = paper_euler
-    config = dataclasses.replace(paper_setup.config, duration=0.5, metrics_window=0.25, settle_time=0.0, log_every=0,
-                                 integrator="euler")
+    config = dataclasses.replace(
+        paper_setup.config, duration=0.5, metrics_window=0.25, settle_time=0.0, log_every=0, integrator="euler"
+    )
 
     def loss(attitude):
-        res = rollout(ctrl, config, gains._replace(attitude=attitude), paper_setup.plant, paper_setup.reference,
-                      paper_setup.x0)
+        res = rollout(
+            ctrl, config, gains._replace(attitude=attitude), paper_setup.plant, paper_setup.reference, paper_setup.x0
+        )
         return res.metrics.pos_rms_window
 
     grad = jax.jit(jax.grad(loss))(gains.attitude)

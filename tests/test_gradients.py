@@ -8,27 +8,28 @@ import numpy as np
 import pytest
 
 from jaxquad.config import scenario
-from jaxquad.sim.rollout import rollout
 from jaxquad.math.vector import Vector3
+from jaxquad.sim.rollout import rollout
 
 HORIZON = 10.0  # [s]; the loss is the position RMS over the last 10 s, i.e. the whole run
 
 
 def _loss_of(setup):
     """Loss as a function of a flat vector (θ_x, θ_y, θ_z, γ1, μ1, λ, η) [η on every axis]."""
-    config = dataclasses.replace(setup.config, duration=HORIZON, metrics_window=HORIZON, settle_time=0.0,
-                                 log_every=0)
+    config = dataclasses.replace(setup.config, duration=HORIZON, metrics_window=HORIZON, settle_time=0.0, log_every=0)
 
     def loss(params):
         gains = setup.gains
         gains = gains._replace(
             position=gains.position._replace(theta=Vector3.from_array(params[:3]), eta=Vector3.from_array(params[6])),
-            attitude=gains.attitude._replace(gamma1=params[3], mu1=params[4], lam=params[5]))
+            attitude=gains.attitude._replace(gamma1=params[3], mu1=params[4], lam=params[5]),
+        )
         return rollout(setup.controller, config, gains, setup.plant, setup.reference, setup.x0).metrics.pos_rms_window
 
     g = setup.gains
-    params = jnp.concatenate([g.position.theta.stack(), jnp.stack([g.attitude.gamma1, g.attitude.mu1, g.attitude.lam,
-                                                                   g.position.eta.x])])
+    params = jnp.concatenate(
+        [g.position.theta.stack(), jnp.stack([g.attitude.gamma1, g.attitude.mu1, g.attitude.lam, g.position.eta.x])]
+    )
     return loss, params
 
 
@@ -47,7 +48,7 @@ def test_reverse_and_forward_gradients_match_central_differences(switching):
     perturbations = jnp.concatenate([steps, -steps, rel_step * direction[None], -rel_step * direction[None]])
     values = np.asarray(jax.jit(jax.vmap(loss))(params + perturbations))
     n = params.shape[0]
-    fd = (values[:n] - values[n:2 * n]) / (2 * np.diag(np.asarray(steps)))
+    fd = (values[:n] - values[n : 2 * n]) / (2 * np.diag(np.asarray(steps)))
     fd_dir = (values[2 * n] - values[2 * n + 1]) / (2 * rel_step)
 
     np.testing.assert_allclose(np.asarray(grad), fd, rtol=1e-4, atol=1e-4 * np.max(np.abs(fd)))

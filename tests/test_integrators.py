@@ -13,17 +13,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from components import components
 from jax.flatten_util import ravel_pytree
 from scipy.integrate import solve_ivp
 
-from components import components
-from jaxquad.math import quaternion as quat
 from jaxquad.config import scenario
-from jaxquad.plant.dynamics import Command, PlantState, plant_derivative, saturate
-from jaxquad.sim.integrators import euler_step, rk4_step
-from jaxquad.plant.truth_model import paper_truth, true_parameters
+from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative, saturate
+from jaxquad.plant.truth_model import paper_truth, true_parameters
 from jaxquad.plant.vehicle import paper_vehicle
+from jaxquad.sim.integrators import euler_step, rk4_step
 
 F64 = jnp.float64
 REFERENCE = dict(method="DOP853", rtol=1e-12, atol=1e-12)
@@ -47,8 +47,10 @@ def report(label, dts, errors):
     dts, errors = np.asarray(dts), np.asarray(errors)
     local = np.log(errors[:-1] / errors[1:]) / np.log(dts[:-1] / dts[1:])
     order = fitted_order(dts, errors)
-    print(f"\n[convergence] {label}: dt {dts[0]:.4g}..{dts[-1]:.4g} s, "
-          f"errors {np.array2string(errors, precision=2)}, local orders {np.round(local, 2)}, order {order:.3f}")
+    print(
+        f"\n[convergence] {label}: dt {dts[0]:.4g}..{dts[-1]:.4g} s, "
+        f"errors {np.array2string(errors, precision=2)}, local orders {np.round(local, 2)}, order {order:.3f}"
+    )
     return order
 
 
@@ -143,7 +145,7 @@ def _options(switching, rho_patch):
     return [f'controller.attitude.switching="{switching}"', f'controller.attitude.rho_patch="{rho_patch}"']
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def closed_loop(switching, rho_patch):
     """Jitted flat closed-loop field ``(p, t, y) -> ẏ`` and RK4 integrator ``(p, y0, dt, n) -> y_n``.
 
@@ -213,8 +215,12 @@ NON_SMOOTH = {
     "paper_patch": ("tanh", "paper", ["controller.attitude.lambda=1e-9"], (0.3, 1.5)),
     # The "c1" patch alone (boundary layer so wide, φ = 1000, that sw(s) = s/φ stays linear):
     # ϱ is C1, ϱ' has kinks at q̃_i = 0 and |q̃_i| = eps.
-    "c1_patch": ("boundary_layer", "c1", ["controller.attitude.phi=1000.0", "controller.attitude.lambda=1e-9"],
-                 (1.5, 3.5)),
+    "c1_patch": (
+        "boundary_layer",
+        "c1",
+        ["controller.attitude.phi=1000.0", "controller.attitude.lambda=1e-9"],
+        (1.5, 3.5),
+    ),
     # The scenario's defaults: boundary layer clip(s/φ) with φ = 0.05, the c1 patch and λ = 0.2.
     "defaults": ("boundary_layer", "c1", [], (1.5, 3.3)),
 }

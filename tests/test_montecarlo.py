@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jaxquad.studies import montecarlo
-from jaxquad.config import scenario
-from jaxquad.config import schema
+from jaxquad.config import scenario, schema
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Simulator
+from jaxquad.studies import montecarlo
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["integration.duration=2", "metrics.window=1", "metrics.settle_time=1", "montecarlo.record_every=0.25"]
@@ -58,8 +57,12 @@ def test_study_writes_columns_summary_and_figures(study):
     summary = json.loads((out / "summary.json").read_text())
     assert summary == result.summary
     assert summary["samples"] == N and summary["parameters"] == [
-        "truth.mass.amplitude", "truth.inertia.phase", "initial.position", "initial.attitude_deg",
-        "controller.attitude.mu1"]
+        "truth.mass.amplitude",
+        "truth.inertia.phase",
+        "initial.position",
+        "initial.attitude_deg",
+        "controller.attitude.mu1",
+    ]
     for name in ("pos_rms_window", "att_rms_window_deg", "thrust_peak"):
         entry = summary["metrics"][name]
         assert set(entry) == set(montecarlo.STATISTICS)
@@ -70,8 +73,11 @@ def test_study_writes_columns_summary_and_figures(study):
         _same_columns({k: data[k] for k in data.files if k != "t"}, result.columns)
         np.testing.assert_allclose(data["t"], np.arange(8) * 0.25)
         assert data["pos_err_series"].shape == (N, 8)
-        np.testing.assert_allclose(data["pos_err_series"][:, 0],
-                                   np.linalg.norm([-4.0, 3.0, 2.5] + data["initial.position"], axis=1), rtol=1e-12)
+        np.testing.assert_allclose(
+            data["pos_err_series"][:, 0],
+            np.linalg.norm([-4.0, 3.0, 2.5] + data["initial.position"], axis=1),
+            rtol=1e-12,
+        )
     header, *rows = (out / "samples.csv").read_text().splitlines()
     assert len(rows) == N and header.startswith("index,truth.mass.amplitude,truth.inertia.phase[0]")
     assert sorted(p.name for p in (out / "chunks").iterdir()) == [f"chunk_00000{i}.npz" for i in range(3)]
@@ -173,11 +179,14 @@ def test_ranking_metrics_are_scalar_metrics(study):
         assert name in Metrics._fields and result.columns[name].shape == (N,), name
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(n_samples=0), "montecarlo.samples = 0: expected an integer >= 1"),
-    (dict(chunk_size=0), "montecarlo.chunk_size = 0: expected an integer >= 1"),
-    (dict(seed=-1), "montecarlo.seed = -1: expected an integer >= 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(n_samples=0), "montecarlo.samples = 0: expected an integer >= 1"),
+        (dict(chunk_size=0), "montecarlo.chunk_size = 0: expected an integer >= 1"),
+        (dict(seed=-1), "montecarlo.seed = -1: expected an integer >= 0"),
+    ],
+)
 def test_bad_arguments_are_errors_naming_the_key(kwargs, message):
     with pytest.raises(scenario.ScenarioError) as info:
         montecarlo.montecarlo(_doc(), **{"n_samples": N, **kwargs})
@@ -185,31 +194,50 @@ def test_bad_arguments_are_errors_naming_the_key(kwargs, message):
 
 
 def test_record_interval_must_fit_the_run():
-    with pytest.raises(scenario.ScenarioError, match=r"^montecarlo.record_every = 0.3: expected a multiple of the "
-                                                     r"step 0.001 s that divides integration.duration = 2 s$"):
+    with pytest.raises(
+        scenario.ScenarioError,
+        match=r"^montecarlo.record_every = 0.3: expected a multiple of the "
+        r"step 0.001 s that divides integration.duration = 2 s$",
+    ):
         montecarlo.montecarlo(_doc(["montecarlo.record_every=0.3"]), N)
 
 
 def _cli(*args):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     env.pop("XLA_FLAGS", None)
-    return subprocess.run([sys.executable, "-m", "jaxquad.app.cli", *args], capture_output=True, text=True, cwd=ROOT,
-                          env=env, timeout=900)
+    return subprocess.run(
+        [sys.executable, "-m", "jaxquad.app.cli", *args], capture_output=True, text=True, cwd=ROOT, env=env, timeout=900
+    )
 
 
 def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sample(study, tmp_path):
     out, result = study
     sets = [item for override in SHORT + DISTRIBUTIONS + BREAKING for item in ("--set", override)]
-    proc = _cli("montecarlo", "--samples", str(N), "--seed", str(SEED), "--chunk-size", str(CHUNK), "--x64",
-                "--devices", "2", "--out", str(tmp_path / "mc"), *sets)
+    proc = _cli(
+        "montecarlo",
+        "--samples",
+        str(N),
+        "--seed",
+        str(SEED),
+        "--chunk-size",
+        str(CHUNK),
+        "--x64",
+        "--devices",
+        "2",
+        "--out",
+        str(tmp_path / "mc"),
+        *sets,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "2 device(s) (cpu), process 0 of 1" in proc.stderr and "samples/s  ETA" in proc.stderr
     assert "Wilson 95 % interval" in proc.stdout
     # Two devices run half a chunk each: equal to rounding (see test_chunked_equals_unchunked).
     sharded = json.loads((tmp_path / "mc" / "summary.json").read_text())
     assert sharded["fingerprint"] == result.summary["fingerprint"]
-    assert sharded["diverged"] == result.summary["diverged"] and sharded["worst"]["indices"] == \
-        result.summary["worst"]["indices"]
+    assert (
+        sharded["diverged"] == result.summary["diverged"]
+        and sharded["worst"]["indices"] == result.summary["worst"]["indices"]
+    )
     with np.load(tmp_path / "mc" / "samples.npz") as data:
         _same_columns({k: data[k] for k in data.files if k != "t"}, result.columns, rtol=1e-12)
 
@@ -223,15 +251,25 @@ def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sampl
     assert (tmp_path / "mc" / f"sample_{k}" / "errors.png").is_file()
 
 
-@pytest.mark.parametrize("args, line", [
-    (("montecarlo", "--samples", "0"), "jaxquad montecarlo: error: montecarlo.samples = 0: expected an integer >= 1"),
-    (("montecarlo", "--devices", "0"), "jaxquad montecarlo: error: --devices = 0: expected an integer >= 1"),
-    (("montecarlo", "--set", "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.3, high = 0.1 }"),
-     "jaxquad montecarlo: error: montecarlo.truth.mass.amplitude.high = 0.1: expected >= "
-     "montecarlo.truth.mass.amplitude.low = 0.3 in every component"),
-    (("simulate", "--study", "nowhere", "--sample", "0"),
-     "jaxquad simulate: error: --study = 'nowhere': no study.json there (not a Monte Carlo study directory)"),
-])
+@pytest.mark.parametrize(
+    "args, line",
+    [
+        (
+            ("montecarlo", "--samples", "0"),
+            "jaxquad montecarlo: error: montecarlo.samples = 0: expected an integer >= 1",
+        ),
+        (("montecarlo", "--devices", "0"), "jaxquad montecarlo: error: --devices = 0: expected an integer >= 1"),
+        (
+            ("montecarlo", "--set", "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.3, high = 0.1 }"),
+            "jaxquad montecarlo: error: montecarlo.truth.mass.amplitude.high = 0.1: expected >= "
+            "montecarlo.truth.mass.amplitude.low = 0.3 in every component",
+        ),
+        (
+            ("simulate", "--study", "nowhere", "--sample", "0"),
+            "jaxquad simulate: error: --study = 'nowhere': no study.json there (not a Monte Carlo study directory)",
+        ),
+    ],
+)
 def test_cli_rejects_bad_input_in_one_line_before_compiling(args, line, tmp_path):
     proc = _cli(*args, *(("--out", str(tmp_path / "out")) if args[0] == "montecarlo" else ()))
     assert proc.returncode == 2

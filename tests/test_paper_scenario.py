@@ -14,8 +14,9 @@ from jaxquad.sim.rollout import Simulator
 @pytest.fixture(scope="module")
 def paper_and_nominal(paper_setup):
     """One batched run of two samples: the paper's uncertain truth, and the nominal truth."""
-    nominal = scenario.build(scenario.load(overrides=["truth.mass.kind='constant'",
-                                                      "truth.inertia.kind='constant'"]), jnp.float64)
+    nominal = scenario.build(
+        scenario.load(overrides=["truth.mass.kind='constant'", "truth.inertia.kind='constant'"]), jnp.float64
+    )
     config = dataclasses.replace(paper_setup.config, log_every=0, settle_time=60.0)
     sim = Simulator(paper_setup.controller, config, batch_axes=("plant",))
     plants = jax.tree.map(lambda a, b: jnp.stack([a, b]), paper_setup.plant, nominal.plant)

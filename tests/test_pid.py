@@ -7,19 +7,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from components import components
 
-from jaxquad.math import quaternion as quat
-from jaxquad.config import scenario
-from jaxquad.plant import signals
 from jaxquad import trajectories
-from jaxquad.plant import truth_model
-from jaxquad.plant import vehicle
+from jaxquad.config import scenario
 from jaxquad.controllers import pid
+from jaxquad.math import quaternion as quat
+from jaxquad.math.vector import Vector3
+from jaxquad.plant import signals, truth_model, vehicle
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.sim.rollout import Plant, SimConfig, rollout
-from jaxquad.math.vector import Vector3
-
-from components import components
 
 HOVER = (0.0, 0.0, -3.0)
 
@@ -30,7 +27,7 @@ def _at_rest(q):
     return PlantState(components(HOVER), zero, q, zero)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _runner(config):
     """A jitted hover rollout ``(gains, plant, x0) -> Result`` of the PID for the paper's vehicle, one per config."""
     ctrl = pid.pid(vehicle.paper_vehicle())
@@ -56,8 +53,7 @@ def test_integral_removes_the_offset_of_a_constant_mass_mismatch(with_integral):
     """
     veh = vehicle.paper_vehicle()
     excess = 0.2
-    truth = truth_model.TruthModel(mass=signals.constant(excess),
-                                   inertia=signals.per_axis(signals.constant, 0.0))
+    truth = truth_model.TruthModel(mass=signals.constant(excess), inertia=signals.per_axis(signals.constant, 0.0))
     gains = _default_gains()
     if not with_integral:
         gains = gains._replace(ki=Vector3.full(0.0, jnp.float64))
@@ -68,8 +64,9 @@ def test_integral_removes_the_offset_of_a_constant_mass_mismatch(with_integral):
     gravity_excess = float(veh.gravity) * excess  # g (m/m0 − 1)
     if with_integral:
         assert abs(z_err) < 1e-6
-        np.testing.assert_allclose(float(result.metrics.psi_hat_final[2]), gravity_excess / float(gains.ki.z),
-                                   rtol=1e-6)
+        np.testing.assert_allclose(
+            float(result.metrics.psi_hat_final[2]), gravity_excess / float(gains.ki.z), rtol=1e-6
+        )
     else:
         np.testing.assert_allclose(z_err, gravity_excess / float(gains.kp.z), rtol=0, atol=1e-6)
     np.testing.assert_allclose(np.asarray(result.trajectory.pos[-1, :2]), 0.0, atol=1e-12)
@@ -110,7 +107,8 @@ def test_default_gains_fly_the_paper_scenario(paper_setup):
     config = dataclasses.replace(setup.config, duration=10.0, log_every=0, metrics_window=2.0)
     ctrl = pid.pid(veh)
     metrics = jax.jit(lambda g: rollout(ctrl, config, g, setup.plant, setup.reference, setup.x0).metrics)(
-        _default_gains())
+        _default_gains()
+    )
     assert not bool(metrics.diverged)
     assert float(metrics.pos_rms_window) < 0.5
     assert np.all(np.isfinite(np.asarray(metrics.psi_hat_final)))  # ξ, the integral state

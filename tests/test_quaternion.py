@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from components import arrays, components
 from scipy.spatial.transform import Rotation
 
-from components import arrays, components
 from jaxquad.math import quaternion as quat
 from jaxquad.math.quaternion import Quaternion
 
@@ -47,10 +47,7 @@ def _to_scipy(q):
 
 
 RNG = np.random.RandomState(20240601)
-SAMPLES = {
-    "random": _random_unit(RNG, N),
-    "near_identity": _near_identity(RNG, N)[0],
-}
+SAMPLES = {"random": _random_unit(RNG, N), "near_identity": _near_identity(RNG, N)[0]}
 KINDS = list(SAMPLES)
 
 
@@ -84,7 +81,7 @@ def test_multiply_is_associative(kind):
 def test_multiply_follows_hamilton_rules():
     """ij = k, jk = i, ki = j, i² = −1 (scalar first)."""
     one, i, j, k = (np.eye(4)[n] for n in range(4))
-    m = lambda a, b: np.asarray(arrays(quat.multiply(components(a), components(b))))  # noqa: E731
+    m = lambda a, b: np.asarray(arrays(quat.multiply(components(a), components(b))))
     np.testing.assert_array_equal(m(i, j), k)
     np.testing.assert_array_equal(m(j, k), i)
     np.testing.assert_array_equal(m(k, i), j)
@@ -147,7 +144,6 @@ def test_kinematics(kind):
 
     def r_dot(q, w):
         return jax.jvp(quat.rotation_matrix, (q,), (quat.kinematics(q, w),))[1]
-
 
     r = _batch(quat.rotation_matrix, q)
     expected = np.stack([r[n] @ _skew(omega[n]) for n in range(N)])
@@ -215,8 +211,9 @@ def test_about_z():
     zero, one = np.zeros(N), np.ones(N)
     expected = np.stack([np.stack([c, -s, zero], 1), np.stack([s, c, zero], 1), np.stack([zero, zero, one], 1)], 1)
     np.testing.assert_allclose(_batch(quat.rotation_matrix, q), expected, rtol=0, atol=TOL)
-    np.testing.assert_allclose(_batch(quat.rotation_matrix, q), Rotation.from_euler("z", yaws[:, None]).as_matrix(),
-                               rtol=0, atol=TOL)
+    np.testing.assert_allclose(
+        _batch(quat.rotation_matrix, q), Rotation.from_euler("z", yaws[:, None]).as_matrix(), rtol=0, atol=TOL
+    )
 
 
 def test_normalize():

@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from components import components
+
 from jaxquad.config import scenario
 from jaxquad.sim.rollout import Plant, Simulator, rollout
 
@@ -30,7 +30,7 @@ def _samples(setup, count, seed):
     plants = [Plant(setup.plant.vehicle, perturb(setup.plant.truth, 0.3)) for _ in range(count)]
     x0s = [setup.x0._replace(pos=setup.x0.pos + components(rng.uniform(-1, 1, 3))) for _ in range(count)]
     gains = [perturb(setup.gains, 0.1) for _ in range(count)]
-    stack = lambda items: jax.tree.map(lambda *xs: jnp.stack(xs), *items)  # noqa: E731
+    stack = lambda items: jax.tree.map(lambda *xs: jnp.stack(xs), *items)
     return (gains, plants, x0s), (stack(gains), stack(plants), stack(x0s))
 
 
@@ -42,8 +42,9 @@ def test_batch_equals_single_runs(short):
         single = sim.run(gains[i], plants[i], setup.reference, x0s[i])
         for name, a, b in zip(single.metrics._fields, single.metrics, batch.metrics):
             np.testing.assert_allclose(np.asarray(b)[i], np.asarray(a), rtol=1e-12, atol=1e-12, err_msg=name)
-        np.testing.assert_allclose(np.asarray(batch.trajectory.pos)[i], np.asarray(single.trajectory.pos),
-                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            np.asarray(batch.trajectory.pos)[i], np.asarray(single.trajectory.pos), rtol=1e-12, atol=1e-12
+        )
 
 
 def test_traced_once_across_new_gains_and_samples(short):
@@ -59,8 +60,13 @@ def test_traced_once_across_new_gains_and_samples(short):
 def test_progress_reporting_does_not_change_the_result(short):
     setup, sim = short
     calls = []
-    with_progress = jax.jit(lambda g: rollout(setup.controller, sim.config, g, setup.plant, setup.reference,
-                                              setup.x0, progress=calls.append).metrics)(setup.gains)
+    with_progress = jax.jit(
+        lambda g: (
+            rollout(
+                setup.controller, sim.config, g, setup.plant, setup.reference, setup.x0, progress=calls.append
+            ).metrics
+        )
+    )(setup.gains)
     jax.effects_barrier()
     plain = sim.run(setup.gains, setup.plant, setup.reference, setup.x0).metrics
     for a, b in zip(with_progress, plain):  # equal up to the rounding of a differently fused program
@@ -112,6 +118,16 @@ def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
     good = sim.run(paper_setup.gains, broken.plant, broken.reference, broken.x0)
     np.testing.assert_array_equal(np.asarray(batch.metrics.diverged), [True, False])
     np.testing.assert_allclose(np.asarray(batch.metrics.pos_rms)[1], np.asarray(good.metrics.pos_rms), rtol=1e-12)
-    grad = jax.grad(lambda g: rollout(broken.controller, dataclasses.replace(config, log_every=0), g,
-                                      broken.plant, broken.reference, broken.x0).metrics.pos_rms)(broken.gains)
+    grad = jax.grad(
+        lambda g: (
+            rollout(
+                broken.controller,
+                dataclasses.replace(config, log_every=0),
+                g,
+                broken.plant,
+                broken.reference,
+                broken.x0,
+            ).metrics.pos_rms
+        )
+    )(broken.gains)
     assert all(np.all(np.isfinite(np.asarray(leaf))) for leaf in jax.tree.leaves(grad))

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxquad.plant.dynamics import Command
-from jaxquad.sim.integrators import rk4_step
-from jaxquad.plant.rotors import allocation, hover_speed, mix, motor_rate, plus_layout, wrench, x_layout
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import Command
+from jaxquad.plant.rotors import allocation, hover_speed, mix, motor_rate, plus_layout, wrench, x_layout
+from jaxquad.sim.integrators import rk4_step
 
 F64 = jnp.float64
 RNG = np.random.RandomState(11)
@@ -50,6 +50,7 @@ def hover_command(torque):
 
 # --- the model ----------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("layout", list(LAYOUTS))
 def test_allocation_is_the_sum_of_rotor_wrenches(layout):
     """Each column of A is (1, r_i × (0, 0, −1), spin_i k_m/k_f), computed here with numpy's cross."""
@@ -60,8 +61,9 @@ def test_allocation_is_the_sum_of_rotor_wrenches(layout):
         moment = np.cross(r, [0.0, 0.0, -1.0])
         expected = [1.0, moment[0], moment[1], float(rotors.spin[i]) * PARAMS["k_m"] / PARAMS["k_f"]]
         np.testing.assert_allclose(a[:, i], expected, rtol=1e-15, atol=1e-18)
-    np.testing.assert_allclose(np.hypot(np.asarray(rotors.arm_x), np.asarray(rotors.arm_y)), PARAMS["arm_length"],
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        np.hypot(np.asarray(rotors.arm_x), np.asarray(rotors.arm_y)), PARAMS["arm_length"], rtol=1e-15
+    )
     assert np.sum(np.asarray(rotors.spin)) == 0.0
 
 
@@ -85,6 +87,7 @@ def test_hover_speed_holds_the_weight():
 
 # --- exact inversion ----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("layout", list(LAYOUTS))
 def test_mixer_inverts_the_allocation_inside_the_limits(layout):
     """Commands made from random rotor thrusts strictly inside the limits come back exactly."""
@@ -100,6 +103,7 @@ def test_mixer_inverts_the_allocation_inside_the_limits(layout):
 
 # --- saturation priority --------------------------------------------------------------------------
 
+
 def yaw_interval(base, yaw):
     """The interval of α ∈ [0, 1] with base + α·yaw inside the limits, by brute force on a fine grid
     refined by bisection at both ends (numpy); None when it is empty."""
@@ -108,8 +112,10 @@ def yaw_interval(base, yaw):
     if not any(ok):
         return None
     first, last = ok.index(True), len(ok) - 1 - ok[::-1].index(True)
-    return (bisect(lambda a: feasible(base + a * yaw), alphas[max(first - 1, 0)], alphas[first], rising=True),
-            bisect(lambda a: feasible(base + a * yaw), alphas[last], alphas[min(last + 1, 2000)], rising=False))
+    return (
+        bisect(lambda a: feasible(base + a * yaw), alphas[max(first - 1, 0)], alphas[first], rising=True),
+        bisect(lambda a: feasible(base + a * yaw), alphas[last], alphas[min(last + 1, 2000)], rising=False),
+    )
 
 
 def bisect(ok, low, high, rising):
@@ -127,7 +133,7 @@ def bisect(ok, low, high, rising):
 
 def largest_roll_pitch_scale(base, roll_pitch, yaw):
     """Largest β ∈ [0, 1] for which some α ∈ [0, 1] is feasible (bisection on β)."""
-    ok = lambda beta: yaw_interval(base + beta * roll_pitch, yaw) is not None  # noqa: E731
+    ok = lambda beta: yaw_interval(base + beta * roll_pitch, yaw) is not None
     return 1.0 if ok(1.0) else bisect(ok, 0.0, 1.0, rising=False)
 
 
@@ -157,8 +163,9 @@ def test_too_much_roll_keeps_the_thrust_and_the_torque_direction(layout):
     np.testing.assert_allclose(out[0], u[0], rtol=1e-12)
     beta = out[1] / u[1]
     np.testing.assert_allclose(out[2] / u[2], beta, rtol=1e-10)
-    np.testing.assert_allclose(beta, largest_roll_pitch_scale(m[:, 0] * u[0], m[:, 1:3] @ u[1:3], m[:, 3] * u[3]),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        beta, largest_roll_pitch_scale(m[:, 0] * u[0], m[:, 1:3] @ u[1:3], m[:, 3] * u[3]), rtol=1e-9
+    )
     assert 0.0 < beta < 1.0 and float(saturation) == 1.0 and feasible(f)
     interval = yaw_interval(m[:, 0] * u[0] + beta * (m[:, 1:3] @ u[1:3]), m[:, 3] * u[3])
     np.testing.assert_allclose(out[3] / u[3], interval[1], rtol=1e-8, atol=1e-8)  # yaw gets what is left
@@ -189,6 +196,7 @@ def test_mixer_is_continuous_across_the_edge_of_the_feasible_set(layout):
 
 # --- motor dynamics --------------------------------------------------------------------------------
 
+
 def test_motor_step_response_is_first_order_with_the_time_constant():
     rotors = LAYOUTS["x"]
     tau = PARAMS["time_constant"]
@@ -209,6 +217,7 @@ def test_motor_step_response_is_first_order_with_the_time_constant():
 
 
 # --- the smooth mixer -------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("layout", list(LAYOUTS))
 def test_smooth_mixer_equals_the_hard_one_far_from_the_limits(layout):
@@ -247,8 +256,11 @@ def test_smooth_mixer_gradients_match_finite_differences():
     """Inside, at a saturated roll/pitch/yaw and at a saturated thrust."""
     rotors = LAYOUTS["x"]
     speeds = jax.jit(lambda u: mix(rotors, command(u), 0.05)[0])
-    for u in (hover_command([0.004, -0.003, 0.002]), hover_command([0.05, -0.02, 0.03]),
-              np.array([4.1 * F_MAX, 1e-3, 2e-3, -1e-3])):
+    for u in (
+        hover_command([0.004, -0.003, 0.002]),
+        hover_command([0.05, -0.02, 0.03]),
+        np.array([4.1 * F_MAX, 1e-3, 2e-3, -1e-3]),
+    ):
         check_grads(speeds, (jnp.asarray(u, F64),), order=1, modes=("fwd", "rev"), eps=1e-7, rtol=1e-5)
 
 

@@ -3,15 +3,15 @@
 Bad distributions are among the bad inputs of test_scenario.py."""
 
 import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxquad.config import scenario, schema
 from jaxquad.math import quaternion as quat
 from jaxquad.studies import sampling
-from jaxquad.config import scenario
-from jaxquad.config import schema
 
 DISPERSED = [
     "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 0.3 }",
@@ -24,7 +24,7 @@ DISPERSED = [
 ]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _setup(kind):
     """The default scenario flown by ``kind`` (the [montecarlo] section does not change it)."""
     return scenario.build(scenario.load(overrides=[f"controller.kind='{kind}'"]), jnp.float64)
@@ -34,8 +34,9 @@ def _draw(items, indices, seed=0, kind="qabc_qasmc"):
     doc = scenario.load(overrides=[f"controller.kind='{kind}'", *items])
     setup = _setup(kind)
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-    batch, drawn = sampling.draw(jax.random.key(seed), sampling.dispersions(doc), nominal, np.asarray(indices),
-                                 setup.config.duration)
+    batch, drawn = sampling.draw(
+        jax.random.key(seed), sampling.dispersions(doc), nominal, np.asarray(indices), setup.config.duration
+    )
     return setup, batch, {k: np.asarray(v) for k, v in drawn.items()}
 
 
@@ -127,7 +128,10 @@ def test_every_dispersed_parameter_reaches_the_sample():
             item = f"montecarlo.{group}.{name}={{ kind = 'uniform', low = {low}, high = {low + 0.2} }}"
             _, batch, drawn = _draw([item], np.arange(2), kind=kind)
             _, plain, _ = _draw([], np.arange(2), kind=kind)
-            changed = [a for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(plain))
-                       if not np.array_equal(np.asarray(a), np.asarray(b))]
+            changed = [
+                a
+                for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(plain))
+                if not np.array_equal(np.asarray(a), np.asarray(b))
+            ]
             assert changed, f"{group}.{name} changed nothing"
             assert f"{group}.{name}" in drawn

@@ -8,8 +8,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import pytest
 
-from jaxquad.config import scenario
-from jaxquad.config import schema
+from jaxquad.config import scenario, schema
 
 BAD_INPUTS = [
     # (override, key named in the message, words of what is accepted)
@@ -41,26 +40,56 @@ BAD_INPUTS = [
     ("montecarlo.samples=0", "montecarlo.samples", "an integer >= 1"),
     ("montecarlo.chunk_size=-4", "montecarlo.chunk_size", "an integer >= 1"),
     ("montecarlo.rank_by='pos'", "montecarlo.rank_by", "one of 'pos_rms'"),
-    ("montecarlo.truth.mass.amplitude={ kind = 'beta', low = 0.1, high = 0.3 }", "montecarlo.truth.mass.amplitude.kind",
-     "one of 'fixed', 'uniform', 'normal', 'choice'"),
-    ("montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.3, high = 0.1 }",
-     "montecarlo.truth.mass.amplitude.high", ">= montecarlo.truth.mass.amplitude.low = 0.3"),
-    ("montecarlo.truth.inertia.phase={ kind = 'normal', mean = 0.0, std = 1.0, low = [0.0, 1.0, 2.0], high = 1.0 }",
-     "montecarlo.truth.inertia.phase.high", "> montecarlo.truth.inertia.phase.low"),
-    ("montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 2.0 }",
-     "montecarlo.truth.mass.amplitude.high", "<= 1"),
-    ("montecarlo.truth.mass.frequency={ kind = 'uniform', low = 0.1 }", "montecarlo.truth.mass.frequency.high",
-     "required with kind = 'uniform'"),
-    ("montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.0 }", "montecarlo.initial.position.std",
-     "> 0"),
-    ("montecarlo.controller.attitude.mu1={ kind = 'choice', values = [2.0, 10.0], weights = [1.0] }",
-     "montecarlo.controller.attitude.mu1.weights", "one per value"),
-    ("montecarlo.controller.attitude.mu1={ kind = 'choice', values = [] }", "montecarlo.controller.attitude.mu1.values",
-     "a non-empty list"),
-    ("montecarlo.controller.attitude.mu1={ kind = 'choice', values = [-2.0, 10.0] }",
-     "montecarlo.controller.attitude.mu1.values", "> 0"),
-    ("montecarlo.truth.mass.amplitud={ kind = 'uniform', low = 0.1, high = 0.3 }", "montecarlo.truth.mass.amplitud",
-     "accepted keys here: amplitude, frequency"),
+    (
+        "montecarlo.truth.mass.amplitude={ kind = 'beta', low = 0.1, high = 0.3 }",
+        "montecarlo.truth.mass.amplitude.kind",
+        "one of 'fixed', 'uniform', 'normal', 'choice'",
+    ),
+    (
+        "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.3, high = 0.1 }",
+        "montecarlo.truth.mass.amplitude.high",
+        ">= montecarlo.truth.mass.amplitude.low = 0.3",
+    ),
+    (
+        "montecarlo.truth.inertia.phase={ kind = 'normal', mean = 0.0, std = 1.0, low = [0.0, 1.0, 2.0], high = 1.0 }",
+        "montecarlo.truth.inertia.phase.high",
+        "> montecarlo.truth.inertia.phase.low",
+    ),
+    (
+        "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 2.0 }",
+        "montecarlo.truth.mass.amplitude.high",
+        "<= 1",
+    ),
+    (
+        "montecarlo.truth.mass.frequency={ kind = 'uniform', low = 0.1 }",
+        "montecarlo.truth.mass.frequency.high",
+        "required with kind = 'uniform'",
+    ),
+    (
+        "montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.0 }",
+        "montecarlo.initial.position.std",
+        "> 0",
+    ),
+    (
+        "montecarlo.controller.attitude.mu1={ kind = 'choice', values = [2.0, 10.0], weights = [1.0] }",
+        "montecarlo.controller.attitude.mu1.weights",
+        "one per value",
+    ),
+    (
+        "montecarlo.controller.attitude.mu1={ kind = 'choice', values = [] }",
+        "montecarlo.controller.attitude.mu1.values",
+        "a non-empty list",
+    ),
+    (
+        "montecarlo.controller.attitude.mu1={ kind = 'choice', values = [-2.0, 10.0] }",
+        "montecarlo.controller.attitude.mu1.values",
+        "> 0",
+    ),
+    (
+        "montecarlo.truth.mass.amplitud={ kind = 'uniform', low = 0.1, high = 0.3 }",
+        "montecarlo.truth.mass.amplitud",
+        "accepted keys here: amplitude, frequency",
+    ),
 ]
 
 
@@ -112,14 +141,18 @@ def test_every_reference_kind_builds():
 def test_readme_reference_is_generated_from_the_schema():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     begin, end = "<!-- scenario-reference:begin -->\n", "<!-- scenario-reference:end -->"
-    block = readme[readme.index(begin) + len(begin):readme.index(end)]
+    block = readme[readme.index(begin) + len(begin) : readme.index(end)]
     assert block == schema.markdown() + "\n"
 
 
 def test_cli_rejects_bad_input_before_compiling(tmp_path):
     tic = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "jaxquad.app.cli", "simulate", "--set", "vehicle.mass=-1",
-                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxquad.app.cli", "simulate", "--set", "vehicle.mass=-1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines == ["jaxquad simulate: error: vehicle.mass = -1: expected a finite number > 0"]

@@ -7,18 +7,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from components import arrays, components
 from jax.test_util import check_grads
 
-from jaxquad.math import quaternion as quat
-from jaxquad.config import scenario
 from jaxquad import trajectories
-from jaxquad.plant import truth_model
-from jaxquad.plant import vehicle
+from jaxquad.config import scenario
 from jaxquad.controllers import qabc, se3
+from jaxquad.math import quaternion as quat
+from jaxquad.plant import truth_model, vehicle
 from jaxquad.plant.dynamics import PlantState, translational_acceleration
 from jaxquad.sim.rollout import Plant, SimConfig, rollout
-
-from components import arrays, components
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +32,12 @@ def _start(ref, offset, tilt_axis, tilt):
     """A state ``offset`` [m] off p_d(0), at ṗ_d(0), tilted by ``tilt`` [rad] about ``tilt_axis``, at rest."""
     t0 = jnp.asarray(0.0)
     pos, vel = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t0, 1)
-    return PlantState(pos + components(offset), vel, quat.from_axis_angle(components(tilt_axis), jnp.asarray(tilt)),
-                      components(np.zeros(3)))
+    return PlantState(
+        pos + components(offset),
+        vel,
+        quat.from_axis_angle(components(tilt_axis), jnp.asarray(tilt)),
+        components(np.zeros(3)),
+    )
 
 
 def _random_states(ref, count, seed):
@@ -45,8 +47,12 @@ def _random_states(ref, count, seed):
         t = jnp.asarray(rng.uniform(0.0, 20.0))
         pos, vel = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 1)
         q = quat.from_axis_angle(components(rng.normal(size=3)), jnp.asarray(rng.uniform(0.0, np.radians(60))))
-        y = (pos + components(rng.uniform(-0.5, 0.5, 3)), vel + components(rng.uniform(-0.5, 0.5, 3)), q,
-             components(rng.uniform(-1.0, 1.0, 3)))
+        y = (
+            pos + components(rng.uniform(-0.5, 0.5, 3)),
+            vel + components(rng.uniform(-0.5, 0.5, 3)),
+            q,
+            components(rng.uniform(-1.0, 1.0, 3)),
+        )
         yield y, t
 
 
@@ -72,8 +78,8 @@ def test_desired_rates_match_central_differences_along_the_nominal_field(nominal
         step = se3.nominal_field(veh, opts, gains, y, ref, t)
         ahead = jax.tree.map(lambda a, b: a + h * b, y, step)
         behind = jax.tree.map(lambda a, b: a - h * b, y, step)
-        q_des = lambda y, t: se3.attitude_target(veh, opts, gains, y, ref, t)[0].stack()  # noqa: E731
-        omega_des = lambda y, t: se3.desired_attitude(veh, opts, gains, y, ref, t).omega_des.stack()  # noqa: E731
+        q_des = lambda y, t: se3.attitude_target(veh, opts, gains, y, ref, t)[0].stack()
+        omega_des = lambda y, t: se3.desired_attitude(veh, opts, gains, y, ref, t).omega_des.stack()
         q_des_dot = (q_des(ahead, t + h) - q_des(behind, t - h)) / (2 * h)
         omega_fd = 2.0 * quat.multiply(quat.conjugate(target.quat_des), components(q_des_dot)).vector.stack()
         omega_dot_fd = (omega_des(ahead, t + h) - omega_des(behind, t - h)) / (2 * h)
@@ -146,6 +152,7 @@ def test_default_gains_fly_the_paper_scenario():
         np.testing.assert_allclose(np.asarray(field.stack()), np.asarray(given.stack()), rtol=1e-15)
     config = dataclasses.replace(setup.config, duration=10.0, log_every=0, metrics_window=2.0)
     metrics = jax.jit(lambda g: rollout(setup.controller, config, g, setup.plant, setup.reference, setup.x0).metrics)(
-        setup.gains)
+        setup.gains
+    )
     assert not bool(metrics.diverged)
     assert float(metrics.pos_rms_window) < 0.5

@@ -7,22 +7,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from components import arrays, components
-from jaxquad.math import quaternion as quat
+
 from jaxquad.config import scenario
+from jaxquad.math import quaternion as quat
 from jaxquad.plant import sensors
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.sim.rollout import Simulator
 
 F64 = jnp.float64
-STATE = PlantState(components([1.0, 2.0, -3.0]), components([0.5, -0.5, 0.1]),
-                   quat.from_axis_angle(components([1.0, 2.0, 3.0]), jnp.asarray(0.4)), components([0.1, 0.2, 0.3]))
+STATE = PlantState(
+    components([1.0, 2.0, -3.0]),
+    components([0.5, -0.5, 0.1]),
+    quat.from_axis_angle(components([1.0, 2.0, 3.0]), jnp.asarray(0.4)),
+    components([0.1, 0.2, 0.3]),
+)
 
 
 def _noise(position=0.0, velocity=0.0, attitude=0.0, rate=0.0, seed=0):
-    return sensors.SensorNoise(*(jnp.asarray(v, F64) for v in (position, velocity, attitude, rate)),
-                               key=jax.random.PRNGKey(seed))
+    return sensors.SensorNoise(
+        *(jnp.asarray(v, F64) for v in (position, velocity, attitude, rate)), key=jax.random.PRNGKey(seed)
+    )
 
 
 def test_zero_sigma_measures_exactly():
@@ -61,8 +66,7 @@ def test_rollout_scores_the_true_state(noisy_and_clean):
     traj = noisy.trajectory
     err = np.asarray(traj.pos) - np.asarray(traj.pos_des)
     window = np.asarray(traj.t) >= 1.0 - 1e-9
-    np.testing.assert_allclose(noisy.metrics.pos_rms_window, np.sqrt(np.mean(np.sum(err[window] ** 2, 1))),
-                               rtol=1e-12)
+    np.testing.assert_allclose(noisy.metrics.pos_rms_window, np.sqrt(np.mean(np.sum(err[window] ** 2, 1))), rtol=1e-12)
     true_angle = quat.angle(quat.multiply(quat.conjugate(components(traj.quat_des)), components(traj.quat)))
     np.testing.assert_allclose(np.asarray(traj.att_err), np.asarray(true_angle), rtol=0, atol=1e-12)
     # The noise reaches the loop: the commands differ from the exact-measurement run.

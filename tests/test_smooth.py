@@ -21,11 +21,13 @@ def _finite(tree):
 
 # --- square roots ------------------------------------------------------------------------
 
+
 def test_safe_sqrt_values_and_gradients():
     u = RNG.uniform(1e-6, 10.0, 50)
     np.testing.assert_allclose(np.asarray(safe_sqrt(jnp.asarray(u, F64))), np.sqrt(u), rtol=1e-15)
-    np.testing.assert_allclose(np.asarray(jax.vmap(jax.grad(safe_sqrt))(jnp.asarray(u, F64))), 0.5 / np.sqrt(u),
-                               rtol=1e-14)
+    np.testing.assert_allclose(
+        np.asarray(jax.vmap(jax.grad(safe_sqrt))(jnp.asarray(u, F64))), 0.5 / np.sqrt(u), rtol=1e-14
+    )
 
 
 def test_safe_sqrt_at_zero():
@@ -38,6 +40,7 @@ def test_safe_sqrt_at_zero():
 
 
 # --- fractional power ----------------------------------------------------------------------
+
 
 def _rho(x, power, eps, patch="c1"):
     value, slope = fractional_power(jnp.asarray(x, F64), power, eps, patch)
@@ -88,8 +91,9 @@ def test_paper_patch_jumps_at_eps(power, eps):
 @pytest.mark.parametrize("power, eps", POWERS)
 def test_slope_is_the_derivative_of_the_value(patch, power, eps):
     """The returned ϱ' equals d ϱ/dx by AD, inside and outside ε (and at 0)."""
-    x = np.concatenate([np.linspace(-0.95 * eps, 0.95 * eps, 39), np.linspace(1.05 * eps, 1.0, 20),
-                        -np.linspace(1.05 * eps, 1.0, 20)])
+    x = np.concatenate(
+        [np.linspace(-0.95 * eps, 0.95 * eps, 39), np.linspace(1.05 * eps, 1.0, 20), -np.linspace(1.05 * eps, 1.0, 20)]
+    )
     grad = jax.vmap(jax.grad(lambda x: fractional_power(x, power, eps, patch)[0]))(jnp.asarray(x, F64))
     _, slope = _rho(x, power, eps, patch)
     np.testing.assert_allclose(np.asarray(grad), slope, rtol=1e-13, atol=1e-13)
@@ -130,11 +134,17 @@ def test_fractional_power_rejects_unknown_patch():
 def test_fractional_power_gradients_away_from_kinks(patch):
     """AD against finite differences in x, c and ε, at |x| well inside and well outside ε = 0.01."""
     x = jnp.asarray([0.003, -0.006, 0.008, 0.05, -0.3, 0.9], F64)
-    check_grads(lambda x, c, e: fractional_power(x, c, e, patch), (x, jnp.asarray(0.6, F64), jnp.asarray(0.01, F64)),
-                order=2, modes=("fwd", "rev"), eps=1e-6)
+    check_grads(
+        lambda x, c, e: fractional_power(x, c, e, patch),
+        (x, jnp.asarray(0.6, F64), jnp.asarray(0.01, F64)),
+        order=2,
+        modes=("fwd", "rev"),
+        eps=1e-6,
+    )
 
 
 # --- switching ------------------------------------------------------------------------------
+
 
 def test_switch_values():
     phi = 0.05
@@ -162,5 +172,4 @@ def test_switch_rejects_unknown_kind():
 
 def test_tanh_switch_gradients():
     s = jnp.asarray([-0.2, -0.01, 0.0, 0.03, 0.5], F64)
-    check_grads(lambda s, w: switch(s, "tanh", w), (s, jnp.asarray(0.05, F64)), order=2, modes=("fwd", "rev"),
-                eps=1e-6)
+    check_grads(lambda s, w: switch(s, "tanh", w), (s, jnp.asarray(0.05, F64)), order=2, modes=("fwd", "rev"), eps=1e-6)

@@ -5,14 +5,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from components import arrays, components
-from jaxquad.plant import disturbances
+
 from jaxquad.config import scenario
-from jaxquad.plant import signals
-from jaxquad.plant import truth_model
-from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
 from jaxquad.math.vector import Vector3
+from jaxquad.plant import disturbances, signals, truth_model
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
 
 
 def test_kinds_follow_their_formulas():
@@ -53,7 +51,7 @@ def test_filtered_noise_has_the_dryden_variance_and_correlation():
     """Var = 0.987 σ² (the band's share of ∫Φ), autocorrelation ≈ e^(−|Δ|/τ) of first-order noise."""
     sigma, tau = 2.0, 0.5
     keys = jax.random.split(jax.random.PRNGKey(1), 4000)
-    at = lambda t: jax.vmap(lambda k: signals.value(signals.filtered_noise(k, sigma, tau), t))(keys)  # noqa: E731
+    at = lambda t: jax.vmap(lambda k: signals.value(signals.filtered_noise(k, sigma, tau), t))(keys)
     share = 2.0 / np.pi * (np.arctan(signals.NOISE_BAND[1]) - np.arctan(signals.NOISE_BAND[0]))
     for t in (0.0, 7.3):
         np.testing.assert_allclose(float(jnp.var(at(jnp.asarray(t)))), share * sigma**2, rtol=0.08)
@@ -69,33 +67,48 @@ def test_disturbance_enters_the_plant_as_force_over_mass_and_torque():
     t = jnp.asarray(0.7)
     f, tau = disturbances.at(disturbance, t)
     np.testing.assert_allclose(arrays(tau), 0.5 * np.sin(2.0 * 0.7 + np.arange(3.0)), rtol=1e-15)
-    x = PlantState(components([0.0, 0.0, -1.0]), components([1.0, 0.0, 0.0]), components([1.0, 0.0, 0.0, 0.0]),
-                   components([0.1, -0.2, 0.3]))
+    x = PlantState(
+        components([0.0, 0.0, -1.0]),
+        components([1.0, 0.0, 0.0]),
+        components([1.0, 0.0, 0.0, 0.0]),
+        components([0.1, -0.2, 0.3]),
+    )
     command = Command(jnp.asarray(30.0), components([0.1, 0.2, 0.3]))
     args = (x, command, jnp.asarray(3.5), components([2.0, 2.0, 3.5]), components([0.1, 0.0, -0.1]), jnp.asarray(9.8))
     clean, disturbed = plant_derivative(*args), plant_derivative(*args, external=(f, tau))
     np.testing.assert_allclose(arrays(disturbed.vel - clean.vel), np.array([1.0, -2.0, 3.0]) / 3.5, rtol=1e-14)
-    np.testing.assert_allclose(arrays((disturbed.omega - clean.omega) * components([2.0, 2.0, 3.5])), arrays(tau),
-                               rtol=1e-13)
+    np.testing.assert_allclose(
+        arrays((disturbed.omega - clean.omega) * components([2.0, 2.0, 3.5])), arrays(tau), rtol=1e-13
+    )
 
 
-@pytest.mark.parametrize("kind, keys", [("constant", []), ("sinusoid", ["amplitude=0.1", "frequency=1.0"]),
-                                        ("step", ["time=5.0", "size=-0.2"]),
-                                        ("random_walk", ["sigma=0.02", "seed=3"])])
+@pytest.mark.parametrize(
+    "kind, keys",
+    [
+        ("constant", []),
+        ("sinusoid", ["amplitude=0.1", "frequency=1.0"]),
+        ("step", ["time=5.0", "size=-0.2"]),
+        ("random_walk", ["sigma=0.02", "seed=3"]),
+    ],
+)
 def test_every_truth_kind_builds_from_a_scenario(kind, keys):
     overrides = [f"truth.inertia.kind='{kind}'"] + [f"truth.inertia.{k}" for k in keys]
     setup = scenario.build(scenario.load(overrides=overrides), jnp.float64)
-    inertia = truth_model.true_parameters(setup.plant.truth, setup.plant.vehicle.mass,
-                                          setup.plant.vehicle.inertia, jnp.asarray(10.0))[1]
+    inertia = truth_model.true_parameters(
+        setup.plant.truth, setup.plant.vehicle.mass, setup.plant.vehicle.inertia, jnp.asarray(10.0)
+    )[1]
     assert arrays(inertia).shape == (3,) and np.all(arrays(inertia) > 0)
 
 
-@pytest.mark.parametrize("kind, keys, expected", [
-    ("constant", ["value=[1.0, 2.0, 3.0]"], [1.0, 2.0, 3.0]),
-    ("sinusoid", ["offset=1.0", "amplitude=2.0", "frequency=0.5"], 1.0 + 2.0 * np.sin(0.5 * 2.0)),
-    ("step", ["time=1.0", "size=[4.0, 0.0, -4.0]"], [4.0, 0.0, -4.0]),
-    ("gust", ["mean=[0.5, 0.0, 0.0]", "sigma=0.0"], [0.5, 0.0, 0.0]),
-])
+@pytest.mark.parametrize(
+    "kind, keys, expected",
+    [
+        ("constant", ["value=[1.0, 2.0, 3.0]"], [1.0, 2.0, 3.0]),
+        ("sinusoid", ["offset=1.0", "amplitude=2.0", "frequency=0.5"], 1.0 + 2.0 * np.sin(0.5 * 2.0)),
+        ("step", ["time=1.0", "size=[4.0, 0.0, -4.0]"], [4.0, 0.0, -4.0]),
+        ("gust", ["mean=[0.5, 0.0, 0.0]", "sigma=0.0"], [0.5, 0.0, 0.0]),
+    ],
+)
 def test_every_disturbance_kind_builds_from_a_scenario(kind, keys, expected):
     overrides = [f"disturbance.force.kind='{kind}'"] + [f"disturbance.force.{k}" for k in keys]
     setup = scenario.build(scenario.load(overrides=overrides), jnp.float64)

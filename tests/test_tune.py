@@ -6,14 +6,14 @@ import math
 
 import jax
 import jax.numpy as jnp
-from jax.flatten_util import ravel_pytree
 import numpy as np
 import pytest
-
 from components import arrays
+from jax.flatten_util import ravel_pytree
+
 from jaxquad.config import scenario
-from jaxquad.studies import tuning as tune
 from jaxquad.math.vector import Vector3
+from jaxquad.studies import tuning as tune
 
 F64 = jnp.float64
 HORIZON = 1.0  # [s]
@@ -23,14 +23,16 @@ HORIZON = 1.0  # [s]
 def problem():
     """Two samples of the paper scenario (the second with a heavier, slower mass oscillation)."""
     setup = scenario.build(scenario.load(), F64)
-    config = dataclasses.replace(setup.config, duration=HORIZON, metrics_window=HORIZON, settle_time=0.0,
-                                 log_every=0)
-    second = setup.plant.truth._replace(mass=setup.plant.truth.mass._replace(amplitude=jnp.asarray(0.3),
-                                                                             frequency=jnp.asarray(0.2)))
-    stack = lambda *trees: jax.tree.map(lambda *xs: jnp.stack(xs), *trees)  # noqa: E731
+    config = dataclasses.replace(setup.config, duration=HORIZON, metrics_window=HORIZON, settle_time=0.0, log_every=0)
+    second = setup.plant.truth._replace(
+        mass=setup.plant.truth.mass._replace(amplitude=jnp.asarray(0.3), frequency=jnp.asarray(0.2))
+    )
+    stack = lambda *trees: jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
     batch = tune.Batch(stack(setup.plant, setup.plant._replace(truth=second)), stack(setup.x0, setup.x0))
-    bounds = (tune.Bound(tune.resolve(setup.gains, "mu1"), 1.0, 50.0),
-              tune.Bound(tune.resolve(setup.gains, "theta"), 0.05, math.inf))
+    bounds = (
+        tune.Bound(tune.resolve(setup.gains, "mu1"), 1.0, 50.0),
+        tune.Bound(tune.resolve(setup.gains, "theta"), 0.05, math.inf),
+    )
     return setup, config, batch, bounds
 
 
@@ -53,17 +55,22 @@ def test_gain_names_and_aliases(problem):
     assert tune.resolve(gains, "c1/c2") == ("attitude", "power")
     assert tune.resolve(gains, "psi_hat(0)") == ("position", "psi_hat0")
     assert tune.resolve(gains, "position.theta") == ("position", "theta")
-    with pytest.raises(tune.TuneError, match=r"^tune.gains = 'kp': unknown or ambiguous gain; accepted: position.theta, "):
+    with pytest.raises(
+        tune.TuneError, match=r"^tune.gains = 'kp': unknown or ambiguous gain; accepted: position.theta, "
+    ):
         tune.resolve(gains, "kp")
 
 
-@pytest.mark.parametrize("change, message", [
-    (dict(bounds=(("attitude", "mu1"), 20.0, 50.0)), r"^attitude.mu1 = 10.0: outside its bounds"),
-    (dict(bounds=(("attitude", "mu1"), 5.0, 1.0)), r"^tune.bounds.attitude.mu1 = \[5.0, 1.0\]: expected 0 <= low"),
-    (dict(learning_rate=0.0), r"^tune.learning_rate = 0.0: expected a number > 0"),
-    (dict(learning_rate=-1e-3), r"^tune.learning_rate = -0.001: expected a number > 0"),
-    (dict(gradient="central"), r"^tune.gradient = 'central': expected one of"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(bounds=(("attitude", "mu1"), 20.0, 50.0)), r"^attitude.mu1 = 10.0: outside its bounds"),
+        (dict(bounds=(("attitude", "mu1"), 5.0, 1.0)), r"^tune.bounds.attitude.mu1 = \[5.0, 1.0\]: expected 0 <= low"),
+        (dict(learning_rate=0.0), r"^tune.learning_rate = 0.0: expected a number > 0"),
+        (dict(learning_rate=-1e-3), r"^tune.learning_rate = -0.001: expected a number > 0"),
+        (dict(gradient="central"), r"^tune.gradient = 'central': expected one of"),
+    ],
+)
 def test_bad_settings_fail_before_compiling(problem, change, message):
     setup, config, batch, bounds = problem
     if "bounds" in change:
@@ -83,15 +90,31 @@ def test_cvar_is_the_mean_of_the_worst_tail():
 def test_sample_cost_is_the_weighted_sum_of_its_metrics():
     from jaxquad.sim.metrics import Metrics
 
-    two = lambda a, b: jnp.asarray([a, b], F64)  # noqa: E731
-    three = lambda v: jnp.asarray([v, [0.0, 0.0, 0.0]], F64)  # noqa: E731
+    two = lambda a, b: jnp.asarray([a, b], F64)
+    three = lambda v: jnp.asarray([v, [0.0, 0.0, 0.0]], F64)
     fields = {name: two(0.0, 0.0) for name in Metrics._fields}
-    fields.update(pos_rms=two(2.0, 1.0), pos_rms_window=two(0.3, 0.1), att_rms_window_deg=two(0.5, 0.0),
-                  torque_rms=three([3.0, 4.0, 0.0]), torque_variation_rate=three([0.0, 0.0, 2.0]),
-                  guard_fraction=two(0.25, 0.0), rate_peak=two(15.0, 5.0), speed_peak=two(30.0, 10.0),
-                  diverged=jnp.asarray([True, False]))
-    objective = tune.Objective(position=1.0, attitude=2.0, transient=0.1, effort=0.5, chattering=0.25, limits=4.0,
-                               divergence=10.0, rate_limit=10.0, speed_limit=20.0)
+    fields.update(
+        pos_rms=two(2.0, 1.0),
+        pos_rms_window=two(0.3, 0.1),
+        att_rms_window_deg=two(0.5, 0.0),
+        torque_rms=three([3.0, 4.0, 0.0]),
+        torque_variation_rate=three([0.0, 0.0, 2.0]),
+        guard_fraction=two(0.25, 0.0),
+        rate_peak=two(15.0, 5.0),
+        speed_peak=two(30.0, 10.0),
+        diverged=jnp.asarray([True, False]),
+    )
+    objective = tune.Objective(
+        position=1.0,
+        attitude=2.0,
+        transient=0.1,
+        effort=0.5,
+        chattering=0.25,
+        limits=4.0,
+        divergence=10.0,
+        rate_limit=10.0,
+        speed_limit=20.0,
+    )
     costs = tune.sample_costs(Metrics(**fields), objective)
     first = 0.3 + 2 * 0.5 + 0.1 * 2.0 + 0.5 * 5.0 + 0.25 * 2.0 + 4 * (0.25 + 0.5 + 0.5) + 10.0
     np.testing.assert_allclose(costs, [first, 0.1 + 0.1 * 1.0], rtol=1e-14)  # no limit crossed in the second
@@ -123,9 +146,11 @@ def test_forward_and_reverse_gradients_agree_with_finite_differences(problem):
     objective = tune.Objective(attitude=0.1, aggregate="cvar", alpha=0.5)
     loss = tune.make_loss(setup.controller, config, bounds, objective, setup.reference)
     params = tune.to_unconstrained(setup.gains, bounds)
-    grads = {mode: jax.jit(tune.make_gradient(loss, params, mode))(params, setup.gains, batch.plants, batch.x0s)[1]
-             for mode in ("forward", "reverse")}
-    flat = lambda tree: ravel_pytree(tree)[0]  # noqa: E731
+    grads = {
+        mode: jax.jit(tune.make_gradient(loss, params, mode))(params, setup.gains, batch.plants, batch.x0s)[1]
+        for mode in ("forward", "reverse")
+    }
+    flat = lambda tree: ravel_pytree(tree)[0]
     np.testing.assert_allclose(flat(grads["forward"]), flat(grads["reverse"]), rtol=1e-9, atol=1e-12)
     vector, unravel = ravel_pytree(params)
     value = jax.jit(lambda v: loss(unravel(v), setup.gains, batch.plants, batch.x0s)[0])
@@ -146,10 +171,12 @@ def test_resumed_run_ends_with_the_same_gains(problem, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        tune.tune(*args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part",
-                  progress=interrupt)
-    resumed = tune.tune(*args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part",
-                        resume=True)
+        tune.tune(
+            *args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part", progress=interrupt
+        )
+    resumed = tune.tune(
+        *args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part", resume=True
+    )
     for a, b in zip(jax.tree.leaves(whole["params"]), jax.tree.leaves(resumed["params"])):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert [r["loss"] for r in whole["history"]] == [r["loss"] for r in resumed["history"]]

@@ -10,33 +10,54 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.app import io
-from jaxquad.config import laws
-from jaxquad.config import scenario
-from jaxquad.studies import tuning as tune
-from jaxquad.app import tune_study
+from jaxquad.app import io, tune_study
+from jaxquad.config import laws, scenario
 from jaxquad.config.schema import TUNABLE
+from jaxquad.studies import tuning as tune
 
 
 def _doc(*overrides):
     return scenario.load(None, ["tune.bounds.mu1=[1.0, 50.0]", *overrides])
 
 
-@pytest.mark.parametrize("overrides, error, message", [
-    (["tune.bounds.k_p=[1.0, 2.0]"], scenario.ScenarioError,
-     r"^tune.bounds.k_p = \[1.0, 2.0\]: unknown key; accepted keys here: Lambda_hat0, alpha, beta, eps, eta, "),
-
-    (["tune.learning_rate=0"], scenario.ScenarioError, r"^tune.learning_rate = 0: expected a finite number > 0$"),
-    (["tune.learning_rate=-0.01"], scenario.ScenarioError, r"^tune.learning_rate = -0.01: expected a finite number > 0"),
-    (["tune.bounds.mu1=[20.0, 50.0]"], tune.TuneError,
-     r"^attitude.mu1 = 10.0: outside its bounds; expected 20.0 < value < 50.0$"),
-    (["tune.bounds.theta=[0.5, 0.1]"], tune.TuneError, r"^tune.bounds.position.theta = \[0.5, 0.1\]: expected 0 <= low"),
-    (["tune.validation.seed=1"], tune.TuneError, r"^tune.validation.seed = 1: expected a seed other than "
-                                                r"tune.train.seed = 1 \(validation samples must be held out\)$"),
-    (["tune.train.dt=0.007"], scenario.ScenarioError,
-     r"^\[tune.train\] gives a run that is not accepted: integration.dt = 0.007: must divide integration.duration"),
-    (["tune.gradient='central'"], scenario.ScenarioError, r"^tune.gradient = 'central': expected one of 'auto', "),
-])
+@pytest.mark.parametrize(
+    "overrides, error, message",
+    [
+        (
+            ["tune.bounds.k_p=[1.0, 2.0]"],
+            scenario.ScenarioError,
+            r"^tune.bounds.k_p = \[1.0, 2.0\]: unknown key; accepted keys here: Lambda_hat0, alpha, beta, eps, eta, ",
+        ),
+        (["tune.learning_rate=0"], scenario.ScenarioError, r"^tune.learning_rate = 0: expected a finite number > 0$"),
+        (
+            ["tune.learning_rate=-0.01"],
+            scenario.ScenarioError,
+            r"^tune.learning_rate = -0.01: expected a finite number > 0",
+        ),
+        (
+            ["tune.bounds.mu1=[20.0, 50.0]"],
+            tune.TuneError,
+            r"^attitude.mu1 = 10.0: outside its bounds; expected 20.0 < value < 50.0$",
+        ),
+        (
+            ["tune.bounds.theta=[0.5, 0.1]"],
+            tune.TuneError,
+            r"^tune.bounds.position.theta = \[0.5, 0.1\]: expected 0 <= low",
+        ),
+        (
+            ["tune.validation.seed=1"],
+            tune.TuneError,
+            r"^tune.validation.seed = 1: expected a seed other than "
+            r"tune.train.seed = 1 \(validation samples must be held out\)$",
+        ),
+        (
+            ["tune.train.dt=0.007"],
+            scenario.ScenarioError,
+            r"^\[tune.train\] gives a run that is not accepted: integration.dt = 0.007: must divide integration.duration",
+        ),
+        (["tune.gradient='central'"], scenario.ScenarioError, r"^tune.gradient = 'central': expected one of 'auto', "),
+    ],
+)
 def test_bad_tuning_settings_name_the_key(overrides, error, message):
     with pytest.raises(error, match=message):
         tune_study.check(_doc(*overrides))
@@ -45,8 +66,11 @@ def test_bad_tuning_settings_name_the_key(overrides, error, message):
 def test_a_study_without_tuned_gains_is_refused():
     with pytest.raises(tune.TuneError, match=r"^tune.bounds = \{\}: expected at least one tuned gain"):
         tune_study.check(scenario.load())
-    with pytest.raises(tune.TuneError, match=r"^tune.bounds = \{'kp': \[1.0, 2.0\]\}: expected at least one tuned gain "
-                                             r"of controller.kind = 'qabc_qasmc'; accepted: theta, eta, psi_hat0, "):
+    with pytest.raises(
+        tune.TuneError,
+        match=r"^tune.bounds = \{'kp': \[1.0, 2.0\]\}: expected at least one tuned gain "
+        r"of controller.kind = 'qabc_qasmc'; accepted: theta, eta, psi_hat0, ",
+    ):
         tune_study.check(scenario.load(None, ["tune.bounds.kp=[1.0, 2.0]"]))
 
 
@@ -67,8 +91,10 @@ def test_every_tunable_name_resolves(kind):
 
 def test_gains_file_is_a_scenario_that_rebuilds_the_gains(tmp_path, paper_setup):
     gains = paper_setup.gains
-    changed = gains._replace(position=gains.position._replace(theta=gains.position.theta * 1.7),
-                             attitude=gains.attitude._replace(mu1=jnp.asarray(23.5), power=jnp.asarray(0.55)))
+    changed = gains._replace(
+        position=gains.position._replace(theta=gains.position.theta * 1.7),
+        attitude=gains.attitude._replace(mu1=jnp.asarray(23.5), power=jnp.asarray(0.55)),
+    )
     path = tmp_path / "gains.toml"
     io.write_toml(path, tune_study.gains_tables(changed, scenario.load()), "tuned\ngains")
     assert path.read_text().startswith("# tuned\n# gains\n\n[controller.position]\ntheta = [")
@@ -80,15 +106,19 @@ def test_gains_file_is_a_scenario_that_rebuilds_the_gains(tmp_path, paper_setup)
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "jaxquad.app.cli", *args], capture_output=True, text=True, timeout=1200)
+    return subprocess.run(
+        [sys.executable, "-m", "jaxquad.app.cli", *args], capture_output=True, text=True, timeout=1200
+    )
 
 
 def test_cli_rejects_bad_tuning_input_in_one_line_before_compiling(tmp_path):
-    proc = _cli("tune", "--out", str(tmp_path / "out"), "--set", "tune.bounds.mu1=[1.0, 50.0]",
-                "--set", "tune.learning_rate=0")
+    proc = _cli(
+        "tune", "--out", str(tmp_path / "out"), "--set", "tune.bounds.mu1=[1.0, 50.0]", "--set", "tune.learning_rate=0"
+    )
     assert proc.returncode == 2
     assert [line for line in proc.stderr.splitlines() if line.strip()] == [
-        "jaxquad tune: error: tune.learning_rate = 0: expected a finite number > 0"]
+        "jaxquad tune: error: tune.learning_rate = 0: expected a finite number > 0"
+    ]
     assert not (tmp_path / "out").exists()
 
 
@@ -97,10 +127,30 @@ def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
     (a run of the validation studies agrees with the validation inside the loop), and the gains
     flown by `jaxquad simulate --gains`."""
     out = tmp_path / "tuned"
-    short = ["--set", "tune.iterations=2", "--set", "tune.validate_every=1", "--set", "tune.train.samples=2",
-             "--set", "tune.validation.samples=2", "--set", "tune.train.duration=1.0",
-             "--set", "tune.validation.duration=1.0", "--set", "metrics.window=0.5", "--set", "metrics.settle_time=0.5",
-             "--set", "tune.bounds.mu1=[1.0, 50.0]", "--set", "tune.learning_rate=0.2", "--set", "tune.gradient=forward"]
+    short = [
+        "--set",
+        "tune.iterations=2",
+        "--set",
+        "tune.validate_every=1",
+        "--set",
+        "tune.train.samples=2",
+        "--set",
+        "tune.validation.samples=2",
+        "--set",
+        "tune.train.duration=1.0",
+        "--set",
+        "tune.validation.duration=1.0",
+        "--set",
+        "metrics.window=0.5",
+        "--set",
+        "metrics.settle_time=0.5",
+        "--set",
+        "tune.bounds.mu1=[1.0, 50.0]",
+        "--set",
+        "tune.learning_rate=0.2",
+        "--set",
+        "tune.gradient=forward",
+    ]
     proc = _cli("tune", "--x64", "--out", str(out), *short)
     assert proc.returncode == 0, proc.stderr
     assert "iteration    2/2" in proc.stderr and "ETA" in proc.stderr and "validation: loss" in proc.stderr
@@ -119,9 +169,22 @@ def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
     assert f"mu1 = {mu1!r}" in (out / "gains.toml").read_text()
 
     flown = tmp_path / "flown"
-    proc = _cli("simulate", "--x64", "--gains", str(out / "gains.toml"), "--out", str(flown),
-                "--set", "integration.duration=1.0", "--set", "metrics.window=0.5", "--set", "metrics.settle_time=0.5",
-                "--set", "output.figures=false")
+    proc = _cli(
+        "simulate",
+        "--x64",
+        "--gains",
+        str(out / "gains.toml"),
+        "--out",
+        str(flown),
+        "--set",
+        "integration.duration=1.0",
+        "--set",
+        "metrics.window=0.5",
+        "--set",
+        "metrics.settle_time=0.5",
+        "--set",
+        "output.figures=false",
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((flown / "summary.json").read_text())
     assert summary["config"]["controller"]["attitude"]["mu1"] == mu1

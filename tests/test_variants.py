@@ -14,8 +14,9 @@ HORIZON = 30.0  # [s]; metrics over the last 10 s
 
 def _run(overrides, duration=HORIZON, window=10.0, log_every=0):
     setup = scenario.build(scenario.load(overrides=overrides), jnp.float64)
-    config = dataclasses.replace(setup.config, duration=duration, metrics_window=window,
-                                 settle_time=min(20.0, duration), log_every=log_every)
+    config = dataclasses.replace(
+        setup.config, duration=duration, metrics_window=window, settle_time=min(20.0, duration), log_every=log_every
+    )
     return Simulator(setup.controller, config).run(setup.gains, setup.plant, setup.reference, setup.x0)
 
 
@@ -24,10 +25,13 @@ def corrected():
     return _run([]).metrics
 
 
-@pytest.mark.parametrize("override, listed_time", [
-    ("controller.position.attitude_command='paper'", 0.59),  # eq23/24: positive feedback
-    ("controller.attitude.surface='paper'", 1.0),  # eq25-34, ad1
-])
+@pytest.mark.parametrize(
+    "override, listed_time",
+    [
+        ("controller.position.attitude_command='paper'", 0.59),  # eq23/24: positive feedback
+        ("controller.attitude.surface='paper'", 1.0),  # eq25-34, ad1
+    ],
+)
 def test_diverging_variants_are_flagged_near_the_listed_time(override, listed_time):
     result = _run([override], duration=3.0, window=1.0, log_every=1)
     m, traj = result.metrics, result.trajectory

@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from components import arrays, components
+
 from jaxquad.math.vector import Vector3, cross, dot, norm, where
 
 F64 = jnp.float64

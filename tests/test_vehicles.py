@@ -16,15 +16,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.math import quaternion as quat
-from jaxquad.config import laws
-from jaxquad.plant import rotors
-from jaxquad.config import scenario
 from jaxquad import trajectories
+from jaxquad.config import laws, scenario
 from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.math import quaternion as quat
+from jaxquad.math.vector import Vector3
+from jaxquad.plant import rotors
 from jaxquad.plant.dynamics import Command, PlantState
 from jaxquad.sim.rollout import Plant, Simulator
-from jaxquad.math.vector import Vector3
 
 F64 = jnp.float64
 PRESETS = ("crazyflie", "lee434")
@@ -63,8 +62,10 @@ def presets():
     return out
 
 
-OPTION_KEYS = {"controller.position": ("law", "attitude_command", "max_tilt_deg", "vertical_margin"),
-               "controller.attitude": ("surface", "rho_patch", "switching")}
+OPTION_KEYS = {
+    "controller.position": ("law", "attitude_command", "max_tilt_deg", "vertical_margin"),
+    "controller.attitude": ("surface", "rho_patch", "switching"),
+}
 
 
 def _law_with_the_vehicle_in_its_gains(doc) -> Controller:
@@ -72,10 +73,12 @@ def _law_with_the_vehicle_in_its_gains(doc) -> Controller:
     passed as data, in gains ``(vehicle, gains)``: presets of different m0, J0, g share one compiled
     rollout."""
     law = laws.LAWS[doc["controller"]["kind"]]
-    build = lambda vehicle: law.build(lambda section: scenario.values(doc, section), vehicle, F64)[0]  # noqa: E731
-    return Controller(init=lambda g: build(g[0]).init(g[1]),
-                      step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t),
-                      estimates=lambda state: build(None).estimates(state))
+    build = lambda vehicle: law.build(lambda section: scenario.values(doc, section), vehicle, F64)[0]
+    return Controller(
+        init=lambda g: build(g[0]).init(g[1]),
+        step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t),
+        estimates=lambda state: build(None).estimates(state),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -89,23 +92,31 @@ def flights(presets):
     for section, keys in OPTION_KEYS.items():  # and the same law with the same static options
         assert len({tuple(scenario.values(doc, section)[k] for k in keys) for doc in docs}) == 1
     assert len({doc["controller"]["kind"] for doc in docs}) == 1
-    config = dataclasses.replace(configs[0], duration=HORIZON, log_every=1, metrics_window=1.0,
-                                 settle_time=HORIZON - 1.0,
-                                 max_position_error=max(c.max_position_error for c in configs),
-                                 max_speed=max(c.max_speed for c in configs),
-                                 max_rate=max(c.max_rate for c in configs))
+    config = dataclasses.replace(
+        configs[0],
+        duration=HORIZON,
+        log_every=1,
+        metrics_window=1.0,
+        settle_time=HORIZON - 1.0,
+        max_position_error=max(c.max_position_error for c in configs),
+        max_speed=max(c.max_speed for c in configs),
+        max_rate=max(c.max_rate for c in configs),
+    )
     sim = Simulator(_law_with_the_vehicle_in_its_gains(docs[0]), config)
     out = {}
     for name, (doc, setup) in presets.items():
         for case, (ref, x0) in _cases(doc, setup).items():
             result = sim.run((setup.plant.vehicle, setup.gains), setup.plant, ref, x0)
-            out[name, case] = (_row(result.trajectory._asdict(), slice(None)),
-                               {k: np.asarray(v) for k, v in result.metrics._asdict().items()})
+            out[name, case] = (
+                _row(result.trajectory._asdict(), slice(None)),
+                {k: np.asarray(v) for k, v in result.metrics._asdict().items()},
+            )
     assert sim.trace_count == 1
     return out
 
 
 # --- the presets -------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name, hover, thrust_to_weight", [("crazyflie", 1788.6, 1.954), ("lee434", 652.5, 2.010)])
 def test_preset_rotors_hover_and_lift(presets, name, hover, thrust_to_weight):
@@ -113,8 +124,9 @@ def test_preset_rotors_hover_and_lift(presets, name, hover, thrust_to_weight):
     vehicle, rotor_model = setup.plant.vehicle, setup.plant.rotors
     weight = float(vehicle.mass * vehicle.gravity)
     np.testing.assert_allclose(float(rotors.hover_speed(rotor_model, vehicle.mass, vehicle.gravity)), hover, atol=0.1)
-    np.testing.assert_allclose(4.0 * float(rotor_model.k_f * rotor_model.speed_max**2) / weight, thrust_to_weight,
-                               atol=1e-3)
+    np.testing.assert_allclose(
+        4.0 * float(rotor_model.k_f * rotor_model.speed_max**2) / weight, thrust_to_weight, atol=1e-3
+    )
     np.testing.assert_allclose(np.asarray(setup.x0.rotor_speed), hover, atol=0.1)  # they start at hover
 
 
@@ -123,8 +135,9 @@ def test_lee_allocation_is_lees_up_to_the_spin_direction(presets):
     rotor_model = presets["lee434"][1].plant.rotors
     d, c = 0.315, 8.004e-4
     lee = np.array([[1, 1, 1, 1], [0, -d, 0, d], [d, 0, -d, 0], [-c, c, -c, c]])
-    np.testing.assert_allclose(np.asarray(rotors.allocation(rotor_model)), lee * np.array([[1], [1], [1], [-1]]),
-                               rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(rotors.allocation(rotor_model)), lee * np.array([[1], [1], [1], [-1]]), rtol=1e-12, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("name", PRESETS)
@@ -155,7 +168,7 @@ def test_too_fast_a_figure8_saturates_the_rotors_cleanly(presets, flights, name)
     finite = np.all(np.isfinite(rows), axis=1)
     if metrics["diverged"]:  # finite up to the flagged step, NaN after it
         last = int(round(float(metrics["diverge_time"]) / setup.config.step))
-        assert finite[: last + 1].all() and np.isnan(rows[last + 1:]).all()
+        assert finite[: last + 1].all() and np.isnan(rows[last + 1 :]).all()
     else:
         assert finite.all()
     assert traj["saturated"][finite].max() == 1.0
@@ -164,6 +177,7 @@ def test_too_fast_a_figure8_saturates_the_rotors_cleanly(presets, flights, name)
 
 
 # --- an open-loop controller: the command depends on time only ---------------------------------------
+
 
 def _open_loop() -> Controller:
     """Thrust ``thrust (1 + wobble sin 40s)`` and torque ``torque (sin 30s, cos 20s, sin 50s)`` at
@@ -176,8 +190,13 @@ def _open_loop() -> Controller:
         zero = Vector3.full(0.0, t.dtype)
         one = jnp.ones((), t.dtype)
         level = quat.Quaternion(one, zero.x, zero.y, zero.z)
-        diagnostics = Diagnostics(pos_des=trajectories.position(ref, t), quat_des=level, omega_des=zero, s_bar=zero,
-                                  guard=jnp.zeros((), t.dtype))
+        diagnostics = Diagnostics(
+            pos_des=trajectories.position(ref, t),
+            quat_des=level,
+            omega_des=zero,
+            s_bar=zero,
+            guard=jnp.zeros((), t.dtype),
+        )
         return Command(thrust=thrust, torque=torque), (), diagnostics
 
     return Controller(init=lambda gains: (), step=step)
@@ -191,8 +210,13 @@ def _gains(thrust, wobble=0.0, torque=0.0, shift=0.0):
 def _at_rest(point, rotor_speed=None):
     zero = Vector3.full(0.0, F64)
     one = jnp.ones((), F64)
-    return PlantState(pos=Vector3(*(jnp.asarray(p, F64) for p in point)), vel=zero,
-                      quat=quat.Quaternion(one, zero.x, zero.y, zero.z), omega=zero, rotor_speed=rotor_speed)
+    return PlantState(
+        pos=Vector3(*(jnp.asarray(p, F64) for p in point)),
+        vel=zero,
+        quat=quat.Quaternion(one, zero.x, zero.y, zero.z),
+        omega=zero,
+        rotor_speed=rotor_speed,
+    )
 
 
 def test_rotor_speeds_follow_the_motor_time_constant(presets):
@@ -201,12 +225,15 @@ def test_rotor_speeds_follow_the_motor_time_constant(presets):
     _, setup = presets["crazyflie"]
     vehicle, model = setup.plant.vehicle, setup.plant.rotors
     tau = float(model.time_constant)
-    config = dataclasses.replace(setup.config, duration=0.3, log_every=1, delay_steps=0, max_position_error=1e6,
-                                 max_speed=1e6, max_rate=1e6)
+    config = dataclasses.replace(
+        setup.config, duration=0.3, log_every=1, delay_steps=0, max_position_error=1e6, max_speed=1e6, max_rate=1e6
+    )
     hover = float(rotors.hover_speed(model, vehicle.mass, vehicle.gravity))
     w0 = hover * np.array([0.5, 1.3, 0.8, 1.1])
-    plants = [Plant(vehicle, setup.plant.truth, rotors=model._replace(time_constant=jnp.asarray(t, F64)))
-              for t in (tau, tau / 2.0)]
+    plants = [
+        Plant(vehicle, setup.plant.truth, rotors=model._replace(time_constant=jnp.asarray(t, F64)))
+        for t in (tau, tau / 2.0)
+    ]
     x0 = _at_rest((0.0, 0.0, -1.0), jnp.asarray(w0, F64))
     sim = Simulator(_open_loop(), config, batch_axes=("plant",))
     traj = sim.run_batch(_gains(vehicle.mass * vehicle.gravity), _stack(plants), setup.reference, x0).trajectory
@@ -215,8 +242,10 @@ def test_rotor_speeds_follow_the_motor_time_constant(presets):
         exact = hover + (w0 - hover) * np.exp(-t / time_constant)
         np.testing.assert_allclose(np.asarray(traj.rotor_speed[i]), exact, rtol=0, atol=1e-6 * hover)
     # The time to come within 5 % of the initial offset (3 tau) halves with tau.
-    settle = [t[np.argmax(np.all(np.abs(np.asarray(traj.rotor_speed[i]) - hover) <= 0.05 * np.abs(w0 - hover),
-                                 axis=1)), 0] for i in range(2)]
+    settle = [
+        t[np.argmax(np.all(np.abs(np.asarray(traj.rotor_speed[i]) - hover) <= 0.05 * np.abs(w0 - hover), axis=1)), 0]
+        for i in range(2)
+    ]
     np.testing.assert_allclose(settle, [3.0 * tau, 1.5 * tau], atol=0.0021)
     np.testing.assert_allclose(settle[0] / settle[1], 2.0, rtol=0.03)
 
@@ -228,28 +257,42 @@ def test_a_delay_applies_the_command_of_n_periods_earlier(paper_setup):
     n, substeps, dt = 3, 2, 1e-3
     vehicle = paper_setup.plant.vehicle
     plant = Plant(vehicle, paper_setup.plant.truth)
-    base = dataclasses.replace(paper_setup.config, mode="sampled", dt=dt, control_substeps=substeps, duration=0.2,
-                               log_every=1, delay_steps=0)
+    base = dataclasses.replace(
+        paper_setup.config, mode="sampled", dt=dt, control_substeps=substeps, duration=0.2, log_every=1, delay_steps=0
+    )
     period = dt * substeps
     weight = vehicle.mass * vehicle.gravity
     gains = _stack([_gains(weight, 0.2, 0.5), _gains(weight, 0.2, 0.5, n * period)])
     x0 = _at_rest((0.0, 0.0, -3.0))
-    plain = Simulator(_open_loop(), base, batch_axes=("gains",)).run_batch(gains, plant, paper_setup.reference,
-                                                                           x0).trajectory
-    delayed = Simulator(_open_loop(), dataclasses.replace(base, delay_steps=n)).run(
-        _row(gains, 0), plant, paper_setup.reference, x0).trajectory
+    plain = (
+        Simulator(_open_loop(), base, batch_axes=("gains",))
+        .run_batch(gains, plant, paper_setup.reference, x0)
+        .trajectory
+    )
+    delayed = (
+        Simulator(_open_loop(), dataclasses.replace(base, delay_steps=n))
+        .run(_row(gains, 0), plant, paper_setup.reference, x0)
+        .trajectory
+    )
     for name in ("thrust", "torque"):
         now, undelayed = np.asarray(getattr(delayed, name)), np.asarray(getattr(plain, name))[0]
         np.testing.assert_allclose(now[n:], undelayed[:-n], rtol=1e-14, atol=0, err_msg=name)
-        np.testing.assert_allclose(now[:n], np.broadcast_to(undelayed[0], now[:n].shape), rtol=1e-14, atol=0,
-                                   err_msg=name)
+        np.testing.assert_allclose(
+            now[:n], np.broadcast_to(undelayed[0], now[:n].shape), rtol=1e-14, atol=0, err_msg=name
+        )
     assert np.abs(np.asarray(delayed.thrust) - np.asarray(plain.thrust)[0]).max() > 0.1  # the delay acts
     for name in ("pos", "vel", "quat", "omega"):  # the plant flew the shifted command
-        np.testing.assert_allclose(np.asarray(getattr(delayed, name)), np.asarray(getattr(plain, name))[1],
-                                   rtol=1e-10, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(
+            np.asarray(getattr(delayed, name)),
+            np.asarray(getattr(plain, name))[1],
+            rtol=1e-10,
+            atol=1e-12,
+            err_msg=name,
+        )
 
 
 # --- sampled-data control at the integration rate ----------------------------------------------------
+
 
 def test_sampled_control_at_the_integration_rate_converges_to_the_continuous_loop():
     """``mode = "sampled"`` with control_dt = dt holds the command over each RK4 step and advances the
@@ -263,26 +306,38 @@ def test_sampled_control_at_the_integration_rate_converges_to_the_continuous_loo
     def state_at(config, when):
         traj = Simulator(setup.controller, config).run(setup.gains, setup.plant, setup.reference, setup.x0).trajectory
         k = int(round(when / config.step))
-        return np.concatenate([np.ravel(np.asarray(getattr(traj, f))[k])
-                               for f in ("pos", "vel", "quat", "omega", "psi_hat", "Lambda_hat")])
+        return np.concatenate(
+            [
+                np.ravel(np.asarray(getattr(traj, f))[k])
+                for f in ("pos", "vel", "quat", "omega", "psi_hat", "Lambda_hat")
+            ]
+        )
 
     when = duration - h
     exact = state_at(dataclasses.replace(base, mode="continuous", dt=h / 4), when)
-    distance = [np.linalg.norm(state_at(dataclasses.replace(base, mode="sampled", dt=step, control_substeps=1,
-                                                            delay_steps=0), when) - exact)
-                for step in (h, h / 2)]
+    distance = [
+        np.linalg.norm(
+            state_at(dataclasses.replace(base, mode="sampled", dt=step, control_substeps=1, delay_steps=0), when)
+            - exact
+        )
+        for step in (h, h / 2)
+    ]
     assert 1.6 < distance[0] / distance[1] < 2.6, distance
 
 
 # --- bad input ----------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("base, override, key", [
-    ("crazyflie", "integration.delay=0.003", "integration.delay"),
-    (None, "integration.delay=0.002", "integration.delay"),  # the paper scenario: continuous mode
-    ("crazyflie", "vehicle.rotors.speed_max=1700.0", "vehicle.rotors.speed_max"),  # hover needs 1788.6 rad/s
-    ("crazyflie", "vehicle.rotors.speed_max=1850.0", "vehicle.rotors.speed_max"),  # at +10 % mass: 1876 rad/s
-    ("lee434", "vehicle.rotors.speed_max=600.0", "vehicle.rotors.speed_max"),  # hover needs 652.5 rad/s
-])
+
+@pytest.mark.parametrize(
+    "base, override, key",
+    [
+        ("crazyflie", "integration.delay=0.003", "integration.delay"),
+        (None, "integration.delay=0.002", "integration.delay"),  # the paper scenario: continuous mode
+        ("crazyflie", "vehicle.rotors.speed_max=1700.0", "vehicle.rotors.speed_max"),  # hover needs 1788.6 rad/s
+        ("crazyflie", "vehicle.rotors.speed_max=1850.0", "vehicle.rotors.speed_max"),  # at +10 % mass: 1876 rad/s
+        ("lee434", "vehicle.rotors.speed_max=600.0", "vehicle.rotors.speed_max"),  # hover needs 652.5 rad/s
+    ],
+)
 def test_bad_delay_and_too_slow_rotors_are_refused_by_name(base, override, key):
     with pytest.raises(scenario.ScenarioError) as err:
         scenario.load(base, [override])  # validation only: nothing is built, traced or compiled

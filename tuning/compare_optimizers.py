@@ -32,12 +32,11 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from jaxquad.app import io
+from jaxquad.app import io, tune_study
 from jaxquad.config import scenario
 from jaxquad.studies import tuning as tune
-from jaxquad.app import tune_study# noqa: E402
 
 METHODS = ("gradient", "cmaes", "random")
 
@@ -67,7 +66,7 @@ def population_cost(task, unravel):
     """``cost(U (P, n)) -> (P,)``: the objective of P candidates over every training sample at once."""
     setup = task.train_setup
     loss = tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective, setup.reference)
-    one = lambda u: loss(unravel(u), setup.gains, task.train.plants, task.train.x0s)[0]  # noqa: E731
+    one = lambda u: loss(unravel(u), setup.gains, task.train.plants, task.train.x0s)[0]
     return jax.jit(jax.vmap(one))
 
 
@@ -81,8 +80,17 @@ def run_gradient(task, budget, u0, unravel, log):
         trace.evaluations += 1  # one objective value with its gradient
         log(f"gradient  iteration {record['iteration']:3d}  loss {record['loss']:.5g}  {record['seconds']:6.0f} s")
 
-    result = tune.tune(setup.controller, setup.config, setup.gains, task.bounds, task.settings, setup.reference,
-                       task.train, progress=progress, time_limit=budget)
+    result = tune.tune(
+        setup.controller,
+        setup.config,
+        setup.gains,
+        task.bounds,
+        task.settings,
+        setup.reference,
+        task.train,
+        progress=progress,
+        time_limit=budget,
+    )
     flat = ravel_pytree(result["params"])[0]
     trace.best = (trace.costs[-1], np.asarray(flat))
     return trace, {"iterations": len(result["history"])}
@@ -112,14 +120,25 @@ def run_random(task, budget, u0, unravel, log, seed, population):
     # Gains uniform within finite bounds (u = logit of a uniform fraction); a gain with no upper
     # bound is drawn log-uniformly within a factor e^3 of its default.
     params = unravel(u0)
-    finite = np.asarray(ravel_pytree({".".join(b.path): jax.tree.map(
-        lambda x, b=b: jnp.full_like(x, float(math.isfinite(b.high))), params[".".join(b.path)])
-        for b in task.bounds})[0], bool)
+    finite = np.asarray(
+        ravel_pytree(
+            {
+                ".".join(b.path): jax.tree.map(
+                    lambda x, b=b: jnp.full_like(x, float(math.isfinite(b.high))), params[".".join(b.path)]
+                )
+                for b in task.bounds
+            }
+        )[0],
+        bool,
+    )
     rounds = 0
     while trace.elapsed() < budget:
         fraction = rng.uniform(1e-6, 1.0 - 1e-6, size=(population, u0.size))
-        candidates = np.where(finite, np.log(fraction) - np.log1p(-fraction),
-                              np.asarray(u0) + rng.uniform(-3.0, 3.0, size=(population, u0.size)))
+        candidates = np.where(
+            finite,
+            np.log(fraction) - np.log1p(-fraction),
+            np.asarray(u0) + rng.uniform(-3.0, 3.0, size=(population, u0.size)),
+        )
         if rounds == 0:
             candidates[0] = np.asarray(u0)
         trace.add(np.asarray(cost(jnp.asarray(candidates, u0.dtype)), np.float64), candidates)
@@ -131,20 +150,27 @@ def run_random(task, budget, u0, unravel, log, seed, population):
 def validate(task, flats, unravel):
     """Validation loss and mean metrics (flown law) of each flat u."""
     setup = task.flown_setup
-    evaluate = jax.jit(tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective,
-                                      setup.reference))
+    evaluate = jax.jit(
+        tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective, setup.reference)
+    )
     out = []
     for flat in flats:
-        value, metrics = evaluate(unravel(jnp.asarray(flat, setup.x0.pos.x.dtype)), setup.gains,
-                                  task.validation.plants, task.validation.x0s)
+        value, metrics = evaluate(
+            unravel(jnp.asarray(flat, setup.x0.pos.x.dtype)), setup.gains, task.validation.plants, task.validation.x0s
+        )
         out.append({"loss": float(value), **tune.mean_metrics(metrics)})
     return out
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--config", type=Path, action="append", default=None,
-                        help="scenario files with [tune] sections (repeatable; default: tuning/paper/tune.toml)")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        action="append",
+        default=None,
+        help="scenario files with [tune] sections (repeatable; default: tuning/paper/tune.toml)",
+    )
     parser.add_argument("--budget", type=float, default=600.0, help="wall-clock seconds per method")
     parser.add_argument("--out", type=Path, default=Path("tuning/results/compare"))
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ", ".join(METHODS))
@@ -157,8 +183,11 @@ def main(argv=None) -> int:
     methods = args.methods.split(",")
     unknown = [m for m in methods if m not in METHODS]
     if unknown or args.budget <= 0:
-        parser.error(f"--methods = {args.methods!r}: expected a subset of {', '.join(METHODS)}" if unknown else
-                     f"--budget = {args.budget}: expected a number > 0")
+        parser.error(
+            f"--methods = {args.methods!r}: expected a subset of {', '.join(METHODS)}"
+            if unknown
+            else f"--budget = {args.budget}: expected a number > 0"
+        )
     jax.config.update("jax_enable_x64", args.x64)
     doc = scenario.load(args.config or [Path(__file__).parent / "paper" / "tune.toml"], args.set)
     try:
@@ -167,7 +196,7 @@ def main(argv=None) -> int:
         print(f"compare_optimizers: error: {err}", file=sys.stderr)
         return 2
     u0, unravel = ravel_pytree(tune.to_unconstrained(task.train_setup.gains, task.bounds))
-    log = lambda line: print("  " + line, file=sys.stderr, flush=True)  # noqa: E731
+    log = lambda line: print("  " + line, file=sys.stderr, flush=True)
 
     traces, details = {}, {}
     for method in methods:
@@ -177,22 +206,35 @@ def main(argv=None) -> int:
         elif method == "cmaes":
             traces[method], details[method] = run_cmaes(task, args.budget, u0, unravel, log, args.sigma, args.seed)
         else:
-            traces[method], details[method] = run_random(task, args.budget, u0, unravel, log, args.seed,
-                                                         args.population)
+            traces[method], details[method] = run_random(
+                task, args.budget, u0, unravel, log, args.seed, args.population
+            )
     log("validating")
     default, *scores = validate(task, [u0] + [traces[m].best[1] for m in methods], unravel)
     rows = {"default gains": {"training": None, "validation": default, "evaluations": 0}}
     for method, score in zip(methods, scores):
         trace = traces[method]
-        rows[method] = {"training": trace.best[0], "validation": score, "evaluations": trace.evaluations,
-                        "seconds": trace.times[-1], **details[method],
-                        "gains": tune_study.gains_tables(tune.to_gains(unravel(jnp.asarray(trace.best[1], u0.dtype)),
-                                                                       task.train_setup.gains, task.bounds), doc)}
+        rows[method] = {
+            "training": trace.best[0],
+            "validation": score,
+            "evaluations": trace.evaluations,
+            "seconds": trace.times[-1],
+            **details[method],
+            "gains": tune_study.gains_tables(
+                tune.to_gains(unravel(jnp.asarray(trace.best[1], u0.dtype)), task.train_setup.gains, task.bounds), doc
+            ),
+        }
     table = _table(rows, args.budget)
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
-    io.write_json(args.out / "comparison.json", {"budget_s": args.budget, "rows": rows,
-                                                 "traces": {m: {"t": t.times, "best": t.costs} for m, t in traces.items()}})
+    io.write_json(
+        args.out / "comparison.json",
+        {
+            "budget_s": args.budget,
+            "rows": rows,
+            "traces": {m: {"t": t.times, "best": t.costs} for m, t in traces.items()},
+        },
+    )
     with io.atomic_path(args.out / "comparison.md") as tmp:
         tmp.write_text(table + "\n")
     _figure(traces, args.budget, args.out / "comparison.png")
@@ -200,15 +242,20 @@ def main(argv=None) -> int:
 
 
 def _table(rows: dict, budget: float) -> str:
-    lines = [f"Budget {budget:.0f} s of wall-clock per method (compilation included).", "",
-             "| method | objective evaluations | training cost | validation cost | validation position RMS "
-             "(window) [m] | position RMS (run) [m] | thrust RMS [N] | torque RMS [N m] | diverged |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Budget {budget:.0f} s of wall-clock per method (compilation included).",
+        "",
+        "| method | objective evaluations | training cost | validation cost | validation position RMS "
+        "(window) [m] | position RMS (run) [m] | thrust RMS [N] | torque RMS [N m] | diverged |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, row in rows.items():
         v = row["validation"]
         training = "-" if row["training"] is None else f"{row['training']:.4f}"
-        lines.append(f"| {name} | {row['evaluations']} | {training} | {v['loss']:.4f} | {v['pos_rms_window']:.4f} | "
-                     f"{v['pos_rms']:.4f} | {v['thrust_rms']:.2f} | {v['torque_rms']:.3f} | {v['diverged']} |")
+        lines.append(
+            f"| {name} | {row['evaluations']} | {training} | {v['loss']:.4f} | {v['pos_rms_window']:.4f} | "
+            f"{v['pos_rms']:.4f} | {v['thrust_rms']:.2f} | {v['torque_rms']:.3f} | {v['diverged']} |"
+        )
     return "\n".join(lines)
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "write_json", "write_npz", "write_csv", "write_toml", "to_jsonable"]
+__all__ = ["atomic_path", "to_jsonable", "write_csv", "write_json", "write_npz", "write_toml"]
 
 
 @contextmanager
@@ -61,9 +61,8 @@ def write_json(path, data) -> None:
 
 def write_npz(path, arrays: dict) -> None:
     """Write a dict of arrays as an uncompressed .npz, atomically."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as handle:
-            np.savez(handle, **{k: np.asarray(v) for k, v in arrays.items()})
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        np.savez(handle, **{k: np.asarray(v) for k, v in arrays.items()})
 
 
 def write_csv(path, columns: dict) -> None:
@@ -97,7 +96,8 @@ def write_toml(path, tables: dict, header: str = "") -> None:
     atomically; ``header`` lines become ``#`` comments at the top."""
     lines = [f"# {line}".rstrip() for line in header.splitlines()]
     for section, keys in tables.items():
-        lines += ["", f"[{section}]"] + [f"{name} = {_toml_value(np.asarray(v).tolist() if hasattr(v, 'shape') else v)}"
-                                             for name, v in keys.items()]
+        lines += ["", f"[{section}]"] + [
+            f"{name} = {_toml_value(np.asarray(v).tolist() if hasattr(v, 'shape') else v)}" for name, v in keys.items()
+        ]
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(lines).lstrip("\n") + "\n")

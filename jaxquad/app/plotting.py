@@ -13,16 +13,26 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from jaxquad.math import euler
-from jaxquad.math import quaternion# noqa: E402
-from jaxquad.app.io import atomic_path  # noqa: E402
+from jaxquad.app.io import atomic_path
+from jaxquad.math import euler, quaternion
 
-__all__ = ["tracking_figure", "error_figure", "input_figure", "adaptation_figure", "save_simulation_figures",
-           "envelope_figure", "ecdf_figure", "save_study_figures", "save_figure", "comparison_errors_figure",
-           "euler_errors", "euler_quaternion_figure"]
+__all__ = [
+    "adaptation_figure",
+    "comparison_errors_figure",
+    "ecdf_figure",
+    "envelope_figure",
+    "error_figure",
+    "euler_errors",
+    "euler_quaternion_figure",
+    "input_figure",
+    "save_figure",
+    "save_simulation_figures",
+    "save_study_figures",
+    "tracking_figure",
+]
 
 AXES = ("x (north)", "y (east)", "z (down)")
 
@@ -128,11 +138,16 @@ def save_simulation_figures(traj: dict, out_dir, title: str = "") -> list:
 # Monte Carlo study -------------------------------------------------------------------------------
 
 STUDY_SERIES = (("pos_err_series", "||p - p_d|| [m]"), ("att_err_deg_series", "attitude error [deg]"))
-ECDF_METRICS = (("pos_rms", "position RMS, whole run [m]"), ("pos_rms_window", "position RMS, final window [m]"),
-                ("pos_err_max_settled", "max ||p - p_d|| after settling [m]"),
-                ("att_rms_window_deg", "attitude RMS, final window [deg]"), ("att_max_deg", "max attitude error [deg]"),
-                ("thrust_peak", "peak thrust [N]"), ("torque_peak", "peak |torque|, largest axis [N m]"),
-                ("guard_fraction", "fraction of steps with the guard active"))
+ECDF_METRICS = (
+    ("pos_rms", "position RMS, whole run [m]"),
+    ("pos_rms_window", "position RMS, final window [m]"),
+    ("pos_err_max_settled", "max ||p - p_d|| after settling [m]"),
+    ("att_rms_window_deg", "attitude RMS, final window [deg]"),
+    ("att_max_deg", "max attitude error [deg]"),
+    ("thrust_peak", "peak thrust [N]"),
+    ("torque_peak", "peak |torque|, largest axis [N m]"),
+    ("guard_fraction", "fraction of steps with the guard active"),
+)
 
 
 def envelope_figure(columns: dict, t, highlight=(), title: str = ""):
@@ -181,20 +196,28 @@ def save_study_figures(columns: dict, t, worst_rows, out_dir, title: str = "") -
     """Write ``envelopes.png``, ``worst.png`` (the envelopes with the rows ``worst_rows``) and
     ``metrics.png`` to ``out_dir``; returns the paths written."""
     out_dir = Path(out_dir)
-    return [save_figure(envelope_figure(columns, t, (), title), out_dir / "envelopes.png"),
-            save_figure(envelope_figure(columns, t, worst_rows, f"and the worst samples {title}"), out_dir / "worst.png"),
-            save_figure(ecdf_figure(columns, title), out_dir / "metrics.png")]
+    return [
+        save_figure(envelope_figure(columns, t, (), title), out_dir / "envelopes.png"),
+        save_figure(envelope_figure(columns, t, worst_rows, f"and the worst samples {title}"), out_dir / "worst.png"),
+        save_figure(ecdf_figure(columns, title), out_dir / "metrics.png"),
+    ]
 
 
 # Gain tuning -------------------------------------------------------------------------------------
+
 
 def loss_figure(history: list, title: str = ""):
     """Training loss per iteration and the validation loss where validated (log scale)."""
     fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
     ax.plot([r["iteration"] for r in history], [r["loss"] for r in history], "C0", lw=1.2, label="training")
     validated = [r for r in history if "validation" in r]
-    ax.plot([r["iteration"] for r in validated], [r["validation"]["loss"] for r in validated], "C1o-", lw=1.2,
-            label="validation (flown law)")
+    ax.plot(
+        [r["iteration"] for r in validated],
+        [r["validation"]["loss"] for r in validated],
+        "C1o-",
+        lw=1.2,
+        label="validation (flown law)",
+    )
     ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel("objective")
@@ -209,8 +232,7 @@ def gains_figure(history: list, title: str = ""):
     names = list(history[0]["gains"]) if history else []
     columns = max(1, min(3, len(names)))
     rows = max(1, -(-len(names) // columns))
-    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.0 * rows), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.0 * rows), squeeze=False, constrained_layout=True)
     iterations = [r["iteration"] for r in history]
     for ax, name in zip(axes.flat, names):
         values = np.asarray([np.atleast_1d(r["gains"][name]) for r in history], dtype=np.float64)
@@ -222,7 +244,7 @@ def gains_figure(history: list, title: str = ""):
         ax.grid(alpha=0.3)
         if values.shape[1] == 3:
             ax.legend(fontsize="small")
-    for ax in list(axes.flat)[len(names):]:
+    for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
     fig.suptitle(f"Tuned gains {title}".strip())
     return fig
@@ -239,8 +261,13 @@ def before_after_envelopes(studies: dict, title: str = ""):
             if len(values):
                 low, median, high = np.percentile(values, [5, 50, 95], axis=0)
                 ax.fill_between(t, low, high, color=f"C{i}", alpha=0.2, lw=0)
-                ax.plot(t, median, f"C{i}", lw=1.4, label=f"{label}: median, 5-95 % ({int(np.sum(ok))} samples, "
-                        f"{int(np.sum(~ok))} diverged)")
+                ax.plot(
+                    t,
+                    median,
+                    f"C{i}",
+                    lw=1.4,
+                    label=f"{label}: median, 5-95 % ({int(np.sum(ok))} samples, {int(np.sum(~ok))} diverged)",
+                )
             ax.set_yscale("log")
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3, which="both")
@@ -272,10 +299,12 @@ def save_tuning_figures(history: list, studies: dict, runs: dict, out_dir, title
     """Write ``loss.png``, ``gains.png``, ``envelopes.png`` (``studies``) and ``trajectory.png``
     (``runs``) to ``out_dir``; returns the paths written."""
     out_dir = Path(out_dir)
-    return [save_figure(loss_figure(history, title), out_dir / "loss.png"),
-            save_figure(gains_figure(history, title), out_dir / "gains.png"),
-            save_figure(before_after_envelopes(studies, title), out_dir / "envelopes.png"),
-            save_figure(before_after_trajectory(runs, title), out_dir / "trajectory.png")]
+    return [
+        save_figure(loss_figure(history, title), out_dir / "loss.png"),
+        save_figure(gains_figure(history, title), out_dir / "gains.png"),
+        save_figure(before_after_envelopes(studies, title), out_dir / "envelopes.png"),
+        save_figure(before_after_trajectory(runs, title), out_dir / "trajectory.png"),
+    ]
 
 
 def comparison_errors_figure(runs: dict, title: str = ""):
@@ -299,9 +328,11 @@ def comparison_errors_figure(runs: dict, title: str = ""):
 def euler_errors(traj: dict) -> np.ndarray:
     """(R, 3) ZYX Euler-angle errors (roll, pitch, yaw) of the attitude against the desired one,
     each wrapped to (−180, 180] [deg]."""
+
     def angles(q):
-        return np.stack([np.asarray(a) for a in euler.from_quaternion(quaternion.Quaternion(*np.asarray(q).T))],
-                        axis=-1)
+        return np.stack(
+            [np.asarray(a) for a in euler.from_quaternion(quaternion.Quaternion(*np.asarray(q).T))], axis=-1
+        )
 
     return np.degrees(np.asarray(euler.wrap(angles(traj["quat"]) - angles(traj["quat_des"]))))
 

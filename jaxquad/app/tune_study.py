@@ -28,24 +28,34 @@ Files in ``out_dir``:
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, NamedTuple, Optional
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.app import io
+from jaxquad.app import io, plotting
 from jaxquad.config import laws
-from jaxquad.studies import montecarlo
-from jaxquad.app import plotting
-from jaxquad.studies import sampling
-from jaxquad.studies import tuning as tune
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.sim.metrics import Metrics
+from jaxquad.studies import montecarlo, sampling
+from jaxquad.studies import tuning as tune
 
-__all__ = ["Problem", "problem", "check", "settings_of", "bounds_of", "training_document", "validation_document",
-           "draw_batch", "gains_tables", "run", "REPORTED"]
+__all__ = [
+    "REPORTED",
+    "Problem",
+    "bounds_of",
+    "check",
+    "draw_batch",
+    "gains_tables",
+    "problem",
+    "run",
+    "settings_of",
+    "training_document",
+    "validation_document",
+]
 
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
 REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
@@ -55,11 +65,18 @@ def settings_of(doc: dict) -> tune.Settings:
     """The Settings (with its Objective) of a validated scenario's ``[tune]`` sections."""
     section, weights = scenario_lib.values(doc, "tune"), scenario_lib.values(doc, "tune.objective")
     objective = tune.Objective(**{name: weights[name] for name in tune.Objective.__dataclass_fields__})
-    return tune.Settings(iterations=section["iterations"], learning_rate=section["learning_rate"],
-                         final_fraction=section["final_fraction"], clip_norm=section["clip_norm"],
-                         gradient=section["gradient"], validate_every=section["validate_every"],
-                         checkpoint_every=section["checkpoint_every"], phi_start=section["phi_start"],
-                         safeguard=section["safeguard"], objective=objective)
+    return tune.Settings(
+        iterations=section["iterations"],
+        learning_rate=section["learning_rate"],
+        final_fraction=section["final_fraction"],
+        clip_norm=section["clip_norm"],
+        gradient=section["gradient"],
+        validate_every=section["validate_every"],
+        checkpoint_every=section["checkpoint_every"],
+        phi_start=section["phi_start"],
+        safeguard=section["safeguard"],
+        objective=objective,
+    )
 
 
 def bounds_of(doc: dict, gains) -> tuple:
@@ -67,11 +84,12 @@ def bounds_of(doc: dict, gains) -> tuple:
     bound the gains of several laws, so that one file tunes each with the same budget and
     objective); TuneError when none is."""
     kind = _kind(doc)
-    given = {name: value for name, value in doc.get("tune", {}).get("bounds", {}).items()
-             if name in laws.tunable(kind)}
+    given = {name: value for name, value in doc.get("tune", {}).get("bounds", {}).items() if name in laws.tunable(kind)}
     if not given:
-        raise tune.TuneError(f"tune.bounds = {doc.get('tune', {}).get('bounds', {})!r}: expected at least one tuned "
-                             f"gain of controller.kind = {kind!r}; accepted: {', '.join(laws.tunable(kind))}")
+        raise tune.TuneError(
+            f"tune.bounds = {doc.get('tune', {}).get('bounds', {})!r}: expected at least one tuned "
+            f"gain of controller.kind = {kind!r}; accepted: {', '.join(laws.tunable(kind))}"
+        )
     return tuple(tune.Bound(tune.resolve(gains, name), float(low), float(high)) for name, (low, high) in given.items())
 
 
@@ -95,12 +113,16 @@ def _with(doc: dict, changes: dict) -> dict:
     return doc
 
 
-def _horizon_changes(doc: dict, duration: float, dt: Optional[float] = None) -> dict:
+def _horizon_changes(doc: dict, duration: float, dt: float | None = None) -> dict:
     """Integration and metrics settings of a run over ``duration`` (the metrics window and the
     settling time are shortened to fit it)."""
     metrics = scenario_lib.values(doc, "metrics")
-    changes = {"integration.duration": duration, "metrics.window": min(metrics["window"], duration),
-               "metrics.settle_time": min(metrics["settle_time"], duration), "output.trajectory": False}
+    changes = {
+        "integration.duration": duration,
+        "metrics.window": min(metrics["window"], duration),
+        "metrics.settle_time": min(metrics["settle_time"], duration),
+        "output.trajectory": False,
+    }
     if dt is not None:
         changes["integration.dt"] = dt
     return changes
@@ -119,7 +141,7 @@ def training_document(doc: dict) -> dict:
     return out
 
 
-def validation_document(doc: dict, switching: Optional[str] = None) -> dict:
+def validation_document(doc: dict, switching: str | None = None) -> dict:
     """The scenario of the validation runs (its own law, or ``switching``), validated."""
     validation = scenario_lib.values(doc, "tune.validation")
     duration = validation["duration"] or scenario_lib.values(doc, "integration")["duration"]
@@ -143,8 +165,9 @@ def _validate(doc: dict, section: str) -> None:
 def draw_batch(doc: dict, setup: scenario_lib.Setup, seed: int, n_samples: int) -> tune.Batch:
     """Samples 0 … n − 1 of the scenario's distributions under ``seed``, for ``setup``'s horizon."""
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-    batch, _ = sampling.draw_jit(jax.random.key(seed), sampling.dispersions(doc), nominal, np.arange(n_samples),
-                                 setup.config.duration)
+    batch, _ = sampling.draw_jit(
+        jax.random.key(seed), sampling.dispersions(doc), nominal, np.arange(n_samples), setup.config.duration
+    )
     return tune.Batch(batch.plant, batch.x0)
 
 
@@ -165,13 +188,17 @@ def check(doc: dict) -> None:
     scenario_lib.validate(doc)
     train, validation = scenario_lib.values(doc, "tune.train"), scenario_lib.values(doc, "tune.validation")
     if train["seed"] == validation["seed"]:
-        raise tune.TuneError(f"tune.validation.seed = {validation['seed']!r}: expected a seed other than "
-                             f"tune.train.seed = {train['seed']!r} (validation samples must be held out)")
+        raise tune.TuneError(
+            f"tune.validation.seed = {validation['seed']!r}: expected a seed other than "
+            f"tune.train.seed = {train['seed']!r} (validation samples must be held out)"
+        )
     settings = settings_of(doc)
     tune.check_settings(settings)
     if _law(doc).width is None and settings.phi_start is not None:
-        raise tune.TuneError(f"tune.phi_start = {settings.phi_start!r}: controller.kind = {_kind(doc)!r} has no "
-                             "switching width to anneal; expected none")
+        raise tune.TuneError(
+            f"tune.phi_start = {settings.phi_start!r}: controller.kind = {_kind(doc)!r} has no "
+            "switching width to anneal; expected none"
+        )
     training_document(doc)
     validation_document(doc)
     gains = scenario_lib.build(doc, jax.dtypes.canonicalize_dtype(jnp.float64)).gains
@@ -200,14 +227,23 @@ def problem(doc: dict, dtype=jnp.float32) -> Problem:
     check(doc)
     train_setup = scenario_lib.build(training_document(doc), dtype)
     flown_setup = scenario_lib.build(validation_document(doc), dtype)
-    train_values, validation_values = scenario_lib.values(doc, "tune.train"), scenario_lib.values(doc, "tune.validation")
-    return Problem(train_setup, flown_setup, bounds_of(doc, train_setup.gains), settings_of(doc),
-                   draw_batch(doc, train_setup, train_values["seed"], train_values["samples"]),
-                   draw_batch(doc, flown_setup, validation_values["seed"], validation_values["samples"]))
+    train_values, validation_values = (
+        scenario_lib.values(doc, "tune.train"),
+        scenario_lib.values(doc, "tune.validation"),
+    )
+    return Problem(
+        train_setup,
+        flown_setup,
+        bounds_of(doc, train_setup.gains),
+        settings_of(doc),
+        draw_batch(doc, train_setup, train_values["seed"], train_values["samples"]),
+        draw_batch(doc, flown_setup, validation_values["seed"], validation_values["samples"]),
+    )
 
 
-def run(doc: dict, out_dir, dtype=jnp.float32, resume: bool = False,
-        progress: Optional[Callable] = None, evaluate: bool = True) -> dict:
+def run(
+    doc: dict, out_dir, dtype=jnp.float32, resume: bool = False, progress: Callable | None = None, evaluate: bool = True
+) -> dict:
     """Tune the gains of a scenario (module docstring) and return the report (``report.json``).
 
     Raises ScenarioError or TuneError, naming the key, before anything is compiled.
@@ -216,19 +252,37 @@ def run(doc: dict, out_dir, dtype=jnp.float32, resume: bool = False,
     task = problem(doc, dtype)
     settings, bounds, train_setup, flown_setup = task.settings, task.bounds, task.train_setup, task.flown_setup
     out_dir = Path(out_dir)
-    result = tune.tune(train_setup.controller, train_setup.config, train_setup.gains, bounds, settings,
-                       train_setup.reference, task.train, validation=task.validation,
-                       validation_config=flown_setup.config, validation_controller=flown_setup.controller,
-                       out_dir=out_dir, resume=resume, progress=progress, width=_width_path(doc, train_setup.gains))
+    result = tune.tune(
+        train_setup.controller,
+        train_setup.config,
+        train_setup.gains,
+        bounds,
+        settings,
+        train_setup.reference,
+        task.train,
+        validation=task.validation,
+        validation_config=flown_setup.config,
+        validation_controller=flown_setup.controller,
+        out_dir=out_dir,
+        resume=resume,
+        progress=progress,
+        width=_width_path(doc, train_setup.gains),
+    )
     best = result["best"]
     tables = gains_tables(best["gains"], doc)
-    header = (f"Gains tuned by `jaxquad tune` (iteration {best['iteration']} of {settings.iterations}, the best "
-              f"validated).\nTuned: {', '.join('.'.join(b.path) for b in bounds)}.\nUse: jaxquad simulate --config "
-              "SCENARIO --gains gains.toml")
+    header = (
+        f"Gains tuned by `jaxquad tune` (iteration {best['iteration']} of {settings.iterations}, the best "
+        f"validated).\nTuned: {', '.join('.'.join(b.path) for b in bounds)}.\nUse: jaxquad simulate --config "
+        "SCENARIO --gains gains.toml"
+    )
     io.write_toml(out_dir / "gains.toml", tables, header)
-    report = {"best_iteration": best["iteration"], "iterations": settings.iterations,
-              "tuned": [".".join(b.path) for b in bounds], "gains": tables,
-              "seconds": result["history"][-1]["seconds"] if result["history"] else 0.0}
+    report = {
+        "best_iteration": best["iteration"],
+        "iterations": settings.iterations,
+        "tuned": [".".join(b.path) for b in bounds],
+        "gains": tables,
+        "seconds": result["history"][-1]["seconds"] if result["history"] else 0.0,
+    }
     if evaluate:
         report.update(_evaluate(doc, tables, dtype, out_dir, result["history"]))
     io.write_json(out_dir / "report.json", report)
@@ -251,18 +305,31 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
     for label, gains_doc, law, switching in runs + ([("tuned", tables, "smooth", smooth)] if key else []):
         name = f"{label}_{law}"
         study_doc = _overlay(validation_document(doc, switching), gains_doc)
-        studies[name] = montecarlo.montecarlo(study_doc, out_dir=out_dir / "validation" / name, dtype=dtype,
-                                              figures=False)
+        studies[name] = montecarlo.montecarlo(
+            study_doc, out_dir=out_dir / "validation" / name, dtype=dtype, figures=False
+        )
         rows[name] = _row(studies[name].columns)
-    ratios = {metric: rows["tuned_flown"][metric] / rows["default_flown"][metric]
-              for metric in REPORTED if metric != "diverged" and rows["default_flown"][metric]}
-    trajectories = {"default": _scenario_trajectory(doc, dtype),
-                    "tuned": _scenario_trajectory(_overlay(doc, tables), dtype)}
-    figures = plotting.save_tuning_figures(history, {label: (studies[f"{label}_flown"].columns,
-                                                             studies[f"{label}_flown"].t)
-                                                     for label in ("default", "tuned")}, trajectories, out_dir)
-    return {"laws": {"flown": flown, "smooth": smooth}, "validation": rows, "ratios_flown": ratios,
-            "figures": [p.name for p in figures]}
+    ratios = {
+        metric: rows["tuned_flown"][metric] / rows["default_flown"][metric]
+        for metric in REPORTED
+        if metric != "diverged" and rows["default_flown"][metric]
+    }
+    trajectories = {
+        "default": _scenario_trajectory(doc, dtype),
+        "tuned": _scenario_trajectory(_overlay(doc, tables), dtype),
+    }
+    figures = plotting.save_tuning_figures(
+        history,
+        {label: (studies[f"{label}_flown"].columns, studies[f"{label}_flown"].t) for label in ("default", "tuned")},
+        trajectories,
+        out_dir,
+    )
+    return {
+        "laws": {"flown": flown, "smooth": smooth},
+        "validation": rows,
+        "ratios_flown": ratios,
+        "figures": [p.name for p in figures],
+    }
 
 
 def _row(columns: dict) -> dict:

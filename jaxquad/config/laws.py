@@ -17,17 +17,17 @@ unique across laws, and each names one field of the law's gains pytree (``lambda
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple, Optional
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
 from jaxquad.config.schema import LAW_SECTIONS, TUNABLE
+from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
 from jaxquad.math.vector import Vector3
 
-__all__ = ["Law", "LAWS", "FIELD_NAMES", "gain_fields", "path_of", "get_field", "set_field", "tables",
-           "tunable"]
+__all__ = ["FIELD_NAMES", "LAWS", "Law", "gain_fields", "get_field", "path_of", "set_field", "tables", "tunable"]
 
 # Scenario key -> gains field, where the two differ.
 FIELD_NAMES = {"lambda": "lam"}
@@ -40,8 +40,8 @@ class Law(NamedTuple):
     law's boundary-layer width (both None for a law without switching)."""
 
     build: Callable
-    switching: Optional[str] = None
-    width: Optional[str] = None
+    switching: str | None = None
+    width: str | None = None
 
 
 def _vec(value, dtype) -> Vector3:
@@ -54,32 +54,47 @@ def _guard(section: dict) -> dict:
 
 def _position(values, dtype):
     pos = values("controller.position")
-    gains = qabc.PositionGains(theta=_vec(pos["theta"], dtype), eta=_vec(pos["eta"], dtype),
-                               psi_hat0=_vec(pos["psi_hat0"], dtype))
+    gains = qabc.PositionGains(
+        theta=_vec(pos["theta"], dtype), eta=_vec(pos["eta"], dtype), psi_hat0=_vec(pos["psi_hat0"], dtype)
+    )
     options = qabc.PositionOptions(law=pos["law"], attitude_command=pos["attitude_command"], **_guard(pos))
     return gains, options
 
 
 def _qabc_qasmc(values, vehicle, dtype):
-    f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    f = lambda v: jnp.asarray(v, dtype)
     position, position_options = _position(values, dtype)
     att = values("controller.attitude")
-    attitude = qasmc.AttitudeGains(gamma1=f(att["gamma1"]), mu1=f(att["mu1"]), lam=f(att["lambda"]),
-                                   Lambda_hat0=_vec(att["Lambda_hat0"], dtype), eps=f(att["eps"]), phi=f(att["phi"]),
-                                   power=f(att["c1"] / att["c2"]))
-    options = cascade.CascadeOptions(position=position_options, attitude=qasmc.AttitudeOptions(
-        surface=att["surface"], rho_patch=att["rho_patch"], switching=att["switching"]))
+    attitude = qasmc.AttitudeGains(
+        gamma1=f(att["gamma1"]),
+        mu1=f(att["mu1"]),
+        lam=f(att["lambda"]),
+        Lambda_hat0=_vec(att["Lambda_hat0"], dtype),
+        eps=f(att["eps"]),
+        phi=f(att["phi"]),
+        power=f(att["c1"] / att["c2"]),
+    )
+    options = cascade.CascadeOptions(
+        position=position_options,
+        attitude=qasmc.AttitudeOptions(surface=att["surface"], rho_patch=att["rho_patch"], switching=att["switching"]),
+    )
     return cascade.qabc_qasmc(vehicle, options), cascade.CascadeGains(position=position, attitude=attitude)
 
 
 def _euler_fts(values, vehicle, dtype):
-    f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    f = lambda v: jnp.asarray(v, dtype)
     position, position_options = _position(values, dtype)
     eul = values("controller.euler")
     attitude = euler_fts.EulerAttitudeGains(
-        alpha=_vec(eul["alpha"], dtype), beta=_vec(eul["beta"], dtype), gamma=f(eul["gamma"]),
-        k_s=_vec(eul["k_s"], dtype), rho=_vec(eul["rho"], dtype), k_hat0=_vec(eul["k_hat0"], dtype),
-        width=f(eul["width"]), threshold=f(eul["threshold"]))
+        alpha=_vec(eul["alpha"], dtype),
+        beta=_vec(eul["beta"], dtype),
+        gamma=f(eul["gamma"]),
+        k_s=_vec(eul["k_s"], dtype),
+        rho=_vec(eul["rho"], dtype),
+        k_hat0=_vec(eul["k_hat0"], dtype),
+        width=f(eul["width"]),
+        threshold=f(eul["threshold"]),
+    )
     options = euler_fts.EulerFTSOptions(position=position_options, switching=eul["switching"])
     return euler_fts.euler_fts(vehicle, options), euler_fts.EulerFTSGains(position=position, attitude=attitude)
 
@@ -119,11 +134,11 @@ def gain_fields(gains, prefix=()):
         yield prefix, gains
 
 
-def path_of(gains, name: str) -> Optional[tuple]:
+def path_of(gains, name: str) -> tuple | None:
     """The field path of a gain named by its scenario key or a dotted field path (``mu1``,
     ``attitude.mu1``, ``lambda``); None when no field or several fields match."""
     wanted = tuple(FIELD_NAMES.get(part, part) for part in name.split("."))
-    matches = [path for path, _ in gain_fields(gains) if path[-len(wanted):] == wanted]
+    matches = [path for path, _ in gain_fields(gains) if path[-len(wanted) :] == wanted]
     return matches[0] if len(matches) == 1 else None
 
 

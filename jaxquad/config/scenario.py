@@ -21,22 +21,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.math import quaternion as quat
-from jaxquad.plant import disturbances
-from jaxquad.config import laws
-from jaxquad.plant import rotors
-from jaxquad.plant import sensors
-from jaxquad.plant import signals
 from jaxquad import trajectories
-from jaxquad.plant import truth_model
-from jaxquad.controllers.base import Controller
-from jaxquad.plant.dynamics import PlantState
-from jaxquad.sim.rollout import Plant, SimConfig, rollout
+from jaxquad.config import laws
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS, Key
+from jaxquad.controllers.base import Controller
+from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
+from jaxquad.plant import disturbances, rotors, sensors, signals, truth_model
+from jaxquad.plant.dynamics import PlantState
 from jaxquad.plant.vehicle import Vehicle
+from jaxquad.sim.rollout import Plant, SimConfig, rollout
 
-__all__ = ["ScenarioError", "Setup", "default_scenario", "builtin_names", "load", "own_run", "apply_overrides", "validate", "values", "build"]
+__all__ = [
+    "ScenarioError",
+    "Setup",
+    "apply_overrides",
+    "build",
+    "builtin_names",
+    "default_scenario",
+    "load",
+    "own_run",
+    "validate",
+    "values",
+]
 
 
 class ScenarioError(ValueError):
@@ -88,8 +95,13 @@ def _overlay(base: dict, update: dict, path="") -> dict:
 
 def builtin_names() -> tuple:
     """Names of the scenario library (``jaxquad/config/scenarios/NAME.toml``), usable wherever a file is."""
-    return tuple(sorted(f.name[:-5] for f in resources.files("jaxquad.config").joinpath("scenarios").iterdir()
-                        if f.name.endswith(".toml")))
+    return tuple(
+        sorted(
+            f.name[:-5]
+            for f in resources.files("jaxquad.config").joinpath("scenarios").iterdir()
+            if f.name.endswith(".toml")
+        )
+    )
 
 
 def _read(path, option: str) -> dict:
@@ -100,8 +112,9 @@ def _read(path, option: str) -> dict:
         with open(path, "rb") as handle:
             return tomllib.load(handle)
     except FileNotFoundError:
-        raise ScenarioError(f"{option} = {str(path)!r}: no such file, nor a library scenario (one of "
-                            f"{', '.join(builtin_names())})") from None
+        raise ScenarioError(
+            f"{option} = {str(path)!r}: no such file, nor a library scenario (one of {', '.join(builtin_names())})"
+        ) from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{option} = {str(path)!r}: not valid TOML ({err})") from None
 
@@ -194,9 +207,15 @@ def _check_section(doc: dict, path: str, keys: dict):
     if not isinstance(node, dict):
         raise ScenarioError(f"{path} = {node!r}: expected a table")
     allowed = set(keys) | ({"kind"} if path in KINDED else set())
-    nested = {s.split(".")[-1] for s in list(SECTIONS) + list(KINDED)
-              if s.startswith(path + ".") and s.count(".") == path.count(".") + 1} if path else \
-        {s.split(".")[0] for s in list(SECTIONS) + list(KINDED) if s}
+    nested = (
+        {
+            s.split(".")[-1]
+            for s in list(SECTIONS) + list(KINDED)
+            if s.startswith(path + ".") and s.count(".") == path.count(".") + 1
+        }
+        if path
+        else {s.split(".")[0] for s in list(SECTIONS) + list(KINDED) if s}
+    )
     for name, value in node.items():
         full = f"{path}.{name}" if path else name
         if name in nested:
@@ -208,8 +227,9 @@ def _check_section(doc: dict, path: str, keys: dict):
             _check(full, value, keys[name])
     for name, key in keys.items():
         if key.required and name not in node:
-            raise ScenarioError(f"{path}.{name} = (missing): expected {key.accepted()}, required with kind = "
-                                f"{node.get('kind')!r}")
+            raise ScenarioError(
+                f"{path}.{name} = (missing): expected {key.accepted()}, required with kind = {node.get('kind')!r}"
+            )
 
 
 def _groups() -> set:
@@ -237,32 +257,40 @@ def validate(doc: dict) -> None:
     integ = {**_defaults("integration"), **doc.get("integration", {})}
     dt, duration = integ["dt"], integ["duration"]
     if abs(duration / dt - round(duration / dt)) > 1e-6 * max(1.0, duration / dt):
-        raise ScenarioError(f"integration.dt = {dt!r}: must divide integration.duration = {duration!r} "
-                            "into a whole number of steps")
+        raise ScenarioError(
+            f"integration.dt = {dt!r}: must divide integration.duration = {duration!r} into a whole number of steps"
+        )
     if integ["mode"] == "sampled":
         ratio = integ["control_dt"] / dt
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ScenarioError(f"integration.control_dt = {integ['control_dt']!r}: must be a whole multiple of "
-                                f"integration.dt = {dt!r}")
+            raise ScenarioError(
+                f"integration.control_dt = {integ['control_dt']!r}: must be a whole multiple of integration.dt = {dt!r}"
+            )
         steps = duration / integ["control_dt"]
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            raise ScenarioError(f"integration.control_dt = {integ['control_dt']!r}: must divide "
-                                f"integration.duration = {duration!r}")
+            raise ScenarioError(
+                f"integration.control_dt = {integ['control_dt']!r}: must divide integration.duration = {duration!r}"
+            )
     if integ["delay"] > 0.0:
         ratio = integ["delay"] / integ["control_dt"]
         if integ["mode"] != "sampled" or abs(ratio - round(ratio)) > 1e-6:
-            raise ScenarioError(f"integration.delay = {integ['delay']!r}: expected 0, or with integration.mode = "
-                                "'sampled' a whole multiple of integration.control_dt = "
-                                f"{integ['control_dt']!r}")
+            raise ScenarioError(
+                f"integration.delay = {integ['delay']!r}: expected 0, or with integration.mode = "
+                "'sampled' a whole multiple of integration.control_dt = "
+                f"{integ['control_dt']!r}"
+            )
     _check_rotors(doc)
     window = {**_defaults("metrics"), **doc.get("metrics", {})}["window"]
     if window > duration:
-        raise ScenarioError(f"metrics.window = {window!r}: expected a number > 0 and <= integration.duration "
-                            f"= {duration!r}")
+        raise ScenarioError(
+            f"metrics.window = {window!r}: expected a number > 0 and <= integration.duration = {duration!r}"
+        )
     att = {**_defaults("controller.attitude"), **_section(doc, "controller.attitude")}
     if not att["c1"] < att["c2"]:
-        raise ScenarioError(f"controller.attitude.c1 = {att['c1']!r}: expected c1 < c2 = {att['c2']!r} "
-                            "(the power c1/c2 must lie in (0, 1))")
+        raise ScenarioError(
+            f"controller.attitude.c1 = {att['c1']!r}: expected c1 < c2 = {att['c2']!r} "
+            "(the power c1/c2 must lie in (0, 1))"
+        )
     q = _section(doc, "initial").get("quaternion")
     if q is not None and math.sqrt(sum(x * x for x in q)) < 1e-12:
         raise ScenarioError(f"initial.quaternion = {q!r}: expected a quaternion of non-zero norm")
@@ -283,17 +311,24 @@ def _check_rotors(doc: dict) -> None:
     if given["kind"] == "none":
         return
     if not given["speed_max"] > given["speed_min"]:
-        raise ScenarioError(f"vehicle.rotors.speed_max = {given['speed_max']!r}: expected > vehicle.rotors.speed_min "
-                            f"= {given['speed_min']!r}")
+        raise ScenarioError(
+            f"vehicle.rotors.speed_max = {given['speed_max']!r}: expected > vehicle.rotors.speed_min "
+            f"= {given['speed_min']!r}"
+        )
     vehicle, mass = values(doc, "vehicle"), values(doc, "truth.mass")
-    growth = {"constant": mass.get("value", 0.0), "sinusoid": abs(mass.get("amplitude", 0.0)),
-              "step": mass.get("size", 0.0)}.get(mass["kind"], 0.0)
+    growth = {
+        "constant": mass.get("value", 0.0),
+        "sinusoid": abs(mass.get("amplitude", 0.0)),
+        "step": mass.get("size", 0.0),
+    }.get(mass["kind"], 0.0)
     weight = vehicle["mass"] * (1.0 + max(0.0, growth)) * vehicle["gravity"]
     lift = 4.0 * given["k_f"] * given["speed_max"] ** 2
     if lift <= weight:
-        raise ScenarioError(f"vehicle.rotors.speed_max = {given['speed_max']!r}: the rotors' most thrust, 4 k_f "
-                            f"speed_max^2 = {lift:.4g} N, must exceed the heaviest weight of [truth.mass], "
-                            f"{weight:.4g} N")
+        raise ScenarioError(
+            f"vehicle.rotors.speed_max = {given['speed_max']!r}: the rotors' most thrust, 4 k_f "
+            f"speed_max^2 = {lift:.4g} N, must exceed the heaviest weight of [truth.mass], "
+            f"{weight:.4g} N"
+        )
 
 
 def _check_dispersed_gains(doc: dict) -> None:
@@ -303,8 +338,10 @@ def _check_dispersed_gains(doc: dict) -> None:
         group = path.split(".")[1:-1]
         section = "controller." + group[1] if group[0] == "controller" else None
         if section and _section(doc, path).get("kind", "fixed") != "fixed" and section not in LAW_SECTIONS[kind]:
-            raise ScenarioError(f"{path} = {_section(doc, path)!r}: controller.kind = {kind!r} has no such gain; its "
-                                f"gains are in {', '.join(LAW_SECTIONS[kind])}")
+            raise ScenarioError(
+                f"{path} = {_section(doc, path)!r}: controller.kind = {kind!r} has no such gain; its "
+                f"gains are in {', '.join(LAW_SECTIONS[kind])}"
+            )
 
 
 def _check_distributions(doc: dict) -> None:
@@ -316,13 +353,17 @@ def _check_distributions(doc: dict) -> None:
             low, high = (np.broadcast_to(np.asarray(node[k], dtype=np.float64), (3,)) for k in ("low", "high"))
             strict = kind == "normal"
             if np.any(high <= low if strict else high < low):
-                raise ScenarioError(f"{path}.high = {node['high']!r}: expected {'>' if strict else '>='} "
-                                    f"{path}.low = {node['low']!r} in every component")
+                raise ScenarioError(
+                    f"{path}.high = {node['high']!r}: expected {'>' if strict else '>='} "
+                    f"{path}.low = {node['low']!r} in every component"
+                )
         if kind == "choice" and "weights" in node:
             weights = node["weights"]
             if len(weights) != len(node["values"]) or sum(weights) <= 0.0:
-                raise ScenarioError(f"{path}.weights = {weights!r}: expected {len(node['values'])} numbers >= 0, "
-                                    f"one per value, not all zero")
+                raise ScenarioError(
+                    f"{path}.weights = {weights!r}: expected {len(node['values'])} numbers >= 0, "
+                    f"one per value, not all zero"
+                )
 
 
 def _defaults(path, kind=None) -> dict:
@@ -345,12 +386,17 @@ def _signal(given: dict, dtype, axis=None):
     """The Signal of a truth or disturbance section; ``axis`` picks one component of vector keys."""
     kind = given["kind"]
     pick = (lambda v: v) if axis is None else (lambda v: np.broadcast_to(np.asarray(v, np.float64), (3,))[axis])
-    seeded = lambda: jax.random.fold_in(jax.random.PRNGKey(given["seed"]), 0 if axis is None else axis)  # noqa: E731
+    seeded = lambda: jax.random.fold_in(jax.random.PRNGKey(given["seed"]), 0 if axis is None else axis)
     if kind in ("none", "constant"):
         return signals.constant(pick(given.get("value", 0.0)), dtype)
     if kind == "sinusoid":
-        return signals.sinusoid(pick(given["amplitude"]), pick(given["frequency"]), pick(given["phase"]),
-                                pick(given.get("offset", 0.0)), dtype)
+        return signals.sinusoid(
+            pick(given["amplitude"]),
+            pick(given["frequency"]),
+            pick(given["phase"]),
+            pick(given.get("offset", 0.0)),
+            dtype,
+        )
     if kind == "step":
         return signals.step(pick(given["time"]), pick(given["size"]), pick(given["rise"]), dtype)
     if kind == "random_walk":
@@ -368,8 +414,15 @@ def _rotors(given: dict, dtype):
     if given["kind"] == "none":
         return None
     layout = rotors.x_layout if given["kind"] == "x" else rotors.plus_layout
-    return layout(given["arm_length"], given["k_f"], given["k_m"], given["time_constant"], given["speed_min"],
-                  given["speed_max"], dtype)
+    return layout(
+        given["arm_length"],
+        given["k_f"],
+        given["k_m"],
+        given["time_constant"],
+        given["speed_min"],
+        given["speed_max"],
+        dtype,
+    )
 
 
 def _reference(given: dict, dtype) -> trajectories.Reference:
@@ -382,30 +435,41 @@ def _reference(given: dict, dtype) -> trajectories.Reference:
     if kind == "circle":
         return trajectories.circle(given["center"], given["radius"], given["angular_rate"], yaw, dtype)
     if kind == "helix":
-        return trajectories.helix(given["center"], given["radius"], given["angular_rate"], given["climb_rate"],
-                                  yaw, dtype)
+        return trajectories.helix(
+            given["center"], given["radius"], given["angular_rate"], given["climb_rate"], yaw, dtype
+        )
     if kind == "figure8":
         return trajectories.figure8(given["center"], given["size"], given["angular_rate"], yaw, dtype)
-    return trajectories.lissajous(given["center"], given["amplitude"], given["frequency"], given["phase"],
-                                  yaw, dtype)
+    return trajectories.lissajous(given["center"], given["amplitude"], given["frequency"], given["phase"], yaw, dtype)
 
 
 def build(doc: dict, dtype=jnp.float64) -> Setup:
     """The pytrees of a validated scenario, in ``dtype``."""
-    f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    f = lambda v: jnp.asarray(v, dtype)
     veh = values(doc, "vehicle")
-    vehicle = Vehicle(mass=f(veh["mass"]), inertia=_vec(veh["inertia"], dtype), gravity=f(veh["gravity"]),
-                      max_thrust=f(veh["max_thrust"]), max_torque=_vec(veh["max_torque"], dtype))
-    truth = truth_model.TruthModel(mass=_signal(values(doc, "truth.mass"), dtype),
-                                   inertia=_per_axis_signals(values(doc, "truth.inertia"), dtype))
+    vehicle = Vehicle(
+        mass=f(veh["mass"]),
+        inertia=_vec(veh["inertia"], dtype),
+        gravity=f(veh["gravity"]),
+        max_thrust=f(veh["max_thrust"]),
+        max_torque=_vec(veh["max_torque"], dtype),
+    )
+    truth = truth_model.TruthModel(
+        mass=_signal(values(doc, "truth.mass"), dtype), inertia=_per_axis_signals(values(doc, "truth.inertia"), dtype)
+    )
     force, torque = (values(doc, f"disturbance.{part}") for part in ("force", "torque"))
     disturbance = None
     if (force["kind"], torque["kind"]) != ("none", "none"):
-        disturbance = disturbances.Disturbance(force=_per_axis_signals(force, dtype),
-                                               torque=_per_axis_signals(torque, dtype))
+        disturbance = disturbances.Disturbance(
+            force=_per_axis_signals(force, dtype), torque=_per_axis_signals(torque, dtype)
+        )
     noise = values(doc, "sensors")
-    sigmas = (noise["position_sigma"], noise["velocity_sigma"], math.radians(noise["attitude_sigma_deg"]),
-              noise["rate_sigma"])
+    sigmas = (
+        noise["position_sigma"],
+        noise["velocity_sigma"],
+        math.radians(noise["attitude_sigma_deg"]),
+        noise["rate_sigma"],
+    )
     sensor_noise = None
     if any(sigma > 0.0 for sigma in sigmas):
         sensor_noise = sensors.SensorNoise(*(f(sigma) for sigma in sigmas), key=jax.random.PRNGKey(noise["seed"]))
@@ -418,12 +482,21 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     integ, div, met, out = (values(doc, s) for s in ("integration", "divergence", "metrics", "output"))
     substeps = int(round(integ["control_dt"] / integ["dt"])) if integ["mode"] == "sampled" else 1
     delay_steps = int(round(integ["delay"] / integ["control_dt"])) if integ["mode"] == "sampled" else 0
-    config = SimConfig(dt=integ["dt"], duration=integ["duration"], integrator=integ["method"], mode=integ["mode"],
-                       control_substeps=substeps, delay_steps=delay_steps,
-                       mixer_smoothing=values(doc, "vehicle.rotors").get("smoothing", 0.0), log_every=out["log_every"] if out["trajectory"] else 0,
-                       metrics_window=met["window"], settle_time=met["settle_time"],
-                       max_position_error=div["max_position_error"], max_speed=div["max_speed"],
-                       max_rate=div["max_rate"])
+    config = SimConfig(
+        dt=integ["dt"],
+        duration=integ["duration"],
+        integrator=integ["method"],
+        mode=integ["mode"],
+        control_substeps=substeps,
+        delay_steps=delay_steps,
+        mixer_smoothing=values(doc, "vehicle.rotors").get("smoothing", 0.0),
+        log_every=out["log_every"] if out["trajectory"] else 0,
+        metrics_window=met["window"],
+        settle_time=met["settle_time"],
+        max_position_error=div["max_position_error"],
+        max_speed=div["max_speed"],
+        max_rate=div["max_rate"],
+    )
 
     init = values(doc, "initial")
     if init["quaternion"] is not None:
@@ -431,21 +504,30 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
     else:
         q0 = quat.from_axis_angle(_vec(init["attitude_axis"], dtype), f(math.radians(init["attitude_angle_deg"])))
     start = trajectories.position(reference, f(0.0))
-    x0 = PlantState(pos=start + _vec(init["position_error"], dtype), vel=_vec(init["velocity"], dtype),
-                    quat=q0, omega=_vec(init["omega"], dtype))
+    x0 = PlantState(
+        pos=start + _vec(init["position_error"], dtype),
+        vel=_vec(init["velocity"], dtype),
+        quat=q0,
+        omega=_vec(init["omega"], dtype),
+    )
     if rotor_model is not None:  # the rotors start at the nominal hover speed
-        hover = jnp.clip(rotors.hover_speed(rotor_model, vehicle.mass, vehicle.gravity), rotor_model.speed_min,
-                         rotor_model.speed_max)
+        hover = jnp.clip(
+            rotors.hover_speed(rotor_model, vehicle.mass, vehicle.gravity), rotor_model.speed_min, rotor_model.speed_max
+        )
         x0 = x0._replace(rotor_speed=jnp.full(4, hover, dtype))
-    return Setup(controller, config, gains, Plant(vehicle, truth, disturbance, sensor_noise, rotor_model), reference,
-                 x0)
+    return Setup(
+        controller, config, gains, Plant(vehicle, truth, disturbance, sensor_noise, rotor_model), reference, x0
+    )
 
 
 def own_run(doc: dict, dtype) -> tuple:
     """The logged run of a validated scenario with its own gains and initial state:
     ``(trajectory, metrics)``, each a dict of NumPy arrays (``rollout.Trajectory``, ``metrics.Metrics``)."""
     setup = build(doc, dtype)
-    result = jax.jit(rollout, static_argnums=(0, 1))(setup.controller, setup.config, setup.gains, setup.plant,
-                                                     setup.reference, setup.x0)
-    return ({name: np.asarray(value) for name, value in result.trajectory._asdict().items()},
-            {name: np.asarray(value) for name, value in result.metrics._asdict().items()})
+    result = jax.jit(rollout, static_argnums=(0, 1))(
+        setup.controller, setup.config, setup.gains, setup.plant, setup.reference, setup.x0
+    )
+    return (
+        {name: np.asarray(value) for name, value in result.trajectory._asdict().items()},
+        {name: np.asarray(value) for name, value in result.metrics._asdict().items()},
+    )

@@ -12,10 +12,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any
 
-__all__ = ["Key", "SECTIONS", "KINDED", "KIND_DEFAULTS", "DISPERSED", "DISTRIBUTIONS", "OFFSET_GROUPS",
-           "RANKING_METRICS", "TUNABLE", "LAW_SECTIONS", "markdown"]
+__all__ = [
+    "DISPERSED",
+    "DISTRIBUTIONS",
+    "KINDED",
+    "KIND_DEFAULTS",
+    "LAW_SECTIONS",
+    "OFFSET_GROUPS",
+    "RANKING_METRICS",
+    "SECTIONS",
+    "TUNABLE",
+    "Key",
+    "markdown",
+]
 
 INF = math.inf
 
@@ -30,8 +41,8 @@ class Key:
     default: Any
     unit: str
     doc: str
-    low: Optional[float] = None
-    high: Optional[float] = None
+    low: float | None = None
+    high: float | None = None
     open_low: bool = True
     choices: tuple = ()
     allow_inf: bool = False
@@ -45,9 +56,14 @@ class Key:
             return "true or false"
         if self.type == "str":
             return "a string"
-        what = {"float": "a finite number", "int": "an integer", "vec2": "2 finite numbers",
-                "vec3": "a finite number or 3 of them", "vec4": "4 finite numbers",
-                "list": "a non-empty list of finite numbers"}[self.type]
+        what = {
+            "float": "a finite number",
+            "int": "an integer",
+            "vec2": "2 finite numbers",
+            "vec3": "a finite number or 3 of them",
+            "vec4": "4 finite numbers",
+            "list": "a non-empty list of finite numbers",
+        }[self.type]
         bounds = []
         if self.low is not None:
             bounds.append(("> " if self.open_low else ">= ") + f"{self.low:g}")
@@ -76,8 +92,9 @@ def _profile_keys(vector: bool):
             "rise": Key(kind, 0.0, "s", "rise time of a C1 smoothstep (0: a hard step)", low=0.0, open_low=False),
         },
         "random_walk": {
-            "sigma": Key(kind, 0.0, "1/sqrt(s)", "relative random-walk intensity, Var ~ sigma^2 t", low=0.0,
-                         open_low=False),
+            "sigma": Key(
+                kind, 0.0, "1/sqrt(s)", "relative random-walk intensity, Var ~ sigma^2 t", low=0.0, open_low=False
+            ),
             "horizon": _positive(100.0, "s", "length over which the walk's expansion is exact"),
             "seed": Key("int", 0, "-", "PRNG seed of the walk", low=0, open_low=False),
         },
@@ -85,7 +102,7 @@ def _profile_keys(vector: bool):
 
 
 def _disturbance_keys(unit: str, frame: str):
-    vec = lambda default, doc, **kw: Key("vec3", default, unit, doc, **kw)  # noqa: E731
+    vec = lambda default, doc, **kw: Key("vec3", default, unit, doc, **kw)
     return {
         "none": {},
         "constant": {"value": vec(0.0, f"constant value in {frame}")},
@@ -116,9 +133,16 @@ _ROTOR_KEYS = {
     "time_constant": _positive(0.02, "s", "first-order motor time constant"),
     "speed_min": Key("float", 0.0, "rad/s", "lowest rotor speed", low=0.0, open_low=False),
     "speed_max": _positive(1000.0, "rad/s", "highest rotor speed (> speed_min)"),
-    "smoothing": Key("float", 0.0, "-", "width of the smooth mixer's soft limits, in units of the rotor thrust "
-                     "range, for gradients through saturation (0: the hard mixer; keep it <= 0.1)", low=0.0,
-                     open_low=False, high=1.0),
+    "smoothing": Key(
+        "float",
+        0.0,
+        "-",
+        "width of the smooth mixer's soft limits, in units of the rotor thrust "
+        "range, for gradients through saturation (0: the hard mixer; keep it <= 0.1)",
+        low=0.0,
+        open_low=False,
+        high=1.0,
+    ),
 }
 
 _YAW = {
@@ -136,13 +160,23 @@ REFERENCE_KINDS = {
     "paper": {},
     "setpoint": {"position": Key("vec3", [0.0, 0.0, -3.0], "m", "hover point in {I}")},
     "circle": {"center": _CENTER, "radius": _positive(2.0, "m", "radius"), "angular_rate": _RATE},
-    "helix": {"center": _CENTER, "radius": _positive(2.0, "m", "radius"), "angular_rate": _RATE,
-              "climb_rate": Key("float", -0.1, "m/s", "vertical drift along +z (negative climbs)")},
-    "figure8": {"center": _CENTER, "size": Key("vec2", [3.0, 1.5], "m", "half-widths (a, b) of [a sin wt, b sin 2wt]"),
-                "angular_rate": _RATE},
-    "lissajous": {"center": _CENTER, "amplitude": Key("vec3", [3.0, 1.5, 0.0], "m", "amplitudes A"),
-                  "frequency": Key("vec3", [0.3, 0.6, 0.0], "rad/s", "angular frequencies", low=0.0, open_low=False),
-                  "phase": Key("vec3", 0.0, "rad", "phases")},
+    "helix": {
+        "center": _CENTER,
+        "radius": _positive(2.0, "m", "radius"),
+        "angular_rate": _RATE,
+        "climb_rate": Key("float", -0.1, "m/s", "vertical drift along +z (negative climbs)"),
+    },
+    "figure8": {
+        "center": _CENTER,
+        "size": Key("vec2", [3.0, 1.5], "m", "half-widths (a, b) of [a sin wt, b sin 2wt]"),
+        "angular_rate": _RATE,
+    },
+    "lissajous": {
+        "center": _CENTER,
+        "amplitude": Key("vec3", [3.0, 1.5, 0.0], "m", "amplitudes A"),
+        "frequency": Key("vec3", [0.3, 0.6, 0.0], "rad/s", "angular frequencies", low=0.0, open_low=False),
+        "phase": Key("vec3", 0.0, "rad", "phases"),
+    },
 }
 
 SECTIONS = {
@@ -162,17 +196,34 @@ SECTIONS = {
         "quaternion": Key("vec4", None, "-", "Q(0), scalar first; replaces axis and angle when given"),
         "omega": Key("vec3", [0.5, -0.8, 0.4], "rad/s", "body rate w(0) in {B}"),
     },
-    "controller": {"kind": Key("choice", "qabc_qasmc", "-", "control law: the paper's quaternion cascade, the "
-                               "Euler-angle FTSMC baseline, the SE(3) geometric controller or a cascaded PID",
-                               choices=("qabc_qasmc", "euler_fts", "se3", "pid"))},
+    "controller": {
+        "kind": Key(
+            "choice",
+            "qabc_qasmc",
+            "-",
+            "control law: the paper's quaternion cascade, the "
+            "Euler-angle FTSMC baseline, the SE(3) geometric controller or a cascaded PID",
+            choices=("qabc_qasmc", "euler_fts", "se3", "pid"),
+        )
+    },
     "controller.position": {
         "theta": Key("vec3", [0.8, 0.5, 0.4], "1/s", "backstepping gains theta", low=0.0),
         "eta": Key("vec3", 0.5, "1/(m^2 s)", "adaptation rates eta of psi_hat", low=0.0, open_low=False),
         "psi_hat0": Key("vec3", 2.0, "1/s", "initial adaptive gain psi_hat(0)", low=0.0, open_low=False),
-        "law": Key("choice", "backstepping", "-", "outer law: exact backstepping or eq19 as printed",
-                   choices=("backstepping", "paper")),
-        "attitude_command": Key("choice", "corrected", "-", "thrust/attitude map: corrected or eq23/24 as printed",
-                                choices=("corrected", "paper")),
+        "law": Key(
+            "choice",
+            "backstepping",
+            "-",
+            "outer law: exact backstepping or eq19 as printed",
+            choices=("backstepping", "paper"),
+        ),
+        "attitude_command": Key(
+            "choice",
+            "corrected",
+            "-",
+            "thrust/attitude map: corrected or eq23/24 as printed",
+            choices=("corrected", "paper"),
+        ),
         "max_tilt_deg": Key("float", 80.0, "deg", "singularity guard: largest commanded tilt", low=0.0, high=89.0),
         "vertical_margin": _positive(0.5, "m/s^2", "singularity guard: F_z is kept below g - margin"),
     },
@@ -185,57 +236,93 @@ SECTIONS = {
         "Lambda_hat0": Key("vec3", 1.0, "N m", "initial switching gain Lambda_hat(0)", low=0.0, open_low=False),
         "eps": Key("float", 0.01, "-", "threshold epsilon of the fractional power", low=0.0, high=1.0),
         "phi": _positive(0.05, "rad/s", "boundary-layer width of the switching surrogate"),
-        "switching": Key("choice", "boundary_layer", "-", "sw(s): clip(s/phi), tanh(s/phi) or sign",
-                         choices=("boundary_layer", "tanh", "sign")),
-        "surface": Key("choice", "corrected", "-", "attitude error and surface: corrected or eq25-34 as printed",
-                       choices=("corrected", "paper")),
-        "rho_patch": Key("choice", "c1", "-", "rho inside eps: C1 patch or eq33 as printed (rho = x)",
-                         choices=("c1", "paper")),
+        "switching": Key(
+            "choice",
+            "boundary_layer",
+            "-",
+            "sw(s): clip(s/phi), tanh(s/phi) or sign",
+            choices=("boundary_layer", "tanh", "sign"),
+        ),
+        "surface": Key(
+            "choice",
+            "corrected",
+            "-",
+            "attitude error and surface: corrected or eq25-34 as printed",
+            choices=("corrected", "paper"),
+        ),
+        "rho_patch": Key(
+            "choice", "c1", "-", "rho inside eps: C1 patch or eq33 as printed (rho = x)", choices=("c1", "paper")
+        ),
     },
     "controller.euler": {
         "alpha": Key("vec3", 5.0, "1/s", "euler_fts: linear weight alpha of the Euler-angle error in s", low=0.0),
-        "beta": Key("vec3", 3.0, "rad^(1-gamma)/s", "euler_fts: fast-terminal weight beta of sig(e)^gamma in s",
-                    low=0.0, open_low=False),
+        "beta": Key(
+            "vec3",
+            3.0,
+            "rad^(1-gamma)/s",
+            "euler_fts: fast-terminal weight beta of sig(e)^gamma in s",
+            low=0.0,
+            open_low=False,
+        ),
         "gamma": Key("float", 0.6, "-", "euler_fts: fast-terminal power gamma", low=0.0, high=0.999),
         "k_s": Key("vec3", 5.0, "1/s", "euler_fts: linear reaching gain k_s", low=0.0),
         "rho": Key("vec3", 1.0, "1/s^2", "euler_fts: adaptation rate rho of k_hat", low=0.0, open_low=False),
         "k_hat0": Key("vec3", 0.5, "rad/s^2", "euler_fts: initial switching gain k_hat(0)", low=0.0, open_low=False),
         "width": _positive(0.05, "rad/s", "euler_fts: boundary-layer width of the switching surrogate"),
         "threshold": Key("float", 0.01, "rad", "euler_fts: threshold eps of the fractional power", low=0.0, high=1.0),
-        "switching": Key("choice", "boundary_layer", "-", "euler_fts: sw(s): clip(s/width), tanh(s/width) or sign",
-                         choices=("boundary_layer", "tanh", "sign")),
+        "switching": Key(
+            "choice",
+            "boundary_layer",
+            "-",
+            "euler_fts: sw(s): clip(s/width), tanh(s/width) or sign",
+            choices=("boundary_layer", "tanh", "sign"),
+        ),
     },
     "controller.se3": {
         "k_x": Key("vec3", 21.875, "N/m", "se3: position gain k_x (m0 wn^2, wn = 2.5 rad/s)", low=0.0),
         "k_v": Key("vec3", 15.75, "N s/m", "se3: velocity gain k_v (2 zeta m0 wn, zeta = 0.9)", low=0.0),
-        "k_R": Key("vec3", [128.0, 128.0, 224.0], "N m/rad", "se3: attitude gain k_R (J0 wa^2, wa = 8 rad/s)",
-                   low=0.0),
-        "k_omega": Key("vec3", [28.8, 28.8, 50.4], "N m s/rad", "se3: body-rate gain k_omega (2 zeta_a J0 wa, "
-                       "zeta_a = 0.9)", low=0.0),
-        "max_tilt_deg": Key("float", 80.0, "deg", "se3: singularity guard: largest commanded tilt", low=0.0,
-                            high=89.0),
+        "k_R": Key("vec3", [128.0, 128.0, 224.0], "N m/rad", "se3: attitude gain k_R (J0 wa^2, wa = 8 rad/s)", low=0.0),
+        "k_omega": Key(
+            "vec3",
+            [28.8, 28.8, 50.4],
+            "N m s/rad",
+            "se3: body-rate gain k_omega (2 zeta_a J0 wa, zeta_a = 0.9)",
+            low=0.0,
+        ),
+        "max_tilt_deg": Key("float", 80.0, "deg", "se3: singularity guard: largest commanded tilt", low=0.0, high=89.0),
         "vertical_margin": _positive(0.5, "m/s^2", "se3: singularity guard: F_z is kept below g - margin"),
     },
     "controller.pid": {
-        "kp": Key("vec3", 6.75, "1/s^2", "pid: position gain kp (poles at -1.5 rad/s: 3 x 1.5^2)", low=0.0,
-                  open_low=False),
+        "kp": Key(
+            "vec3", 6.75, "1/s^2", "pid: position gain kp (poles at -1.5 rad/s: 3 x 1.5^2)", low=0.0, open_low=False
+        ),
         "ki": Key("vec3", 3.375, "1/s^3", "pid: integral gain ki (1.5^3)", low=0.0, open_low=False),
         "kd": Key("vec3", 4.5, "1/s", "pid: velocity gain kd (3 x 1.5)", low=0.0, open_low=False),
         "k_att": Key("vec3", 6.0, "1/s", "pid: attitude gain k_att (rate setpoint per rad of error)", low=0.0),
         "k_rate": Key("vec3", 25.0, "1/s", "pid: body-rate gain k_rate (angular acceleration per rad/s)", low=0.0),
-        "max_tilt_deg": Key("float", 80.0, "deg", "pid: singularity guard: largest commanded tilt", low=0.0,
-                            high=89.0),
+        "max_tilt_deg": Key("float", 80.0, "deg", "pid: singularity guard: largest commanded tilt", low=0.0, high=89.0),
         "vertical_margin": _positive(0.5, "m/s^2", "pid: singularity guard: F_z is kept below g - margin"),
     },
     "integration": {
         "method": Key("choice", "rk4", "-", "integrator", choices=("rk4", "euler")),
-        "mode": Key("choice", "continuous", "-", "controller at every stage, or sampled with zero-order hold",
-                    choices=("continuous", "sampled")),
+        "mode": Key(
+            "choice",
+            "continuous",
+            "-",
+            "controller at every stage, or sampled with zero-order hold",
+            choices=("continuous", "sampled"),
+        ),
         "dt": _positive(0.001, "s", "plant integration step"),
         "duration": _positive(100.0, "s", "simulated time, a multiple of dt"),
         "control_dt": _positive(0.001, "s", "controller period in sampled mode, a multiple of dt"),
-        "delay": Key("float", 0.0, "s", "sampled mode: delay between computing a command and applying it, a "
-                     "multiple of control_dt", low=0.0, open_low=False),
+        "delay": Key(
+            "float",
+            0.0,
+            "s",
+            "sampled mode: delay between computing a command and applying it, a multiple of control_dt",
+            low=0.0,
+            open_low=False,
+        ),
     },
     "divergence": {
         "max_position_error": _positive(100.0, "m", "a sample is diverged past this ||p - p_d||"),
@@ -244,18 +331,22 @@ SECTIONS = {
     },
     "metrics": {
         "window": _positive(10.0, "s", "final evaluation window (<= duration)"),
-        "settle_time": Key("float", 20.0, "s", "start of the settled phase for the max position error", low=0.0,
-                           open_low=False),
+        "settle_time": Key(
+            "float", 20.0, "s", "start of the settled phase for the max position error", low=0.0, open_low=False
+        ),
     },
     "sensors": {
-        "position_sigma": Key("float", 0.0, "m", "std of the position error the controller sees, per axis", low=0.0,
-                              open_low=False),
+        "position_sigma": Key(
+            "float", 0.0, "m", "std of the position error the controller sees, per axis", low=0.0, open_low=False
+        ),
         "velocity_sigma": Key("float", 0.0, "m/s", "std of the velocity error, per axis", low=0.0, open_low=False),
-        "attitude_sigma_deg": Key("float", 0.0, "deg", "std of the attitude error, per body axis", low=0.0,
-                                  open_low=False),
+        "attitude_sigma_deg": Key(
+            "float", 0.0, "deg", "std of the attitude error, per body axis", low=0.0, open_low=False
+        ),
         "rate_sigma": Key("float", 0.0, "rad/s", "std of the body-rate error, per axis", low=0.0, open_low=False),
-        "seed": Key("int", 0, "-", "PRNG seed of the measurement errors (a new draw every step)", low=0,
-                    open_low=False),
+        "seed": Key(
+            "int", 0, "-", "PRNG seed of the measurement errors (a new draw every step)", low=0, open_low=False
+        ),
     },
     "output": {
         "dir": Key("str", "runs/paper", "-", "output directory of `jaxquad simulate`"),
@@ -285,13 +376,19 @@ LAW_SECTIONS = {
 # Gains that `[tune.bounds]` can name (unique across laws): a key given there is tuned within
 # [low, high] (high may be inf), when it is a gain of the scenario's controller.kind.
 TUNABLE = {
-    "theta": "controller.position", "eta": "controller.position", "psi_hat0": "controller.position",
-    "gamma1": "controller.attitude", "mu1": "controller.attitude", "lambda": "controller.attitude",
-    "Lambda_hat0": "controller.attitude", "eps": "controller.attitude", "phi": "controller.attitude",
+    "theta": "controller.position",
+    "eta": "controller.position",
+    "psi_hat0": "controller.position",
+    "gamma1": "controller.attitude",
+    "mu1": "controller.attitude",
+    "lambda": "controller.attitude",
+    "Lambda_hat0": "controller.attitude",
+    "eps": "controller.attitude",
+    "phi": "controller.attitude",
     "power": "controller.attitude",
-    **{name: "controller.euler" for name in ("alpha", "beta", "gamma", "k_s", "rho", "k_hat0", "width", "threshold")},
-    **{name: "controller.se3" for name in ("k_x", "k_v", "k_R", "k_omega")},
-    **{name: "controller.pid" for name in ("kp", "ki", "kd", "k_att", "k_rate")},
+    **dict.fromkeys(("alpha", "beta", "gamma", "k_s", "rho", "k_hat0", "width", "threshold"), "controller.euler"),
+    **dict.fromkeys(("k_x", "k_v", "k_R", "k_omega"), "controller.se3"),
+    **dict.fromkeys(("kp", "ki", "kd", "k_att", "k_rate"), "controller.pid"),
 }
 
 # ------------------------------------------------------------------------------------------------
@@ -299,17 +396,32 @@ TUNABLE = {
 # ------------------------------------------------------------------------------------------------
 
 # Scalar metrics that can rank the worst samples (tests check each is a scalar field of metrics.Metrics).
-RANKING_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_deg", "att_rms_window_deg",
-                   "att_max_deg", "att_max_window_deg", "thrust_peak", "thrust_rms", "s_bar_flip_rate",
-                   "guard_fraction", "speed_peak", "rate_peak", "saturation_fraction")
+RANKING_METRICS = (
+    "pos_rms",
+    "pos_rms_window",
+    "pos_err_max_settled",
+    "att_rms_deg",
+    "att_rms_window_deg",
+    "att_max_deg",
+    "att_max_window_deg",
+    "thrust_peak",
+    "thrust_rms",
+    "s_bar_flip_rate",
+    "guard_fraction",
+    "speed_peak",
+    "rate_peak",
+    "saturation_fraction",
+)
 
 SECTIONS["montecarlo"] = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
     "seed": Key("int", 0, "-", "PRNG seed; sample i is drawn from fold_in(key(seed), i)", low=0, open_low=False),
-    "chunk_size": Key("int", 1024, "samples", "samples per compiled batch; a multiple of the device count", low=1,
-                      open_low=False),
-    "record_every": _positive(0.5, "s", "interval of the per-sample error series; a multiple of the step that "
-                              "divides integration.duration"),
+    "chunk_size": Key(
+        "int", 1024, "samples", "samples per compiled batch; a multiple of the device count", low=1, open_low=False
+    ),
+    "record_every": _positive(
+        0.5, "s", "interval of the per-sample error series; a multiple of the step that divides integration.duration"
+    ),
     "worst": Key("int", 5, "-", "number of worst samples listed in summary.json and plotted", low=1, open_low=False),
     "rank_by": Key("choice", "pos_rms_window", "-", "metric that ranks the worst samples", choices=RANKING_METRICS),
     "dir": Key("str", "runs/montecarlo", "-", "output directory of `jaxquad montecarlo`"),
@@ -317,9 +429,14 @@ SECTIONS["montecarlo"] = {
 
 
 def _truth_parameters(kinds: dict) -> dict:
-    return {"amplitude": kinds["sinusoid"]["amplitude"], "frequency": kinds["sinusoid"]["frequency"],
-            "phase": kinds["sinusoid"]["phase"], "step_time": kinds["step"]["time"],
-            "step_size": kinds["step"]["size"], "walk_sigma": kinds["random_walk"]["sigma"]}
+    return {
+        "amplitude": kinds["sinusoid"]["amplitude"],
+        "frequency": kinds["sinusoid"]["frequency"],
+        "phase": kinds["sinusoid"]["phase"],
+        "step_time": kinds["step"]["time"],
+        "step_size": kinds["step"]["size"],
+        "walk_sigma": kinds["random_walk"]["sigma"],
+    }
 
 
 # Dispersed parameters: group -> {parameter: Key giving its type, unit, meaning and accepted range}.
@@ -331,18 +448,33 @@ DISPERSED = {
         "position": Key("vec3", 0.0, "m", "offset added to p(0) in {I}"),
         "velocity": Key("vec3", 0.0, "m/s", "offset added to v(0) in {I}"),
         "omega": Key("vec3", 0.0, "rad/s", "offset added to w(0) in {B}"),
-        "attitude_deg": Key("float", 0.0, "deg", "angle a of an extra rotation about a uniformly random body axis n: "
-                            "Q(0) <- Q(0) x [cos a/2, sin a/2 n]"),
+        "attitude_deg": Key(
+            "float",
+            0.0,
+            "deg",
+            "angle a of an extra rotation about a uniformly random body axis n: Q(0) <- Q(0) x [cos a/2, sin a/2 n]",
+        ),
     },
-    **{f"disturbance.{part}": {
-        "offset": Key("vec3", 0.0, unit, f"constant {part} in {frame} (replaces the scenario's constant part)"),
-        "gust_sigma": Key("vec3", 0.0, unit, "std of a Dryden gust (correlation time 1 s) drawn anew for every "
-                          "sample", low=0.0, open_low=False),
-    } for part, unit, frame in (("force", "N", "{I}"), ("torque", "N m", "{B}"))},
+    **{
+        f"disturbance.{part}": {
+            "offset": Key("vec3", 0.0, unit, f"constant {part} in {frame} (replaces the scenario's constant part)"),
+            "gust_sigma": Key(
+                "vec3",
+                0.0,
+                unit,
+                "std of a Dryden gust (correlation time 1 s) drawn anew for every sample",
+                low=0.0,
+                open_low=False,
+            ),
+        }
+        for part, unit, frame in (("force", "N", "{I}"), ("torque", "N m", "{B}"))
+    },
     "controller.position": {k: SECTIONS["controller.position"][k] for k in ("theta", "eta", "psi_hat0")},
     "controller.attitude": {k: SECTIONS["controller.attitude"][k] for k in ("gamma1", "mu1", "lambda", "Lambda_hat0")},
-    **{section: {k: SECTIONS[section][k] for k, s in TUNABLE.items() if s == section}
-       for section in ("controller.euler", "controller.se3", "controller.pid")},
+    **{
+        section: {k: SECTIONS[section][k] for k, s in TUNABLE.items() if s == section}
+        for section in ("controller.euler", "controller.se3", "controller.pid")
+    },
 }
 OFFSET_GROUPS = ("initial",)
 
@@ -350,6 +482,7 @@ OFFSET_GROUPS = ("initial",)
 # ------------------------------------------------------------------------------------------------
 # Gain tuning (`jaxquad tune`): settings, the tuned gains' bounds, the samples and the objective.
 # ------------------------------------------------------------------------------------------------
+
 
 def _count(default, doc):
     return Key("int", default, "-", doc, low=1, open_low=False)
@@ -362,25 +495,58 @@ def _weight(default, unit, doc):
 SECTIONS["tune"] = {
     "iterations": _count(60, "optimiser iterations"),
     "learning_rate": _positive(0.05, "-", "Adam's initial learning rate (in the unconstrained space), cosine-decayed"),
-    "final_fraction": Key("float", 0.1, "-", "learning rate at the end, as a fraction of the initial one", low=0.0,
-                          open_low=False, high=1.0),
+    "final_fraction": Key(
+        "float",
+        0.1,
+        "-",
+        "learning rate at the end, as a fraction of the initial one",
+        low=0.0,
+        open_low=False,
+        high=1.0,
+    ),
     "clip_norm": _positive(1.0, "-", "gradients are clipped to this global norm"),
-    "gradient": Key("choice", "auto", "-", "gradient mode: forward (one jvp per tuned component), reverse, or "
-                    "forward for at most 8 components", choices=("auto", "forward", "reverse")),
-    "switching": Key("choice", "tanh", "-", "smooth switching law flown while tuning (validation reports both "
-                     "it and controller.attitude.switching)", choices=("boundary_layer", "tanh")),
-    "phi_start": Key("float", None, "rad/s", "anneal phi geometrically from this to controller.attitude.phi over "
-                     "the iterations (default: no annealing)", low=0.0),
-    "safeguard": Key("bool", False, "-", "take back a step after which more training samples diverge, and halve "
-                     "the step size (stalls at a sample on the edge of divergence)"),
+    "gradient": Key(
+        "choice",
+        "auto",
+        "-",
+        "gradient mode: forward (one jvp per tuned component), reverse, or forward for at most 8 components",
+        choices=("auto", "forward", "reverse"),
+    ),
+    "switching": Key(
+        "choice",
+        "tanh",
+        "-",
+        "smooth switching law flown while tuning (validation reports both it and controller.attitude.switching)",
+        choices=("boundary_layer", "tanh"),
+    ),
+    "phi_start": Key(
+        "float",
+        None,
+        "rad/s",
+        "anneal phi geometrically from this to controller.attitude.phi over the iterations (default: no annealing)",
+        low=0.0,
+    ),
+    "safeguard": Key(
+        "bool",
+        False,
+        "-",
+        "take back a step after which more training samples diverge, and halve "
+        "the step size (stalls at a sample on the edge of divergence)",
+    ),
     "validate_every": _count(10, "iterations between two validations (and the last one)"),
     "checkpoint_every": _count(5, "iterations between two checkpoints (and the last one)"),
     "dir": Key("str", "runs/tune", "-", "output directory of `jaxquad tune`"),
 }
 SECTIONS["tune.bounds"] = {
-    name: Key("vec2", None, SECTIONS[section][name].unit if name in SECTIONS[section] else "-",
-              f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else ""), low=0.0,
-              open_low=False, allow_inf=True)
+    name: Key(
+        "vec2",
+        None,
+        SECTIONS[section][name].unit if name in SECTIONS[section] else "-",
+        f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else ""),
+        low=0.0,
+        open_low=False,
+        allow_inf=True,
+    )
     for name, section in TUNABLE.items()
 }
 SECTIONS["tune.train"] = {
@@ -388,13 +554,21 @@ SECTIONS["tune.train"] = {
     "seed": Key("int", 1, "-", "PRNG seed of the training samples", low=0, open_low=False),
     "duration": _positive(30.0, "s", "training horizon"),
     "dt": _positive(None, "s", "integration step while training (default: integration.dt)"),
-    "divergence_margin": Key("float", 1.0, "-", "training counts a sample as diverged past this fraction of the "
-                             "[divergence] bounds (a margin for the validation runs)", low=0.0, high=1.0),
+    "divergence_margin": Key(
+        "float",
+        1.0,
+        "-",
+        "training counts a sample as diverged past this fraction of the "
+        "[divergence] bounds (a margin for the validation runs)",
+        low=0.0,
+        high=1.0,
+    ),
 }
 SECTIONS["tune.validation"] = {
     "samples": _count(256, "validation samples, drawn from the [montecarlo] distributions"),
-    "seed": Key("int", 2, "-", "PRNG seed of the validation samples (must differ from tune.train.seed)", low=0,
-                open_low=False),
+    "seed": Key(
+        "int", 2, "-", "PRNG seed of the validation samples (must differ from tune.train.seed)", low=0, open_low=False
+    ),
     "duration": _positive(None, "s", "validation horizon (default: integration.duration)"),
 }
 SECTIONS["tune.objective"] = {
@@ -403,16 +577,24 @@ SECTIONS["tune.objective"] = {
     "transient": _weight(0.0, "1/m", "weight of the whole run's position RMS (with window = final: the transient)"),
     "effort": _weight(0.0, "1/(N m)", "weight of the torque RMS norm"),
     "chattering": _weight(0.0, "s/(N m)", "weight of the torque total variation per second"),
-    "limits": _weight(0.0, "-", "weight of the limit violations: the fractions of time the guard and an actuator "
-                      "limit acted, plus the peak body rate and the peak speed past rate_limit and speed_limit, "
-                      "relative to them"),
+    "limits": _weight(
+        0.0,
+        "-",
+        "weight of the limit violations: the fractions of time the guard and an actuator "
+        "limit acted, plus the peak body rate and the peak speed past rate_limit and speed_limit, "
+        "relative to them",
+    ),
     "rate_limit": _positive(10.0, "rad/s", "body rate that the limits term starts to penalise"),
     "speed_limit": _positive(20.0, "m/s", "speed that the limits term starts to penalise"),
     "divergence": _weight(10.0, "-", "cost added by a diverged sample"),
-    "window": Key("choice", "final", "-", "score the final metrics window or the whole run",
-                  choices=("final", "run")),
-    "aggregate": Key("choice", "mean", "-", "mean over the samples, or cvar: the mean of the worst 1 - alpha",
-                     choices=("mean", "cvar")),
+    "window": Key("choice", "final", "-", "score the final metrics window or the whole run", choices=("final", "run")),
+    "aggregate": Key(
+        "choice",
+        "mean",
+        "-",
+        "mean over the samples, or cvar: the mean of the worst 1 - alpha",
+        choices=("mean", "cvar"),
+    ),
     "alpha": Key("float", 0.9, "-", "CVaR level, in [0, 1)", low=0.0, open_low=False, high=0.999),
 }
 
@@ -421,19 +603,32 @@ def _distribution_keys(base: Key) -> dict:
     """Distribution kinds of one parameter: ``base`` gives the type, unit and range of its values."""
 
     def value(doc, required=True, type_=None):
-        return Key(type_ or base.type, None, base.unit, doc, low=base.low, high=base.high, open_low=base.open_low,
-                   required=required)
+        return Key(
+            type_ or base.type,
+            None,
+            base.unit,
+            doc,
+            low=base.low,
+            high=base.high,
+            open_low=base.open_low,
+            required=required,
+        )
 
     return {
         "fixed": {},
         "uniform": {"low": value("lower bound"), "high": value("upper bound (>= low)")},
-        "normal": {"mean": value("mean"),
-                   "std": Key(base.type, None, base.unit, "standard deviation", low=0.0, required=True),
-                   "low": value("truncation below (default: the parameter's range)", required=False),
-                   "high": value("truncation above, > low (default: the parameter's range)", required=False)},
-        "choice": {"values": value("values to choose from (each component independently)", type_="list"),
-                   "weights": Key("list", None, "-", "relative probabilities of the values (default: equal)",
-                                  low=0.0, open_low=False)},
+        "normal": {
+            "mean": value("mean"),
+            "std": Key(base.type, None, base.unit, "standard deviation", low=0.0, required=True),
+            "low": value("truncation below (default: the parameter's range)", required=False),
+            "high": value("truncation above, > low (default: the parameter's range)", required=False),
+        },
+        "choice": {
+            "values": value("values to choose from (each component independently)", type_="list"),
+            "weights": Key(
+                "list", None, "-", "relative probabilities of the values (default: equal)", low=0.0, open_low=False
+            ),
+        },
     }
 
 
@@ -448,7 +643,7 @@ KIND_DEFAULTS = {}  # section -> the kind it has when the file gives none
 for _group, _parameters in DISPERSED.items():
     _parts = _group.split(".")
     for _depth in range(len(_parts)):
-        SECTIONS.setdefault("montecarlo." + ".".join(_parts[:_depth + 1]), {})
+        SECTIONS.setdefault("montecarlo." + ".".join(_parts[: _depth + 1]), {})
     for _name, _base in _parameters.items():
         KINDED[f"montecarlo.{_group}.{_name}"] = _distribution_keys(_base)
         KIND_DEFAULTS[f"montecarlo.{_group}.{_name}"] = "fixed"
@@ -465,11 +660,13 @@ def _row(name, key: Key):
 def markdown() -> str:
     """The scenario-file reference in Markdown (the README's section of that name)."""
     lines = [
-             "A scenario is a TOML file. Every key is optional: missing keys take the built-in \"paper\" scenario's",
-             "value (`jaxquad/config/scenarios/paper.toml`). `--set section.key=value` overrides one key from the command",
-             "line. Unknown keys, wrong types and out-of-range values are errors that name the key. Sections with a",
-             "`kind` accept the keys of that kind only; changing the kind drops the other kind's keys.",
-             "This reference is generated by `python -m jaxquad.config.schema`.", ""]
+        'A scenario is a TOML file. Every key is optional: missing keys take the built-in "paper" scenario\'s',
+        "value (`jaxquad/config/scenarios/paper.toml`). `--set section.key=value` overrides one key from the command",
+        "line. Unknown keys, wrong types and out-of-range values are errors that name the key. Sections with a",
+        "`kind` accept the keys of that kind only; changing the kind drops the other kind's keys.",
+        "This reference is generated by `python -m jaxquad.config.schema`.",
+        "",
+    ]
     header = ["| key | unit | default | accepted | meaning |", "|---|---|---|---|---|"]
     for section, keys in SECTIONS.items():
         if section.startswith("montecarlo."):
@@ -488,21 +685,31 @@ def markdown() -> str:
 
 
 def _dispersion_markdown() -> list:
-    lines = ["#### `[montecarlo.<group>.<parameter>]`: dispersed parameters", "",
-             "Each parameter below may be given a distribution, e.g. `[montecarlo.truth.mass.amplitude]` with",
-             "`kind = \"uniform\"`, `low = 0.1`, `high = 0.3` (or the inline table",
-             "`amplitude = { kind = \"uniform\", low = 0.1, high = 0.3 }` under `[montecarlo.truth.mass]`). A drawn",
-             "value replaces the scenario's value, except in `[montecarlo.initial]`, where it is added to it. Vector",
-             "parameters are drawn per component; their bounds take one number or three. A truth parameter of",
-             "another kind than the scenario's adds that component (e.g. a step on top of the sinusoid); a drawn",
-             "`walk_sigma` draws a new random walk for every sample over `integration.duration`.", "",
-             "| parameter | unit | accepted values | meaning |", "|---|---|---|---|"]
+    lines = [
+        "#### `[montecarlo.<group>.<parameter>]`: dispersed parameters",
+        "",
+        "Each parameter below may be given a distribution, e.g. `[montecarlo.truth.mass.amplitude]` with",
+        '`kind = "uniform"`, `low = 0.1`, `high = 0.3` (or the inline table',
+        '`amplitude = { kind = "uniform", low = 0.1, high = 0.3 }` under `[montecarlo.truth.mass]`). A drawn',
+        "value replaces the scenario's value, except in `[montecarlo.initial]`, where it is added to it. Vector",
+        "parameters are drawn per component; their bounds take one number or three. A truth parameter of",
+        "another kind than the scenario's adds that component (e.g. a step on top of the sinusoid); a drawn",
+        "`walk_sigma` draws a new random walk for every sample over `integration.duration`.",
+        "",
+        "| parameter | unit | accepted values | meaning |",
+        "|---|---|---|---|",
+    ]
     for group, parameters in DISPERSED.items():
         for name, key in parameters.items():
             lines.append(f"| `{group}.{name}` | {key.unit} | {key.accepted()} | {key.doc} |")
-    lines += ["", f"`kind`: one of {', '.join(repr(k) for k in DISTRIBUTIONS)} (default 'fixed'). Bounds, means and "
-              "values must lie in the parameter's accepted range.", "",
-              "| kind | keys | distribution |", "|---|---|---|"]
+    lines += [
+        "",
+        f"`kind`: one of {', '.join(repr(k) for k in DISTRIBUTIONS)} (default 'fixed'). Bounds, means and "
+        "values must lie in the parameter's accepted range.",
+        "",
+        "| kind | keys | distribution |",
+        "|---|---|---|",
+    ]
     for kind, keys in _distribution_keys(Key("float", None, "", "")).items():
         names = ", ".join(f"`{name}`" + (" (required)" if key.required else "") for name, key in keys.items())
         lines.append(f"| `{kind}` | {names or 'none'} | {DISTRIBUTIONS[kind]} |")

@@ -14,7 +14,8 @@ true ``m(t)``, ``J(t)``) and returns ``Controller(init, step)``:
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 

@@ -19,14 +19,14 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad.math import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.plant.dynamics import Command
+from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import Command
 
-__all__ = ["CascadeGains", "CascadeState", "CascadeOptions", "DesiredAttitude", "desired_attitude", "qabc_qasmc"]
+__all__ = ["CascadeGains", "CascadeOptions", "CascadeState", "DesiredAttitude", "desired_attitude", "qabc_qasmc"]
 
 
 class CascadeGains(NamedTuple):
@@ -73,16 +73,16 @@ def _position_loop(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref
     pos, vel, psi_hat, _, _ = y
     pos_opts = options.position
     pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
-    accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel, ref_acc,
-                                          pos_opts.law)
+    accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel, ref_acc, pos_opts.law)
     accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, pos_opts.max_tilt, pos_opts.vertical_margin)
     thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, pos_opts.attitude_command)
     q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
     return q_des, (thrust, vel_err, pos_des, guard)
 
 
-def desired_attitude(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t,
-                     omega_dot=None) -> DesiredAttitude:
+def desired_attitude(
+    vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t, omega_dot=None
+) -> DesiredAttitude:
     """The position loop at ``y = (p, v, ψ̂, Q, ω)`` with exact ω_d and ω̇_d (module docstring).
 
     Args:
@@ -94,7 +94,7 @@ def desired_attitude(vehicle, options: CascadeOptions, gains: CascadeGains, y, r
         t: () time [s].
         omega_dot: the ω̇ entry of the nominal field (default 0); ω̇_d does not depend on it.
     """
-    outer = lambda y, t: _position_loop(vehicle, options, gains, y, ref, t)  # noqa: E731
+    outer = lambda y, t: _position_loop(vehicle, options, gains, y, ref, t)
     nominal_field = qabc.nominal_field(outer, vehicle, gains.position, omega_dot)
     q_des, q_des_dot, q_des_ddot, (thrust, vel_err, pos_des, guard) = feedforward.along(outer, nominal_field, y, t)
     omega_des, omega_des_dot = feedforward.body_rates(q_des, q_des_dot, q_des_ddot)
@@ -114,11 +114,20 @@ def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controlle
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
         des = desired_attitude(vehicle, options, gains, y, ref, t)
         torque, Lambda_rate, s_bar = qasmc.attitude_torque(
-            gains.attitude, options.attitude, vehicle.inertia, state.Lambda_hat, x.quat, x.omega, des.quat_des,
-            des.omega_des, des.omega_des_dot)
+            gains.attitude,
+            options.attitude,
+            vehicle.inertia,
+            state.Lambda_hat,
+            x.quat,
+            x.omega,
+            des.quat_des,
+            des.omega_des,
+            des.omega_des_dot,
+        )
         rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)
-        diagnostics = Diagnostics(pos_des=des.pos_des, quat_des=des.quat_des, omega_des=des.omega_des, s_bar=s_bar,
-                                  guard=des.guard)
+        diagnostics = Diagnostics(
+            pos_des=des.pos_des, quat_des=des.quat_des, omega_des=des.omega_des, s_bar=s_bar, guard=des.guard
+        )
         return Command(thrust=des.thrust, torque=torque), rate, diagnostics
 
     return Controller(init=init, step=step, estimates=lambda state: (state.psi_hat, state.Lambda_hat))

@@ -40,16 +40,23 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.math import euler
 from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.plant.dynamics import Command
+from jaxquad.math import euler
 from jaxquad.math.smooth import fractional_power, safe_sqrt, switch
 from jaxquad.math.vector import Vector3, cross, norm
+from jaxquad.plant.dynamics import Command
 
-__all__ = ["EulerAttitudeGains", "EulerFTSGains", "EulerFTSOptions", "EulerFTSState", "desired_euler",
-           "attitude_torque", "euler_fts"]
+__all__ = [
+    "EulerAttitudeGains",
+    "EulerFTSGains",
+    "EulerFTSOptions",
+    "EulerFTSState",
+    "attitude_torque",
+    "desired_euler",
+    "euler_fts",
+]
 
 
 class EulerAttitudeGains(NamedTuple):
@@ -127,12 +134,11 @@ def desired_euler(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, re
     Returns:
         Vector3s η_d [rad], η̇_d [rad/s], η̈_d [rad/s²]; thrust () [N], ṽ [m/s], p_d [m], guard () flag.
     """
-    outer = lambda y, t: _desired_angles(vehicle, options, gains, y, ref, t)  # noqa: E731
+    outer = lambda y, t: _desired_angles(vehicle, options, gains, y, ref, t)
     return feedforward.along(outer, qabc.nominal_field(outer, vehicle, gains.position), y, t)
 
 
-def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, omega, eta_des, eta_des_dot,
-                    eta_des_ddot):
+def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, omega, eta_des, eta_des_dot, eta_des_ddot):
     """Body torque of the Euler FTSMC law (module docstring).
 
     Args:
@@ -147,7 +153,7 @@ def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, ome
         torque (Vector3, {B}) [N m], k̂̇ (Vector3) [rad/s³], s (Vector3) [rad/s].
     """
     eta = euler.from_quaternion(q)
-    rates = lambda angles: euler.euler_rates(angles, omega)  # noqa: E731  W(η) ω at fixed ω
+    rates = lambda angles: euler.euler_rates(angles, omega)
     eta_dot = rates(eta)
     _, w_dot_omega = jax.jvp(rates, (eta,), (eta_dot,))  # Ẇ ω
     err = (eta - eta_des).map(euler.wrap)
@@ -171,12 +177,27 @@ def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controll
     def step(gains: EulerFTSGains, state: EulerFTSState, x, ref, t):
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
         eta_des, eta_des_dot, eta_des_ddot, (thrust, vel_err, pos_des, guard) = desired_euler(
-            vehicle, options, gains, y, ref, t)
-        torque, k_hat_rate, surface = attitude_torque(gains.attitude, options.switching, vehicle.inertia, state.k_hat,
-                                                      x.quat, x.omega, eta_des, eta_des_dot, eta_des_ddot)
+            vehicle, options, gains, y, ref, t
+        )
+        torque, k_hat_rate, surface = attitude_torque(
+            gains.attitude,
+            options.switching,
+            vehicle.inertia,
+            state.k_hat,
+            x.quat,
+            x.omega,
+            eta_des,
+            eta_des_dot,
+            eta_des_ddot,
+        )
         rate = EulerFTSState(psi_hat=qabc.psi_hat_rate(gains.position, vel_err), k_hat=k_hat_rate)
-        diagnostics = Diagnostics(pos_des=pos_des, quat_des=euler.to_quaternion(eta_des),
-                                  omega_des=euler.body_rates(eta_des, eta_des_dot), s_bar=surface, guard=guard)
+        diagnostics = Diagnostics(
+            pos_des=pos_des,
+            quat_des=euler.to_quaternion(eta_des),
+            omega_des=euler.body_rates(eta_des, eta_des_dot),
+            s_bar=surface,
+            guard=guard,
+        )
         return Command(thrust=thrust, torque=torque), rate, diagnostics
 
     return Controller(init=init, step=step, estimates=lambda state: (state.psi_hat, state.k_hat))

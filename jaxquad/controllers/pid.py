@@ -22,15 +22,14 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.math import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.plant.dynamics import Command
+from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import Command
 
-__all__ = ["PIDGains", "PIDState", "position_command", "rate_setpoint",
-           "attitude_torque", "pid"]
+__all__ = ["PIDGains", "PIDState", "attitude_torque", "pid", "position_command", "rate_setpoint"]
 
 
 class PIDGains(NamedTuple):
@@ -103,8 +102,9 @@ def pid(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller
         return PIDState(integral=jax.tree.map(jnp.zeros_like, gains.kp))
 
     def step(gains: PIDGains, state: PIDState, x, ref, t):
-        thrust, q_des, _, pos_des, guard = position_command(vehicle, options, gains, state.integral, x.pos, x.vel,
-                                                            ref, t)
+        thrust, q_des, _, pos_des, guard = position_command(
+            vehicle, options, gains, state.integral, x.pos, x.vel, ref, t
+        )
         omega_setpoint = rate_setpoint(gains, x.quat, q_des)
         torque = attitude_torque(gains, vehicle.inertia, x.omega, omega_setpoint)
         zero = jax.tree.map(jnp.zeros_like, x.omega)

@@ -23,22 +23,22 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from jaxquad.math import quaternion as quat
-from jaxquad.plant.dynamics import translational_acceleration
 from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import translational_acceleration
 
 __all__ = [
+    "ATTITUDE_COMMANDS",
+    "OUTER_LAWS",
     "GuardOptions",
-    "nominal_field",
     "PositionGains",
     "PositionOptions",
-    "virtual_control",
-    "limit_virtual_control",
     "attitude_command",
+    "limit_virtual_control",
+    "nominal_field",
     "psi_hat_rate",
-    "OUTER_LAWS",
-    "ATTITUDE_COMMANDS",
+    "virtual_control",
 ]
 
 OUTER_LAWS = ("backstepping", "paper")

@@ -27,7 +27,7 @@ from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.smooth import fractional_power, switch
 from jaxquad.math.vector import Vector3, cross, norm
 
-__all__ = ["AttitudeGains", "AttitudeOptions", "attitude_error", "attitude_torque", "SURFACES", "RHO_PATCHES"]
+__all__ = ["RHO_PATCHES", "SURFACES", "AttitudeGains", "AttitudeOptions", "attitude_error", "attitude_torque"]
 
 SURFACES = ("corrected", "paper")
 RHO_PATCHES = ("c1", "paper")
@@ -78,8 +78,9 @@ def attitude_error(q: Quaternion, q_des: Quaternion, short_way=True) -> Quaterni
     return q_err
 
 
-def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lambda_hat, q, omega,
-                    q_des, omega_des, omega_des_dot):
+def attitude_torque(
+    gains: AttitudeGains, options: AttitudeOptions, inertia, Lambda_hat, q, omega, q_des, omega_des, omega_des_dot
+):
     """Body torque of the attitude loop (module docstring).
 
     Args:
@@ -99,9 +100,9 @@ def attitude_torque(gains: AttitudeGains, options: AttitudeOptions, inertia, Lam
     q_err = attitude_error(q, q_des, short_way=not paper)
     q0_err, qv_err = q_err.w, q_err.vector
     if paper:  # eq25/eq27 as printed: ω̃ = ω − R R_dᵀ ω_d
-        transport = lambda v: quat.rotate(q, quat.rotate(quat.conjugate(q_des), v))  # noqa: E731
+        transport = lambda v: quat.rotate(q, quat.rotate(quat.conjugate(q_des), v))
     else:  # D14, D15: ω̃ = ω − R̃ᵀ ω_d with R̃ = R_dᵀ R = R(Q̃)
-        transport = lambda v: quat.rotate(quat.conjugate(q_err), v)  # noqa: E731
+        transport = lambda v: quat.rotate(quat.conjugate(q_err), v)
     omega_des_body = transport(omega_des)
     omega_err = omega - omega_des_body
     qv_err_dot = 0.5 * (q0_err * omega_err + cross(qv_err, omega_err))

@@ -36,15 +36,24 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.math import quaternion as quat
 from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.plant.dynamics import Command, translational_acceleration
+from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3, cross, dot
+from jaxquad.plant.dynamics import Command, translational_acceleration
 
-__all__ = ["SE3Gains", "SE3Target", "default_gains", "attitude_target", "nominal_field",
-           "desired_attitude", "rotation_error", "attitude_torque", "se3"]
+__all__ = [
+    "SE3Gains",
+    "SE3Target",
+    "attitude_target",
+    "attitude_torque",
+    "default_gains",
+    "desired_attitude",
+    "nominal_field",
+    "rotation_error",
+    "se3",
+]
 
 
 class SE3Gains(NamedTuple):
@@ -85,8 +94,12 @@ def default_gains(vehicle, dtype=jnp.float64) -> SE3Gains:
     position_rate, position_damping, attitude_rate, attitude_damping = 2.5, 0.9, 8.0, 0.9
     k_x = mass * position_rate**2
     k_v = mass * 2.0 * position_damping * position_rate
-    return SE3Gains(k_x=Vector3(k_x, k_x, k_x), k_v=Vector3(k_v, k_v, k_v),
-                    k_R=inertia * attitude_rate**2, k_omega=inertia * (2.0 * attitude_damping * attitude_rate))
+    return SE3Gains(
+        k_x=Vector3(k_x, k_x, k_x),
+        k_v=Vector3(k_v, k_v, k_v),
+        k_R=inertia * attitude_rate**2,
+        k_omega=inertia * (2.0 * attitude_damping * attitude_rate),
+    )
 
 
 def attitude_target(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref, t):
@@ -126,8 +139,8 @@ def nominal_field(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref, 
 
 def desired_attitude(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref, t) -> SE3Target:
     """SE3Target: the position loop with exact ω_d, ω̇_d (arguments as ``attitude_target``)."""
-    command = lambda y, t: attitude_target(vehicle, options, gains, y, ref, t)  # noqa: E731
-    field = lambda y, t: nominal_field(vehicle, options, gains, y, ref, t)  # noqa: E731
+    command = lambda y, t: attitude_target(vehicle, options, gains, y, ref, t)
+    field = lambda y, t: nominal_field(vehicle, options, gains, y, ref, t)
     q_des, q_des_dot, q_des_ddot, (thrust, _, pos_des, guard) = feedforward.along(command, field, y, t)
     omega_des, omega_des_dot = feedforward.body_rates(q_des, q_des_dot, q_des_ddot)
     return SE3Target(q_des, omega_des, omega_des_dot, thrust, pos_des, guard)
@@ -151,8 +164,12 @@ def attitude_torque(gains: SE3Gains, inertia, q, omega, q_des, omega_des, omega_
     omega_des_body = quat.rotate(quat.conjugate(q_err), omega_des)  # R̃ᵀ ω_d
     omega_des_dot_body = quat.rotate(quat.conjugate(q_err), omega_des_dot)
     omega_err = omega - omega_des_body
-    return (-gains.k_R * rotation_error(q_err) - gains.k_omega * omega_err + cross(omega, inertia * omega)
-            - inertia * (cross(omega, omega_des_body) - omega_des_dot_body))
+    return (
+        -gains.k_R * rotation_error(q_err)
+        - gains.k_omega * omega_err
+        + cross(omega, inertia * omega)
+        - inertia * (cross(omega, omega_des_body) - omega_des_dot_body)
+    )
 
 
 def se3(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller:
@@ -169,11 +186,13 @@ def se3(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller
         del state
         y = (x.pos, x.vel, x.quat, x.omega)
         target = desired_attitude(vehicle, options, gains, y, ref, t)
-        torque = attitude_torque(gains, vehicle.inertia, x.quat, x.omega, target.quat_des,
-                                 target.omega_des, target.omega_des_dot)
+        torque = attitude_torque(
+            gains, vehicle.inertia, x.quat, x.omega, target.quat_des, target.omega_des, target.omega_des_dot
+        )
         zero = jax.tree.map(jnp.zeros_like, x.omega)
-        diagnostics = Diagnostics(pos_des=target.pos_des, quat_des=target.quat_des, omega_des=target.omega_des,
-                                  s_bar=zero, guard=target.guard)
+        diagnostics = Diagnostics(
+            pos_des=target.pos_des, quat_des=target.quat_des, omega_des=target.omega_des, s_bar=zero, guard=target.guard
+        )
         return Command(thrust=target.thrust, torque=torque), (), diagnostics
 
     return Controller(init=init, step=step)

@@ -26,8 +26,16 @@ from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3, dot
 
-__all__ = ["from_quaternion", "to_quaternion", "rate_matrix", "inverse_rate_matrix", "apply", "euler_rates",
-           "body_rates", "wrap"]
+__all__ = [
+    "apply",
+    "body_rates",
+    "euler_rates",
+    "from_quaternion",
+    "inverse_rate_matrix",
+    "rate_matrix",
+    "to_quaternion",
+    "wrap",
+]
 
 
 def _atan2(y, x):
@@ -52,8 +60,12 @@ def to_quaternion(eta: Vector3) -> Quaternion:
     cr, sr = jnp.cos(0.5 * eta.x), jnp.sin(0.5 * eta.x)
     cp, sp = jnp.cos(0.5 * eta.y), jnp.sin(0.5 * eta.y)
     cy, sy = jnp.cos(0.5 * eta.z), jnp.sin(0.5 * eta.z)
-    return Quaternion(cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-                      cr * cp * sy - sr * sp * cy)
+    return Quaternion(
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
 
 
 def rate_matrix(eta: Vector3):

@@ -25,17 +25,17 @@ from jaxquad.math.vector import norm as vector_norm
 
 __all__ = [
     "Quaternion",
-    "multiply",
-    "conjugate",
-    "rotation_matrix",
-    "rotate",
-    "thrust_direction",
-    "kinematics",
-    "norm",
-    "normalize",
-    "from_axis_angle",
     "about_z",
     "angle",
+    "conjugate",
+    "from_axis_angle",
+    "kinematics",
+    "multiply",
+    "norm",
+    "normalize",
+    "rotate",
+    "rotation_matrix",
+    "thrust_direction",
 ]
 
 
@@ -53,11 +53,11 @@ class Quaternion(NamedTuple):
         return Vector3(self.x, self.y, self.z)
 
     @classmethod
-    def from_parts(cls, scalar, vector: Vector3) -> "Quaternion":
+    def from_parts(cls, scalar, vector: Vector3) -> Quaternion:
         """``[scalar, vector]``."""
         return cls(scalar, vector.x, vector.y, vector.z)
 
-    def scale(self, factor) -> "Quaternion":
+    def scale(self, factor) -> Quaternion:
         """``factor · Q`` (component-wise)."""
         return Quaternion(factor * self.w, factor * self.x, factor * self.y, factor * self.z)
 
@@ -66,7 +66,7 @@ class Quaternion(NamedTuple):
         return jnp.stack(list(self), axis=-1)
 
     @classmethod
-    def from_array(cls, array) -> "Quaternion":
+    def from_array(cls, array) -> Quaternion:
         """Split an array whose last axis has length 4 (scalar first) into components."""
         array = jnp.asarray(array)
         return cls(array[..., 0], array[..., 1], array[..., 2], array[..., 3])
@@ -92,17 +92,16 @@ def rotate(q: Quaternion, v: Vector3) -> Vector3:
 def rotation_matrix(q: Quaternion):
     """``R(Q)`` (eqR, D1) as a ``[..., 3, 3]`` array, body to inertial: column j is ``R(Q) e_j``."""
     one, zero = jnp.ones_like(q.w), jnp.zeros_like(q.w)
-    columns = [rotate(q, e).stack() for e in (Vector3(one, zero, zero), Vector3(zero, one, zero),
-                                               Vector3(zero, zero, one))]
+    columns = [
+        rotate(q, e).stack() for e in (Vector3(one, zero, zero), Vector3(zero, one, zero), Vector3(zero, zero, one))
+    ]
     return jnp.stack(columns, axis=-1)
 
 
 def thrust_direction(q: Quaternion) -> Vector3:
     """Third column of ``R(Q)``: ``R(Q) e3 = [2(q1q3+q0q2), 2(q2q3−q0q1), q0²−q1²−q2²+q3²]``."""
     return Vector3(
-        2.0 * (q.x * q.z + q.w * q.y),
-        2.0 * (q.y * q.z - q.w * q.x),
-        q.w * q.w - q.x * q.x - q.y * q.y + q.z * q.z,
+        2.0 * (q.x * q.z + q.w * q.y), 2.0 * (q.y * q.z - q.w * q.x), q.w * q.w - q.x * q.x - q.y * q.y + q.z * q.z
     )
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["safe_sqrt", "fractional_power", "switch", "SWITCHING_KINDS"]
+__all__ = ["SWITCHING_KINDS", "fractional_power", "safe_sqrt", "switch"]
 
 SWITCHING_KINDS = ("boundary_layer", "tanh", "sign")
 

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 
 from jaxquad.math.smooth import safe_sqrt
 
-__all__ = ["Vector3", "dot", "cross", "norm", "where"]
+__all__ = ["Vector3", "cross", "dot", "norm", "where"]
 
 
 def _binary(op, a, b):
@@ -74,7 +74,7 @@ class Vector3(NamedTuple):
     def __neg__(self):
         return Vector3(-self.x, -self.y, -self.z)
 
-    def map(self, fn) -> "Vector3":
+    def map(self, fn) -> Vector3:
         """``Vector3(fn(x), fn(y), fn(z))`` for an element-wise ``fn``."""
         return Vector3(fn(self.x), fn(self.y), fn(self.z))
 
@@ -83,7 +83,7 @@ class Vector3(NamedTuple):
         return jnp.stack([self.x, self.y, self.z], axis=-1)
 
     @classmethod
-    def from_array(cls, array) -> "Vector3":
+    def from_array(cls, array) -> Vector3:
         """Split an array whose last axis has length 3 (or a scalar, repeated) into components."""
         array = jnp.asarray(array)
         if array.ndim == 0:
@@ -91,7 +91,7 @@ class Vector3(NamedTuple):
         return cls(array[..., 0], array[..., 1], array[..., 2])
 
     @classmethod
-    def full(cls, value, dtype) -> "Vector3":
+    def full(cls, value, dtype) -> Vector3:
         """Every component ``value`` as a ``dtype`` array."""
         value = jnp.asarray(value, dtype)
         return cls(value, value, value)

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from jaxquad.plant import signals
 from jaxquad.math.vector import Vector3
+from jaxquad.plant import signals
 
 __all__ = ["Disturbance", "at"]
 
@@ -26,5 +26,5 @@ class Disturbance(NamedTuple):
 
 def at(disturbance: Disturbance, t):
     """``(f_d(t), τ_d(t))`` as Vector3s [N], [N m]; t: () [s]."""
-    evaluate = lambda column: Vector3(*(signals.value(s, t) for s in column))  # noqa: E731
+    evaluate = lambda column: Vector3(*(signals.value(s, t) for s in column))
     return evaluate(disturbance.force), evaluate(disturbance.torque)

@@ -12,7 +12,7 @@ A vehicle with a rotor model (``jaxquad.plant.rotors``) adds the rotor speeds w 
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
@@ -20,7 +20,7 @@ from jaxquad.math import quaternion as quat
 from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.vector import Vector3, cross
 
-__all__ = ["PlantState", "Command", "translational_acceleration", "plant_derivative", "saturate"]
+__all__ = ["Command", "PlantState", "plant_derivative", "saturate", "translational_acceleration"]
 
 
 class PlantState(NamedTuple):
@@ -38,7 +38,7 @@ class PlantState(NamedTuple):
     vel: Vector3
     quat: Quaternion
     omega: Vector3
-    rotor_speed: Optional[jnp.ndarray] = None
+    rotor_speed: jnp.ndarray | None = None
 
 
 class Command(NamedTuple):
@@ -98,9 +98,4 @@ def plant_derivative(state: PlantState, command: Command, mass, inertia, inertia
         torque = torque + external_torque
     momentum = inertia * state.omega
     omega_dot = (cross(momentum, state.omega) + torque - inertia_rate * state.omega) / inertia
-    return PlantState(
-        pos=state.vel,
-        vel=accel,
-        quat=quat.kinematics(state.quat, state.omega),
-        omega=omega_dot,
-    )
+    return PlantState(pos=state.vel, vel=accel, quat=quat.kinematics(state.quat, state.omega), omega=omega_dot)

@@ -30,11 +30,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.plant.dynamics import Command
 from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import Command
 
-__all__ = ["Rotors", "x_layout", "plus_layout", "allocation", "wrench", "mix", "motor_rate", "hover_speed"]
+__all__ = ["Rotors", "allocation", "hover_speed", "mix", "motor_rate", "plus_layout", "wrench", "x_layout"]
 
 
 class Rotors(NamedTuple):
@@ -63,8 +63,12 @@ class Rotors(NamedTuple):
 def _rotors(arm_length, x_sign, y_sign, k_f, k_m, time_constant, speed_min, speed_max, dtype):
     arm = jnp.asarray(arm_length, dtype)
     scalars = (jnp.asarray(v, dtype) for v in (k_f, k_m, time_constant, speed_min, speed_max))
-    return Rotors(arm * jnp.asarray(x_sign, dtype), arm * jnp.asarray(y_sign, dtype),
-                  jnp.asarray([1.0, -1.0, 1.0, -1.0], dtype), *scalars)
+    return Rotors(
+        arm * jnp.asarray(x_sign, dtype),
+        arm * jnp.asarray(y_sign, dtype),
+        jnp.asarray([1.0, -1.0, 1.0, -1.0], dtype),
+        *scalars,
+    )
 
 
 def x_layout(arm_length, k_f, k_m, time_constant, speed_min, speed_max, dtype=jnp.float64) -> Rotors:
@@ -75,8 +79,7 @@ def x_layout(arm_length, k_f, k_m, time_constant, speed_min, speed_max, dtype=jn
     torque about +z_B), the pair 1, 3 clockwise. Other arguments: the fields of ``Rotors``.
     """
     c = 0.5**0.5
-    return _rotors(arm_length, [c, -c, -c, c], [c, c, -c, -c], k_f, k_m, time_constant, speed_min, speed_max,
-                   dtype)
+    return _rotors(arm_length, [c, -c, -c, c], [c, c, -c, -c], k_f, k_m, time_constant, speed_min, speed_max, dtype)
 
 
 def plus_layout(arm_length, k_f, k_m, time_constant, speed_min, speed_max, dtype=jnp.float64) -> Rotors:
@@ -85,8 +88,9 @@ def plus_layout(arm_length, k_f, k_m, time_constant, speed_min, speed_max, dtype
     Order: 0 front (+x_B), 1 right (+y_B), 2 rear, 3 left. Spin (+1, −1, +1, −1): front and rear
     turn counter-clockwise seen from above, right and left clockwise.
     """
-    return _rotors(arm_length, [1.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, -1.0], k_f, k_m, time_constant, speed_min,
-                   speed_max, dtype)
+    return _rotors(
+        arm_length, [1.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, -1.0], k_f, k_m, time_constant, speed_min, speed_max, dtype
+    )
 
 
 def allocation(rotors: Rotors):
@@ -182,8 +186,9 @@ def mix(rotors: Rotors, command: Command, smoothing: float = 0.0):
     span, low, high = f_max - f_min, 4.0 * f_min, 4.0 * f_max
     if smoothing > 0.0:
         t = (command.thrust - low) / (high - low)
-        thrust = low + (high - low) * smoothing * (jax.nn.softplus(t / smoothing)
-                                                   - jax.nn.softplus((t - 1.0) / smoothing))
+        thrust = low + (high - low) * smoothing * (
+            jax.nn.softplus(t / smoothing) - jax.nn.softplus((t - 1.0) / smoothing)
+        )
     else:
         thrust = jnp.clip(command.thrust, low, high)
     # Rotor thrusts in units of the span, from f_min: rotor i is within its limits iff 0 ≤ f̃_i ≤ 1.

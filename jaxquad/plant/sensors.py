@@ -19,10 +19,10 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad.math import quaternion as quat
-from jaxquad.plant.dynamics import PlantState
 from jaxquad.math.vector import Vector3
+from jaxquad.plant.dynamics import PlantState
 
-__all__ = ["SensorNoise", "Errors", "draw", "apply"]
+__all__ = ["Errors", "SensorNoise", "apply", "draw"]
 
 
 class SensorNoise(NamedTuple):
@@ -52,7 +52,7 @@ class Errors(NamedTuple):
 def draw(noise: SensorNoise, step, dtype) -> Errors:
     """The errors of step ``step`` (an int32 index), from ``fold_in(noise.key, step)``."""
     z = jax.random.normal(jax.random.fold_in(noise.key, step), (12,), dtype)
-    column = lambda i, sigma: Vector3(z[i], z[i + 1], z[i + 2]) * sigma  # noqa: E731
+    column = lambda i, sigma: Vector3(z[i], z[i + 1], z[i + 2]) * sigma
     delta = column(6, noise.attitude)
     one = jnp.ones((), dtype)
     return Errors(
@@ -65,5 +65,9 @@ def draw(noise: SensorNoise, step, dtype) -> Errors:
 
 def apply(errors: Errors, x: PlantState) -> PlantState:
     """The measured state: ``x`` corrupted by ``errors`` (module docstring)."""
-    return PlantState(pos=x.pos + errors.position, vel=x.vel + errors.velocity,
-                      quat=quat.multiply(x.quat, errors.attitude), omega=x.omega + errors.rate)
+    return PlantState(
+        pos=x.pos + errors.position,
+        vel=x.vel + errors.velocity,
+        quat=quat.multiply(x.quat, errors.attitude),
+        omega=x.omega + errors.rate,
+    )

@@ -33,17 +33,17 @@ import jax.numpy as jnp
 from jaxquad.math.vector import Vector3
 
 __all__ = [
+    "NOISE_BAND",
+    "NOISE_TERMS",
+    "WALK_TERMS",
     "Signal",
-    "value",
     "constant",
-    "sinusoid",
-    "step",
-    "random_walk",
     "filtered_noise",
     "per_axis",
-    "WALK_TERMS",
-    "NOISE_TERMS",
-    "NOISE_BAND",
+    "random_walk",
+    "sinusoid",
+    "step",
+    "value",
 ]
 
 WALK_TERMS = 16
@@ -79,13 +79,24 @@ class Signal(NamedTuple):
     series_phase: jnp.ndarray
 
 
-def _signal(dtype, offset=0.0, amplitude=0.0, frequency=0.0, phase=0.0, step_time=0.0, step_size=0.0,
-            step_rise=0.0, series=None) -> Signal:
-    scalar = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+def _signal(
+    dtype, offset=0.0, amplitude=0.0, frequency=0.0, phase=0.0, step_time=0.0, step_size=0.0, step_rise=0.0, series=None
+) -> Signal:
+    scalar = lambda v: jnp.asarray(v, dtype)
     empty = jnp.zeros((0,), dtype)
     b, nu, phi = (empty, empty, empty) if series is None else series
-    return Signal(scalar(offset), scalar(amplitude), scalar(frequency), scalar(phase), scalar(step_time),
-                  scalar(step_size), scalar(step_rise), b, nu, phi)
+    return Signal(
+        scalar(offset),
+        scalar(amplitude),
+        scalar(frequency),
+        scalar(phase),
+        scalar(step_time),
+        scalar(step_size),
+        scalar(step_rise),
+        b,
+        nu,
+        phi,
+    )
 
 
 def constant(level=0.0, dtype=jnp.float64) -> Signal:

@@ -13,11 +13,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad.math.vector import Vector3
 from jaxquad.plant import signals
 from jaxquad.plant.signals import Signal
-from jaxquad.math.vector import Vector3
 
-__all__ = ["TruthModel", "factor", "true_parameters", "paper_truth", "nominal_truth"]
+__all__ = ["TruthModel", "factor", "nominal_truth", "paper_truth", "true_parameters"]
 
 
 class TruthModel(NamedTuple):

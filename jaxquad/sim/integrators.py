@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["euler_step", "rk4_step", "INTEGRATORS"]
+__all__ = ["INTEGRATORS", "euler_step", "rk4_step"]
 
 
 def _axpy(y, h, k):

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3, norm
 
-__all__ = ["MetricsWindow", "Sample", "Accumulator", "Metrics", "init_accumulator", "accumulate", "finalize"]
+__all__ = ["Accumulator", "Metrics", "MetricsWindow", "Sample", "accumulate", "finalize", "init_accumulator"]
 
 
 @dataclass(frozen=True)
@@ -117,8 +117,29 @@ def init_accumulator(dtype) -> Accumulator:
     """All-zero accumulator of the given float dtype."""
     zero = jnp.zeros((), dtype)
     three = Vector3(zero, zero, zero)
-    return Accumulator(zero, zero, three, three, zero, zero, zero, zero, zero, zero, zero, three, three,
-                       three, zero, zero, three, three, zero, zero, zero)
+    return Accumulator(
+        zero,
+        zero,
+        three,
+        three,
+        zero,
+        zero,
+        zero,
+        zero,
+        zero,
+        zero,
+        zero,
+        three,
+        three,
+        three,
+        zero,
+        zero,
+        three,
+        three,
+        zero,
+        zero,
+        zero,
+    )
 
 
 def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -> Accumulator:
@@ -131,21 +152,19 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
     sq_pos = sample.pos_err * sample.pos_err
     sq_att = sample.att_err * sample.att_err
     flips = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.s_bar, acc.prev_s_bar))
-    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)  # noqa: E731
-    maximum = lambda a, b: jax.tree.map(jnp.maximum, a, b)  # noqa: E731
-    magnitude = lambda v: v.map(jnp.abs)  # noqa: E731
+    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)
+    maximum = lambda a, b: jax.tree.map(jnp.maximum, a, b)
+    magnitude = lambda v: v.map(jnp.abs)
     return Accumulator(
         count_all=acc.count_all + use,
         count_window=acc.count_window + in_window,
         sq_pos_all=acc.sq_pos_all + use * sq_pos,
         sq_pos_window=acc.sq_pos_window + in_window * sq_pos,
-        max_pos_settled=jnp.where(settled, jnp.maximum(acc.max_pos_settled, norm(sample.pos_err)),
-                                  acc.max_pos_settled),
+        max_pos_settled=jnp.where(settled, jnp.maximum(acc.max_pos_settled, norm(sample.pos_err)), acc.max_pos_settled),
         sq_att_all=acc.sq_att_all + use * sq_att,
         sq_att_window=acc.sq_att_window + in_window * sq_att,
         max_att_all=keep(jnp.maximum(acc.max_att_all, sample.att_err), acc.max_att_all),
-        max_att_window=jnp.where(in_window > 0, jnp.maximum(acc.max_att_window, sample.att_err),
-                                 acc.max_att_window),
+        max_att_window=jnp.where(in_window > 0, jnp.maximum(acc.max_att_window, sample.att_err), acc.max_att_window),
         thrust_peak=keep(jnp.maximum(acc.thrust_peak, jnp.abs(sample.thrust)), acc.thrust_peak),
         sq_thrust=acc.sq_thrust + use * sample.thrust * sample.thrust,
         torque_peak=keep(maximum(acc.torque_peak, magnitude(sample.torque)), acc.torque_peak),
@@ -169,7 +188,7 @@ def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diver
     """Turn the sums into metrics; ``psi_hat``, ``Lambda_hat`` (Vector3) are the final estimates."""
     degrees = 180.0 / jnp.pi
     window_seconds = (window.n_steps - window.window_start) * window.step
-    total = lambda v: v.x + v.y + v.z  # noqa: E731
+    total = lambda v: v.x + v.y + v.z
     return Metrics(
         pos_rms=_rms(total(acc.sq_pos_all), acc.count_all),
         pos_rms_axis=_rms(acc.sq_pos_all.stack(), acc.count_all),

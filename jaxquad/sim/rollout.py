@@ -25,27 +25,26 @@ a gradient), its metrics stop accumulating and its logged values are NaN.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, NamedTuple, Optional
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxquad.plant import disturbances
-from jaxquad.plant import rotors
-from jaxquad.sim import metrics as metrics_lib
 from jaxquad.math import quaternion as quat
-from jaxquad.plant import sensors
+from jaxquad.math.vector import Vector3, norm, where
+from jaxquad.plant import disturbances, rotors, sensors
 from jaxquad.plant.disturbances import Disturbance
 from jaxquad.plant.dynamics import PlantState, plant_derivative, saturate
-from jaxquad.sim.integrators import INTEGRATORS
 from jaxquad.plant.rotors import Rotors
 from jaxquad.plant.sensors import SensorNoise
 from jaxquad.plant.truth_model import TruthModel, true_parameters
-from jaxquad.math.vector import Vector3, norm, where
 from jaxquad.plant.vehicle import Vehicle
+from jaxquad.sim import metrics as metrics_lib
+from jaxquad.sim.integrators import INTEGRATORS
 
-__all__ = ["Plant", "SimConfig", "Trajectory", "Result", "Simulator", "rollout", "MODES"]
+__all__ = ["MODES", "Plant", "Result", "SimConfig", "Simulator", "Trajectory", "rollout"]
 
 MODES = ("continuous", "sampled")
 
@@ -64,9 +63,9 @@ class Plant(NamedTuple):
 
     vehicle: Vehicle
     truth: TruthModel
-    disturbance: Optional[Disturbance] = None
-    sensors: Optional[SensorNoise] = None
-    rotors: Optional[Rotors] = None
+    disturbance: Disturbance | None = None
+    sensors: SensorNoise | None = None
+    rotors: Rotors | None = None
 
 
 @dataclass(frozen=True)
@@ -158,7 +157,7 @@ class Trajectory(NamedTuple):
 class Result(NamedTuple):
     """``trajectory`` (Trajectory or None when nothing is logged) and ``metrics`` (Metrics)."""
 
-    trajectory: Optional[Trajectory]
+    trajectory: Trajectory | None
     metrics: metrics_lib.Metrics
 
 
@@ -184,8 +183,9 @@ def _renormalize(y):
     return (x._replace(quat=quat.normalize(x.quat)), *rest)
 
 
-def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantState,
-            progress: Optional[Callable] = None) -> Result:
+def rollout(
+    controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantState, progress: Callable | None = None
+) -> Result:
     """Simulate one sample of the closed loop (module docstring); pure and jit/vmap/grad-able.
 
     Args:
@@ -214,8 +214,11 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
             applied, saturated = saturate(command, vehicle.max_thrust, vehicle.max_torque)
             return applied, None, saturated
         speeds_command, saturated = rotors.mix(plant.rotors, command, config.mixer_smoothing)
-        return (rotors.wrench(plant.rotors, x.rotor_speed), rotors.motor_rate(plant.rotors, x.rotor_speed,
-                                                                               speeds_command), saturated)
+        return (
+            rotors.wrench(plant.rotors, x.rotor_speed),
+            rotors.motor_rate(plant.rotors, x.rotor_speed, speeds_command),
+            saturated,
+        )
 
     def plant_field(x, command, t):
         applied, rotor_rate, saturated = actuate(x, command)
@@ -238,13 +241,15 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         x, c, queue = y
         command, c_rate, diag = controller.step(gains, c, measure(x), ref, t)
         if config.delay_steps:  # apply the command of delay_steps periods ago; queue the new one
-            command, queue = jax.tree.map(lambda q: q[0], queue), jax.tree.map(
-                lambda q, new: jnp.concatenate([q[1:], new[None]]), queue, command)
+            command, queue = (
+                jax.tree.map(lambda q: q[0], queue),
+                jax.tree.map(lambda q, new: jnp.concatenate([q[1:], new[None]]), queue, command),
+            )
         applied, _, saturated = actuate(x, command)  # logged: what acts at the start of the period
         actuation = (applied, saturated)
 
         def substep(i, x):
-            held = lambda x, s: plant_field(x, command, s)  # noqa: E731
+            held = lambda x, s: plant_field(x, command, s)
             return integrate(held, x, t + i.astype(dtype) * config.dt, config.dt)[0]
 
         x = jax.lax.fori_loop(0, config.control_substeps, substep, x)
@@ -268,10 +273,10 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         t = k.astype(dtype) * h
         y_in = where(carry.diverged, y0, carry.y)
         if plant.sensors is None:
-            measure = lambda x: x  # noqa: E731
+            measure = lambda x: x
         else:
             errors = sensors.draw(plant.sensors, k, dtype)
-            measure = lambda x: sensors.apply(errors, x)  # noqa: E731
+            measure = lambda x: sensors.apply(errors, x)
         y_next, ((command, saturated), diag) = advance(y_in, t, measure)
         x_in, c_in, _ = y_in
         position_estimate, attitude_estimate = estimates(c_in)
@@ -284,13 +289,38 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
         bad = bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
         valid = jnp.logical_not(carry.diverged)
         diverged = carry.diverged | bad
-        sample = metrics_lib.Sample(k, pos_err, att_err, command.thrust, command.torque, diag.s_bar, diag.guard,
-                                    norm(x_in.vel), norm(x_in.omega), saturated)
+        sample = metrics_lib.Sample(
+            k,
+            pos_err,
+            att_err,
+            command.thrust,
+            command.torque,
+            diag.s_bar,
+            diag.guard,
+            norm(x_in.vel),
+            norm(x_in.omega),
+            saturated,
+        )
         acc = metrics_lib.accumulate(carry.acc, sample, window, valid)
-        record = Trajectory(t, x_in.pos, x_in.vel, x_in.quat, x_in.omega, diag.pos_des, diag.quat_des,
-                            diag.omega_des, command.thrust, command.torque, position_estimate, attitude_estimate,
-                            diag.s_bar, att_err, diag.guard, saturated,
-                            tuple(jnp.zeros(4, dtype) if x_in.rotor_speed is None else x_in.rotor_speed))
+        record = Trajectory(
+            t,
+            x_in.pos,
+            x_in.vel,
+            x_in.quat,
+            x_in.omega,
+            diag.pos_des,
+            diag.quat_des,
+            diag.omega_des,
+            command.thrust,
+            command.torque,
+            position_estimate,
+            attitude_estimate,
+            diag.s_bar,
+            att_err,
+            diag.guard,
+            saturated,
+            tuple(jnp.zeros(4, dtype) if x_in.rotor_speed is None else x_in.rotor_speed),
+        )
         leaves, structure = jax.tree.flatten(record)
         record_structure[:] = [structure]
         record = jnp.where(valid, jnp.stack(leaves, axis=-1), jnp.nan)  # one row, so one store per step
@@ -331,10 +361,17 @@ def rollout(controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantSt
     if records is not None:
         rows = records.reshape((n_records, -1))
         records = jax.tree.unflatten(record_structure[0], [rows[:, i] for i in range(rows.shape[1])])
-        records = Trajectory(*(f.stack() if isinstance(f, (Vector3, quat.Quaternion)) else
-                               jnp.stack(f, axis=-1) if isinstance(f, tuple) else f for f in records))
-    metrics = metrics_lib.finalize(carry.acc, window, *estimates(carry.y[1]),
-                                   carry.diverged, carry.diverge_time)
+        records = Trajectory(
+            *(
+                f.stack()
+                if isinstance(f, (Vector3, quat.Quaternion))
+                else jnp.stack(f, axis=-1)
+                if isinstance(f, tuple)
+                else f
+                for f in records
+            )
+        )
+    metrics = metrics_lib.finalize(carry.acc, window, *estimates(carry.y[1]), carry.diverged, carry.diverge_time)
     return Result(trajectory=records, metrics=metrics)
 
 

@@ -28,19 +28,19 @@ Files in ``out_dir``:
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, NamedTuple, Optional
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.app import io
+from jaxquad.app import io, plotting
 from jaxquad.config import laws
-from jaxquad.studies import montecarlo
-from jaxquad.app import plotting
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.studies import montecarlo
 
-__all__ = ["Comparison", "CompareError", "DEFAULTS", "settings", "compare", "markdown_table"]
+__all__ = ["DEFAULTS", "CompareError", "Comparison", "compare", "markdown_table", "settings"]
 
 DEFAULTS = {
     "controllers": list(laws.LAWS),
@@ -64,28 +64,34 @@ class Comparison(NamedTuple):
     trajectories: dict
 
 
-def settings(given: Optional[dict] = None) -> dict:
+def settings(given: dict | None = None) -> dict:
     """The comparison settings: ``DEFAULTS`` overlaid with ``given`` (a ``[compare]`` table),
     checked (CompareError or ScenarioError naming the key, before anything is compiled)."""
     out = {**copy.deepcopy(DEFAULTS), **(given or {})}
     unknown = sorted(set(out) - set(DEFAULTS))
     if unknown:
-        raise CompareError(f"compare.{unknown[0]} = {out[unknown[0]]!r}: unknown key; accepted keys: "
-                           f"{', '.join(DEFAULTS)}")
+        raise CompareError(
+            f"compare.{unknown[0]} = {out[unknown[0]]!r}: unknown key; accepted keys: {', '.join(DEFAULTS)}"
+        )
     kinds = out["controllers"]
     if not isinstance(kinds, list) or not kinds or any(k not in laws.LAWS for k in kinds):
-        raise CompareError(f"compare.controllers = {kinds!r}: expected a non-empty list of "
-                           f"{', '.join(repr(k) for k in laws.LAWS)}")
+        raise CompareError(
+            f"compare.controllers = {kinds!r}: expected a non-empty list of {', '.join(repr(k) for k in laws.LAWS)}"
+        )
     names = out["scenarios"]
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-        raise CompareError(f"compare.scenarios = {names!r}: expected a non-empty list of library names "
-                           f"({', '.join(scenario_lib.builtin_names())}) or scenario files")
+        raise CompareError(
+            f"compare.scenarios = {names!r}: expected a non-empty list of library names "
+            f"({', '.join(scenario_lib.builtin_names())}) or scenario files"
+        )
     for key in ("samples", "log_every"):
         if isinstance(out[key], bool) or not isinstance(out[key], int) or out[key] < 1:
             raise CompareError(f"compare.{key} = {out[key]!r}: expected an integer >= 1")
     if not isinstance(out["gains"], dict) or any(k not in kinds for k in out["gains"]):
-        raise CompareError(f"compare.gains = {out['gains']!r}: expected a table {{kind = \"gains.toml\"}} whose "
-                           f"kinds are among compare.controllers = {kinds!r}")
+        raise CompareError(
+            f'compare.gains = {out["gains"]!r}: expected a table {{kind = "gains.toml"}} whose '
+            f"kinds are among compare.controllers = {kinds!r}"
+        )
     if not isinstance(out["dir"], str):
         raise CompareError(f"compare.dir = {out['dir']!r}: expected a string")
     for row in _rows(out):
@@ -126,17 +132,24 @@ def _row_metrics(columns: dict) -> dict:
     """Means over the non-diverged samples of a study's columns, the 95th percentile of the
     final-window position RMS and the number diverged."""
     ok = ~np.asarray(columns["diverged"], bool)
-    mean = lambda v: float(np.mean(v[ok])) if ok.any() else float("nan")  # noqa: E731
+    mean = lambda v: float(np.mean(v[ok])) if ok.any() else float("nan")
     out = {"samples": int(ok.size), "diverged": int(np.sum(~ok))}
-    for name in ("pos_rms_window", "pos_rms", "att_rms_window_deg", "att_max_deg", "thrust_rms", "rate_peak",
-                 "saturation_fraction"):
+    for name in (
+        "pos_rms_window",
+        "pos_rms",
+        "att_rms_window_deg",
+        "att_max_deg",
+        "thrust_rms",
+        "rate_peak",
+        "saturation_fraction",
+    ):
         out[name] = mean(np.asarray(columns[name]))
     out["pos_rms_window_p95"] = float(np.percentile(columns["pos_rms_window"][ok], 95)) if ok.any() else float("nan")
     out["torque_rms"] = mean(np.linalg.norm(np.asarray(columns["torque_rms"]), axis=-1))
     return out
 
 
-def compare(config: dict, out_dir=None, dtype=jnp.float32, progress: Optional[Callable] = None) -> Comparison:
+def compare(config: dict, out_dir=None, dtype=jnp.float32, progress: Callable | None = None) -> Comparison:
     """Fly every row of ``config`` (``settings``) and write the files of the module docstring.
 
     ``progress(i, n, row)`` is called before row i of n.
@@ -153,25 +166,32 @@ def compare(config: dict, out_dir=None, dtype=jnp.float32, progress: Optional[Ca
         trajectory, metrics = _own_run(doc, dtype, config["log_every"])
         trajectories.setdefault(row["scenario"], {})[label] = trajectory
         study_dir = out_dir / "studies" / Path(row["scenario"]).stem / label.replace(" (tuned)", "_tuned")
-        study = montecarlo.montecarlo(doc, n_samples=config["samples"], out_dir=study_dir, dtype=dtype,
-                                      figures=False)
-        rows.append({**row, **_row_metrics(study.columns),
-                     "own_diverged": bool(metrics["diverged"]),
-                     "own_diverge_time": float(metrics["diverge_time"]),
-                     "own_pos_rms_window": float(metrics["pos_rms_window"]),
-                     "own_att_max_deg": float(metrics["att_max_deg"])})
+        study = montecarlo.montecarlo(doc, n_samples=config["samples"], out_dir=study_dir, dtype=dtype, figures=False)
+        rows.append(
+            {
+                **row,
+                **_row_metrics(study.columns),
+                "own_diverged": bool(metrics["diverged"]),
+                "own_diverge_time": float(metrics["diverge_time"]),
+                "own_pos_rms_window": float(metrics["pos_rms_window"]),
+                "own_att_max_deg": float(metrics["att_max_deg"]),
+            }
+        )
     io.write_json(out_dir / "comparison.json", {"dtype": jnp.dtype(dtype).name, "settings": config, "rows": rows})
     with io.atomic_path(out_dir / "comparison.md") as tmp:
         tmp.write_text(markdown_table(rows) + "\n")
     for name, runs in trajectories.items():
         stem = Path(name).stem
-        plotting.save_figure(plotting.comparison_errors_figure(runs, title=f"{stem}: own run"),
-                             out_dir / f"errors_{stem}.png")
+        plotting.save_figure(
+            plotting.comparison_errors_figure(runs, title=f"{stem}: own run"), out_dir / f"errors_{stem}.png"
+        )
         if {"euler_fts", "qabc_qasmc"} <= set(runs):
-            plotting.save_figure(plotting.euler_quaternion_figure(runs["euler_fts"], runs["qabc_qasmc"],
-                                                                  title=f"{stem}: Euler-angle design against "
-                                                                        "quaternion design"),
-                                 out_dir / f"fig7_{stem}.png")
+            plotting.save_figure(
+                plotting.euler_quaternion_figure(
+                    runs["euler_fts"], runs["qabc_qasmc"], title=f"{stem}: Euler-angle design against quaternion design"
+                ),
+                out_dir / f"fig7_{stem}.png",
+            )
     return Comparison(rows, trajectories)
 
 
@@ -181,14 +201,17 @@ def _cell(value, digits=4) -> str:
 
 def markdown_table(rows: list) -> str:
     """The comparison table in Markdown (module docstring)."""
-    header = ("| scenario | controller | gains | diverged | own run | pos RMS final [m] | p95 | pos RMS run [m] | "
-              "att RMS final [deg] | att max [deg] | thrust RMS [N] | torque RMS [N m] | saturated |")
+    header = (
+        "| scenario | controller | gains | diverged | own run | pos RMS final [m] | p95 | pos RMS run [m] | "
+        "att RMS final [deg] | att max [deg] | thrust RMS [N] | torque RMS [N m] | saturated |"
+    )
     lines = [header, "|" + "---|" * (header.count("|") - 1)]
     for r in rows:
-        own = (f"diverged at {r['own_diverge_time']:.2f} s" if r["own_diverged"]
-               else f"{r['own_pos_rms_window']:.3g} m")
-        lines.append(f"| {Path(r['scenario']).stem} | {r['controller']} | {r['gains']} | {r['diverged']}/{r['samples']} "
-                     f"| {own} | {_cell(r['pos_rms_window'])} | {_cell(r['pos_rms_window_p95'])} | {_cell(r['pos_rms'])} "
-                     f"| {_cell(r['att_rms_window_deg'])} | {_cell(r['att_max_deg'])} | {_cell(r['thrust_rms'])} "
-                     f"| {_cell(r['torque_rms'])} | {_cell(r['saturation_fraction'], 2)} |")
+        own = f"diverged at {r['own_diverge_time']:.2f} s" if r["own_diverged"] else f"{r['own_pos_rms_window']:.3g} m"
+        lines.append(
+            f"| {Path(r['scenario']).stem} | {r['controller']} | {r['gains']} | {r['diverged']}/{r['samples']} "
+            f"| {own} | {_cell(r['pos_rms_window'])} | {_cell(r['pos_rms_window_p95'])} | {_cell(r['pos_rms'])} "
+            f"| {_cell(r['att_rms_window_deg'])} | {_cell(r['att_max_deg'])} | {_cell(r['thrust_rms'])} "
+            f"| {_cell(r['torque_rms'])} | {_cell(r['saturation_fraction'], 2)} |"
+        )
     return "\n".join(lines)

@@ -35,7 +35,7 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import NamedTuple, Optional
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -45,13 +45,22 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxquad import __version__
 from jaxquad.app import io
-from jaxquad.studies import sampling
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Simulator
+from jaxquad.studies import sampling
 
-__all__ = ["Study", "StudyError", "montecarlo", "summarize", "wilson_interval", "read_study", "sample_setup",
-           "SERIES", "STATISTICS"]
+__all__ = [
+    "SERIES",
+    "STATISTICS",
+    "Study",
+    "StudyError",
+    "montecarlo",
+    "read_study",
+    "sample_setup",
+    "summarize",
+    "wilson_interval",
+]
 
 SERIES = ("pos_err_series", "att_err_deg_series")
 STATISTICS = ("mean", "median", "p5", "p95", "p99", "max")
@@ -90,7 +99,7 @@ def wilson_interval(failures: int, n: int, z: float = Z95) -> tuple:
 def _statistics(values: np.ndarray) -> dict:
     """Mean, median, 5/95/99th percentiles and max over axis 0 of (M,) or (M, 3) values."""
     if len(values) == 0:
-        return {name: None for name in STATISTICS}
+        return dict.fromkeys(STATISTICS)
     percentiles = np.percentile(values, [50, 5, 95, 99], axis=0)
     return dict(zip(STATISTICS, (np.mean(values, axis=0), *percentiles, np.max(values, axis=0))))
 
@@ -107,14 +116,21 @@ def summarize(columns: dict, rank_by: str = "pos_rms_window", worst: int = 5) ->
     index = np.asarray(columns["index"])
     n, failures = len(diverged), int(np.sum(diverged))
     ok = ~diverged
-    metrics = {name: _statistics(np.asarray(columns[name])[ok]) for name in Metrics._fields
-               if name not in ("diverged", "diverge_time")}
+    metrics = {
+        name: _statistics(np.asarray(columns[name])[ok])
+        for name in Metrics._fields
+        if name not in ("diverged", "diverge_time")
+    }
     ranked = np.argsort(-np.asarray(columns[rank_by])[ok], kind="stable")[:worst]
     return {
         "samples": n,
-        "diverged": {"count": failures, "rate": failures / n if n else None,
-                     "wilson95": list(wilson_interval(failures, n)), "indices": index[diverged],
-                     "times_s": np.asarray(columns["diverge_time"])[diverged]},
+        "diverged": {
+            "count": failures,
+            "rate": failures / n if n else None,
+            "wilson95": list(wilson_interval(failures, n)),
+            "indices": index[diverged],
+            "times_s": np.asarray(columns["diverge_time"])[diverged],
+        },
         "metrics": metrics,
         "worst": {"by": rank_by, "indices": index[ok][ranked], "values": np.asarray(columns[rank_by])[ok][ranked]},
     }
@@ -123,6 +139,7 @@ def summarize(columns: dict, rank_by: str = "pos_rms_window", worst: int = 5) ->
 # ------------------------------------------------------------------------------------------------
 # The study's configuration.
 # ------------------------------------------------------------------------------------------------
+
 
 def _resolve(doc: dict, n_samples, seed, chunk_size) -> dict:
     """``doc`` with the explicit arguments put into its ``[montecarlo]`` section, validated."""
@@ -154,7 +171,8 @@ def _record_steps(doc: dict, config) -> int:
     if abs(steps - round(steps)) > 1e-6 or round(steps) < 1 or config.n_steps % round(steps):
         raise scenario_lib.ScenarioError(
             f"montecarlo.record_every = {record_every!r}: expected a multiple of the step {config.step:g} s that "
-            f"divides integration.duration = {config.duration:g} s")
+            f"divides integration.duration = {config.duration:g} s"
+        )
     return int(round(steps))
 
 
@@ -170,8 +188,13 @@ def sample_setup(study: dict, setup: scenario_lib.Setup, index: int) -> scenario
     """``setup`` (the study's scenario, built) with the gains, plant and x0 of sample ``index``."""
     doc = study["config"]
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-    batch, _ = sampling.draw(jax.random.key(_setting(doc, "seed")), sampling.dispersions(doc), nominal,
-                             np.asarray([index]), setup.config.duration)
+    batch, _ = sampling.draw(
+        jax.random.key(_setting(doc, "seed")),
+        sampling.dispersions(doc),
+        nominal,
+        np.asarray([index]),
+        setup.config.duration,
+    )
     one = jax.tree.map(lambda leaf: leaf[0], batch)
     return setup._replace(gains=one.gains, plant=one.plant, x0=one.x0)
 
@@ -179,6 +202,7 @@ def sample_setup(study: dict, setup: scenario_lib.Setup, index: int) -> scenario
 # ------------------------------------------------------------------------------------------------
 # Running.
 # ------------------------------------------------------------------------------------------------
+
 
 @functools.lru_cache(maxsize=8)
 def _chunk_rollout(scenario_json: str, dtype_name: str, record_steps: int):
@@ -210,8 +234,9 @@ class _Chunks:
         self.dispersions = sampling.dispersions(doc)
         self.horizon = setup.config.duration
         rollout_doc = {k: v for k, v in doc.items() if k not in ("montecarlo", "output", "name")}
-        self.simulate = _chunk_rollout(json.dumps(rollout_doc, sort_keys=True), jnp.dtype(setup.x0.pos.x.dtype).name,
-                                       record_steps)
+        self.simulate = _chunk_rollout(
+            json.dumps(rollout_doc, sort_keys=True), jnp.dtype(setup.x0.pos.x.dtype).name, record_steps
+        )
         mesh = Mesh(np.asarray(jax.devices()), ("sample",))
         self.sharded = NamedSharding(mesh, PartitionSpec("sample"))
         self.replicated = NamedSharding(mesh, PartitionSpec())
@@ -247,8 +272,10 @@ def _load_chunk(path: Path, fingerprint: str) -> dict:
     with np.load(path, allow_pickle=False) as data:
         columns = {name: data[name] for name in data.files}
     if str(columns.pop("fingerprint")) != fingerprint:
-        raise StudyError(f"{path}: this chunk belongs to another study (fingerprint differs); delete the directory "
-                         "or choose another --out")
+        raise StudyError(
+            f"{path}: this chunk belongs to another study (fingerprint differs); delete the directory "
+            "or choose another --out"
+        )
     return columns
 
 
@@ -258,15 +285,18 @@ def _prepare_directory(out_dir: Path, record: dict) -> None:
     if path.is_file():
         found = json.loads(path.read_text()).get("fingerprint")
         if found != record["fingerprint"]:
-            raise StudyError(f"--out = {str(out_dir)!r}: holds a study of another configuration, seed or dtype "
-                             f"(fingerprint {str(found)[:12]} != {record['fingerprint'][:12]}); choose another "
-                             "directory or delete it")
+            raise StudyError(
+                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed or dtype "
+                f"(fingerprint {str(found)[:12]} != {record['fingerprint'][:12]}); choose another "
+                "directory or delete it"
+            )
     else:
         io.write_json(path, record)
 
 
-def _report(chunk_no: int, n_chunks: int, done: int, n_samples: int, loaded: bool, rate: Optional[float],
-            first: Optional[float]) -> None:
+def _report(
+    chunk_no: int, n_chunks: int, done: int, n_samples: int, loaded: bool, rate: float | None, first: float | None
+) -> None:
     """One progress line on stderr: chunk, samples, and samples/s with the ETA once a compiled chunk has run."""
     text = f"  chunk {chunk_no}/{n_chunks}  {done}/{n_samples} samples"
     if loaded:
@@ -290,9 +320,16 @@ def _write_outputs(out_dir: Path, columns: dict, t: np.ndarray, summary: dict, t
         plotting.save_study_figures(columns, t, worst, out_dir, title)
 
 
-def montecarlo(doc: dict, n_samples: Optional[int] = None, seed: Optional[int] = None, out_dir=None,
-               chunk_size: Optional[int] = None, dtype=jnp.float64, progress: bool = False,
-               figures: bool = True) -> Study:
+def montecarlo(
+    doc: dict,
+    n_samples: int | None = None,
+    seed: int | None = None,
+    out_dir=None,
+    chunk_size: int | None = None,
+    dtype=jnp.float64,
+    progress: bool = False,
+    figures: bool = True,
+) -> Study:
     """Run a Monte Carlo study of a scenario (module docstring).
 
     Args:
@@ -316,8 +353,9 @@ def montecarlo(doc: dict, n_samples: Optional[int] = None, seed: Optional[int] =
     devices = jax.device_count()
     size = _setting(doc, "chunk_size")
     if size % devices:
-        raise scenario_lib.ScenarioError(f"montecarlo.chunk_size = {size!r}: expected a multiple of the {devices} "
-                                         "devices")
+        raise scenario_lib.ScenarioError(
+            f"montecarlo.chunk_size = {size!r}: expected a multiple of the {devices} devices"
+        )
     size = min(size, -(-n_samples // devices) * devices)
     doc["montecarlo"]["chunk_size"] = size
     setup = scenario_lib.build(doc, dtype)
@@ -327,8 +365,15 @@ def montecarlo(doc: dict, n_samples: Optional[int] = None, seed: Optional[int] =
     writer = out_dir is not None and jax.process_index() == 0
     if out_dir is not None:
         out_dir = Path(out_dir)
-        record = {"fingerprint": fingerprint, "samples": n_samples, "seed": _setting(doc, "seed"),
-                  "chunk_size": size, "dtype": dtype_name, "jaxquad_version": __version__, "config": doc}
+        record = {
+            "fingerprint": fingerprint,
+            "samples": n_samples,
+            "seed": _setting(doc, "seed"),
+            "chunk_size": size,
+            "dtype": dtype_name,
+            "jaxquad_version": __version__,
+            "config": doc,
+        }
         if writer:
             _prepare_directory(out_dir, record)
 
@@ -357,10 +402,15 @@ def montecarlo(doc: dict, n_samples: Optional[int] = None, seed: Optional[int] =
 
     columns = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
     t = np.arange(columns[SERIES[0]].shape[1]) * record_steps * setup.config.step
-    summary = {"scenario": doc.get("name", "paper"), "dtype": dtype_name, "seed": _setting(doc, "seed"),
-               "chunk_size": size, "fingerprint": fingerprint,
-               "parameters": [d.name for d in sampling.dispersions(doc)],
-               **summarize(columns, _setting(doc, "rank_by"), _setting(doc, "worst"))}
+    summary = {
+        "scenario": doc.get("name", "paper"),
+        "dtype": dtype_name,
+        "seed": _setting(doc, "seed"),
+        "chunk_size": size,
+        "fingerprint": fingerprint,
+        "parameters": [d.name for d in sampling.dispersions(doc)],
+        **summarize(columns, _setting(doc, "rank_by"), _setting(doc, "worst")),
+    }
     if writer:
         _write_outputs(out_dir, columns, t, summary, f"({doc.get('name', 'paper')}, N = {n_samples})", figures)
     return Study(columns, t, io.to_jsonable(summary))

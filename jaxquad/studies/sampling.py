@@ -28,17 +28,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.math import quaternion as quat
-from jaxquad.plant import disturbances
 from jaxquad.config import laws
-from jaxquad.plant import signals
-from jaxquad.plant import truth_model
+from jaxquad.config.schema import DISPERSED
+from jaxquad.math import quaternion as quat
+from jaxquad.math.vector import Vector3
+from jaxquad.plant import disturbances, signals, truth_model
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.sim.rollout import Plant
-from jaxquad.config.schema import DISPERSED
-from jaxquad.math.vector import Vector3
 
-__all__ = ["Dispersion", "Sample", "dispersions", "draw", "draw_jit", "ATTITUDE_AXIS"]
+__all__ = ["ATTITUDE_AXIS", "Dispersion", "Sample", "dispersions", "draw", "draw_jit"]
 
 ATTITUDE_AXIS = "initial.attitude_axis"  # the column of the drawn rotation axes
 GUST_CORRELATION_TIME = 1.0  # [s], of the gusts drawn by montecarlo.disturbance.*.gust_sigma
@@ -108,7 +106,7 @@ def _key_of(key, name: str):
 
 def _draw_value(key, dispersion: Dispersion, dtype):
     """One parameter's value, shape ``dispersion.shape``, from its own key (module docstring)."""
-    arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    arr = lambda v: jnp.asarray(v, dtype)
     shape = dispersion.shape
     if dispersion.kind == "uniform":
         low, high = map(arr, dispersion.args)
@@ -140,10 +138,17 @@ def _disturbance(nominal, values: dict, sample_key, dtype):
             if f"{group}.offset" in values:
                 signal = signal._replace(offset=values[f"{group}.offset"][axis])
             if f"{group}.gust_sigma" in values:
-                gust = signals.filtered_noise(_key_of(sample_key, f"{group}.gust{axis}"),
-                                              values[f"{group}.gust_sigma"][axis], GUST_CORRELATION_TIME, dtype)
-                signal = signal._replace(series_amplitude=gust.series_amplitude,
-                                         series_frequency=gust.series_frequency, series_phase=gust.series_phase)
+                gust = signals.filtered_noise(
+                    _key_of(sample_key, f"{group}.gust{axis}"),
+                    values[f"{group}.gust_sigma"][axis],
+                    GUST_CORRELATION_TIME,
+                    dtype,
+                )
+                signal = signal._replace(
+                    series_amplitude=gust.series_amplitude,
+                    series_frequency=gust.series_frequency,
+                    series_phase=gust.series_phase,
+                )
             out.append(signal)
         return Vector3(*out)
 
@@ -159,38 +164,54 @@ def _assemble(nominal: Sample, values: dict, sample_key, horizon: float) -> Samp
     dtype = nominal.x0.pos.x.dtype
 
     def variation(group, old: signals.Signal, axis=None) -> signals.Signal:
-        get = lambda field, current: _per_axis(values[f"{group}.{field}"], axis) if f"{group}.{field}" in values \
-            else current  # noqa: E731
-        new = old._replace(amplitude=get("amplitude", old.amplitude), frequency=get("frequency", old.frequency),
-                           phase=get("phase", old.phase), step_time=get("step_time", old.step_time),
-                           step_size=get("step_size", old.step_size))
+        get = lambda field, current: (
+            _per_axis(values[f"{group}.{field}"], axis) if f"{group}.{field}" in values else current
+        )
+        new = old._replace(
+            amplitude=get("amplitude", old.amplitude),
+            frequency=get("frequency", old.frequency),
+            phase=get("phase", old.phase),
+            step_time=get("step_time", old.step_time),
+            step_size=get("step_size", old.step_size),
+        )
         if f"{group}.walk_sigma" in values:
             key = _key_of(sample_key, f"{group}.walk" + ("" if axis is None else str(axis)))
             walk = signals.random_walk(key, _per_axis(values[f"{group}.walk_sigma"], axis), horizon, dtype)
-            new = new._replace(series_amplitude=walk.series_amplitude, series_frequency=walk.series_frequency,
-                               series_phase=walk.series_phase)
+            new = new._replace(
+                series_amplitude=walk.series_amplitude,
+                series_frequency=walk.series_frequency,
+                series_phase=walk.series_phase,
+            )
         return new
 
     def per_axis(group, old: Vector3) -> Vector3:
         return Vector3(*(variation(group, s, axis) for axis, s in enumerate(old)))
 
-    truth = truth_model.TruthModel(mass=variation("truth.mass", nominal.plant.truth.mass),
-                                   inertia=per_axis("truth.inertia", nominal.plant.truth.inertia))
+    truth = truth_model.TruthModel(
+        mass=variation("truth.mass", nominal.plant.truth.mass),
+        inertia=per_axis("truth.inertia", nominal.plant.truth.inertia),
+    )
 
-    plant = nominal.plant._replace(truth=truth, disturbance=_disturbance(nominal.plant.disturbance, values, sample_key,
-                                                                         dtype))
+    plant = nominal.plant._replace(
+        truth=truth, disturbance=_disturbance(nominal.plant.disturbance, values, sample_key, dtype)
+    )
     if plant.sensors is not None:  # every sample has its own measurement errors
-        plant = plant._replace(sensors=plant.sensors._replace(
-            key=jax.random.key_data(_key_of(sample_key, "sensors"))))
+        plant = plant._replace(sensors=plant.sensors._replace(key=jax.random.key_data(_key_of(sample_key, "sensors"))))
 
     x0 = nominal.x0
-    offset = lambda name, current: current + Vector3.from_array(values[name]) if name in values else current  # noqa: E731
+    offset = lambda name, current: current + Vector3.from_array(values[name]) if name in values else current
     attitude = x0.quat
     if "initial.attitude_deg" in values:
-        turn = quat.from_axis_angle(Vector3.from_array(values[ATTITUDE_AXIS]), jnp.deg2rad(values["initial.attitude_deg"]))
+        turn = quat.from_axis_angle(
+            Vector3.from_array(values[ATTITUDE_AXIS]), jnp.deg2rad(values["initial.attitude_deg"])
+        )
         attitude = quat.multiply(x0.quat, turn)
-    x0 = x0._replace(pos=offset("initial.position", x0.pos), vel=offset("initial.velocity", x0.vel), quat=attitude,
-                    omega=offset("initial.omega", x0.omega))
+    x0 = x0._replace(
+        pos=offset("initial.position", x0.pos),
+        vel=offset("initial.velocity", x0.vel),
+        quat=attitude,
+        omega=offset("initial.omega", x0.omega),
+    )
 
     gains = nominal.gains
     for name, value in values.items():

@@ -26,9 +26,10 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, NamedTuple, Optional
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -38,31 +39,31 @@ from jax.flatten_util import ravel_pytree
 
 from jaxquad.app import io
 from jaxquad.config import laws
-from jaxquad.sim.rollout import rollout
 from jaxquad.math.vector import Vector3, norm
+from jaxquad.sim.rollout import rollout
 
 __all__ = [
-    "TuneError",
+    "FORWARD_MAX",
+    "GAIN_ALIASES",
+    "Batch",
     "Bound",
     "Objective",
     "Settings",
-    "GAIN_ALIASES",
-    "resolve",
+    "TuneError",
+    "aggregate",
     "check_bounds",
     "check_settings",
-    "to_unconstrained",
-    "to_gains",
-    "sample_costs",
-    "aggregate",
-    "make_loss",
     "make_gradient",
+    "make_loss",
     "make_optimizer",
-    "Batch",
-    "tune",
     "mean_metrics",
     "phi_schedule",
+    "resolve",
     "safeguard",
-    "FORWARD_MAX",
+    "sample_costs",
+    "to_gains",
+    "to_unconstrained",
+    "tune",
 ]
 
 FORWARD_MAX = 8
@@ -132,7 +133,7 @@ class Settings:
     gradient: str = "auto"
     validate_every: int = 10
     checkpoint_every: int = 5
-    phi_start: Optional[float] = None
+    phi_start: float | None = None
     safeguard: bool = False
     objective: Objective = field(default_factory=Objective)
 
@@ -156,24 +157,41 @@ def check_bounds(gains, bounds) -> None:
         for value in jax.tree.leaves(laws.get_field(gains, bound.path)):
             value = float(value)
             if not bound.low < value < bound.high:
-                raise TuneError(f"{name} = {value!r}: outside its bounds; expected {bound.low!r} < value < "
-                                f"{bound.high!r}")
+                raise TuneError(
+                    f"{name} = {value!r}: outside its bounds; expected {bound.low!r} < value < {bound.high!r}"
+                )
 
 
 def check_settings(settings: Settings) -> None:
     """Raise TuneError at the first setting that is not accepted."""
     objective = settings.objective
     checks = [
-        ("tune.iterations", settings.iterations, isinstance(settings.iterations, int) and settings.iterations >= 1,
-         "an integer >= 1"),
+        (
+            "tune.iterations",
+            settings.iterations,
+            isinstance(settings.iterations, int) and settings.iterations >= 1,
+            "an integer >= 1",
+        ),
         ("tune.learning_rate", settings.learning_rate, settings.learning_rate > 0.0, "a number > 0"),
         ("tune.clip_norm", settings.clip_norm, settings.clip_norm > 0.0, "a number > 0"),
-        ("tune.phi_start", settings.phi_start, settings.phi_start is None or settings.phi_start > 0.0,
-         "a number > 0 or none"),
-        ("tune.gradient", settings.gradient, settings.gradient in ("auto", "reverse", "forward"),
-         "one of 'auto', 'reverse', 'forward'"),
-        ("tune.objective.aggregate", objective.aggregate, objective.aggregate in ("mean", "cvar"),
-         "one of 'mean', 'cvar'"),
+        (
+            "tune.phi_start",
+            settings.phi_start,
+            settings.phi_start is None or settings.phi_start > 0.0,
+            "a number > 0 or none",
+        ),
+        (
+            "tune.gradient",
+            settings.gradient,
+            settings.gradient in ("auto", "reverse", "forward"),
+            "one of 'auto', 'reverse', 'forward'",
+        ),
+        (
+            "tune.objective.aggregate",
+            objective.aggregate,
+            objective.aggregate in ("mean", "cvar"),
+            "one of 'mean', 'cvar'",
+        ),
         ("tune.objective.alpha", objective.alpha, 0.0 <= objective.alpha < 1.0, "a number in [0, 1)"),
         ("tune.objective.window", objective.window, objective.window in ("run", "final"), "one of 'run', 'final'"),
     ]
@@ -197,8 +215,9 @@ def _inverse(x, bound: Bound):
 
 def to_unconstrained(gains, bounds) -> dict:
     """``{".".join(path): u}`` of the tuned gains (leaves as in the gains: scalars or Vector3s)."""
-    return {".".join(b.path): jax.tree.map(lambda x, b=b: _inverse(x, b), laws.get_field(gains, b.path))
-            for b in bounds}
+    return {
+        ".".join(b.path): jax.tree.map(lambda x, b=b: _inverse(x, b), laws.get_field(gains, b.path)) for b in bounds
+    }
 
 
 def to_gains(params: dict, base, bounds):
@@ -216,11 +235,17 @@ def sample_costs(metrics, objective: Objective):
     attitude = metrics.att_rms_window_deg if final else metrics.att_rms_deg
     torque = norm(Vector3.from_array(metrics.torque_rms))
     variation = norm(Vector3.from_array(metrics.torque_variation_rate))
-    excess = (jax.nn.relu(metrics.rate_peak / objective.rate_limit - 1.0)
-              + jax.nn.relu(metrics.speed_peak / objective.speed_limit - 1.0))
-    cost = (objective.position * position + objective.attitude * attitude + objective.transient * metrics.pos_rms
-            + objective.effort * torque + objective.chattering * variation
-            + objective.limits * (metrics.guard_fraction + metrics.saturation_fraction + excess))
+    excess = jax.nn.relu(metrics.rate_peak / objective.rate_limit - 1.0) + jax.nn.relu(
+        metrics.speed_peak / objective.speed_limit - 1.0
+    )
+    cost = (
+        objective.position * position
+        + objective.attitude * attitude
+        + objective.transient * metrics.pos_rms
+        + objective.effort * torque
+        + objective.chattering * variation
+        + objective.limits * (metrics.guard_fraction + metrics.saturation_fraction + excess)
+    )
     return cost + objective.divergence * metrics.diverged.astype(cost.dtype)
 
 
@@ -239,7 +264,7 @@ def make_loss(controller, config, bounds, objective: Objective, reference):
 
     def loss(params, base_gains, plants, x0s):
         gains = to_gains(params, base_gains, bounds)
-        run = lambda plant, x0: rollout(controller, config, gains, plant, reference, x0).metrics  # noqa: E731
+        run = lambda plant, x0: rollout(controller, config, gains, plant, reference, x0).metrics
         metrics = jax.vmap(run)(plants, x0s)
         return aggregate(sample_costs(metrics, objective), objective), metrics
 
@@ -258,9 +283,11 @@ def make_gradient(loss, params, mode: str):
 
     def value_and_grad(params, base_gains, plants, x0s):
         flat, _ = ravel_pytree(params)
-        scalar = lambda v: loss(unflatten(v), base_gains, plants, x0s)  # noqa: E731
-        directional = lambda e: jax.jvp(scalar, (flat,), (e,), has_aux=True)  # noqa: E731
-        value, slopes, metrics = jax.vmap(directional, out_axes=(None, 0, None))(jnp.eye(flat.shape[0], dtype=flat.dtype))
+        scalar = lambda v: loss(unflatten(v), base_gains, plants, x0s)
+        directional = lambda e: jax.jvp(scalar, (flat,), (e,), has_aux=True)
+        value, slopes, metrics = jax.vmap(directional, out_axes=(None, 0, None))(
+            jnp.eye(flat.shape[0], dtype=flat.dtype)
+        )
         return (value, metrics), unflatten(slopes)
 
     return value_and_grad
@@ -269,8 +296,9 @@ def make_gradient(loss, params, mode: str):
 def make_optimizer(settings: Settings):
     """``clip_by_global_norm`` then Adam on a cosine-decayed learning rate."""
     check_settings(settings)
-    schedule = optax.cosine_decay_schedule(settings.learning_rate, max(1, settings.iterations),
-                                           alpha=settings.final_fraction)
+    schedule = optax.cosine_decay_schedule(
+        settings.learning_rate, max(1, settings.iterations), alpha=settings.final_fraction
+    )
     return optax.chain(optax.clip_by_global_norm(settings.clip_norm), optax.adam(schedule))
 
 
@@ -288,8 +316,10 @@ def _checkpoint_path(out_dir):
 def _save(out_dir, iteration: int, state, history: list) -> None:
     """One atomic file: the iteration, every leaf of ``state`` and the history."""
     arrays = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(state))}
-    io.write_npz(_checkpoint_path(out_dir), {**arrays, "iteration": np.asarray(iteration),
-                                             "history": np.asarray(json.dumps(io.to_jsonable(history)))})
+    io.write_npz(
+        _checkpoint_path(out_dir),
+        {**arrays, "iteration": np.asarray(iteration), "history": np.asarray(json.dumps(io.to_jsonable(history)))},
+    )
 
 
 def _load(out_dir, state):
@@ -333,10 +363,23 @@ def phi_schedule(settings: Settings, phi_final: float, iteration: int) -> float:
     return settings.phi_start * (phi_final / settings.phi_start) ** fraction
 
 
-def tune(controller, config, base_gains, bounds, settings: Settings, reference, train: Batch,
-         validation: Optional[Batch] = None, validation_config=None, validation_controller=None, out_dir=None,
-         resume=False, progress: Optional[Callable] = None, time_limit: Optional[float] = None,
-         width: Optional[tuple] = ("attitude", "phi")) -> dict:
+def tune(
+    controller,
+    config,
+    base_gains,
+    bounds,
+    settings: Settings,
+    reference,
+    train: Batch,
+    validation: Batch | None = None,
+    validation_config=None,
+    validation_controller=None,
+    out_dir=None,
+    resume=False,
+    progress: Callable | None = None,
+    time_limit: float | None = None,
+    width: tuple | None = ("attitude", "phi"),
+) -> dict:
     """Minimise the objective over ``train`` (module docstring); validate on ``validation``.
 
     Args:
@@ -370,8 +413,9 @@ def tune(controller, config, base_gains, bounds, settings: Settings, reference, 
     optimizer = make_optimizer(settings)  # checks the settings
     check_bounds(base_gains, bounds)
     if width is None and settings.phi_start is not None:
-        raise TuneError(f"tune.phi_start = {settings.phi_start!r}: this law has no switching width to anneal; "
-                        "expected none")
+        raise TuneError(
+            f"tune.phi_start = {settings.phi_start!r}: this law has no switching width to anneal; expected none"
+        )
     objective = settings.objective
     quiet = dataclasses.replace(config, log_every=0)
     loss = make_loss(controller, quiet, bounds, objective, reference)
@@ -386,8 +430,13 @@ def tune(controller, config, base_gains, bounds, settings: Settings, reference, 
     opt_state = optimizer.init(params)
     # (params, optimiser state, best validated params, the step's starting point (params, optimiser
     # state, gradient, loss, diverged count) for the safeguard, step scale)
-    start_point = (params, opt_state, jax.tree.map(jnp.zeros_like, params), jnp.asarray(math.inf, dtype),
-                   jnp.asarray(np.iinfo(np.int32).max, jnp.int32))
+    start_point = (
+        params,
+        opt_state,
+        jax.tree.map(jnp.zeros_like, params),
+        jnp.asarray(math.inf, dtype),
+        jnp.asarray(np.iinfo(np.int32).max, jnp.int32),
+    )
     state = (params, opt_state, params, start_point, jnp.asarray(1.0, dtype))
     start, history = 0, []
     if resume and out_dir is not None and _checkpoint_path(out_dir).exists():
@@ -417,15 +466,22 @@ def tune(controller, config, base_gains, bounds, settings: Settings, reference, 
         (value, metrics), grads = value_and_grad(params, training_gains, train.plants, train.x0s)
         diverged = jnp.sum(metrics.diverged.astype(jnp.int32))
         record = {"iteration": iteration + 1, "loss": float(value), "diverged": int(diverged), "phi": phi}
-        start_point, scale, rejected = safeguard(start_point, (params, opt_state, grads, value, diverged), scale,
-                                                 settings.safeguard)
+        start_point, scale, rejected = safeguard(
+            start_point, (params, opt_state, grads, value, diverged), scale, settings.safeguard
+        )
         if rejected:
             record["rejected"] = True
         params, opt_state, grads, value, diverged = start_point
         params, opt_state = apply(grads, opt_state, params, scale)
         flat_grads = ravel_pytree(grads)[0]
-        record.update({"grad_norm": float(jnp.sqrt(flat_grads @ flat_grads)), "step_scale": float(scale),
-                       "gains": gains_of(params), "seconds": time.perf_counter() - tic})
+        record.update(
+            {
+                "grad_norm": float(jnp.sqrt(flat_grads @ flat_grads)),
+                "step_scale": float(scale),
+                "gains": gains_of(params),
+                "seconds": time.perf_counter() - tic,
+            }
+        )
         last = iteration + 1 == settings.iterations
         if evaluate is not None and ((iteration + 1) % settings.validate_every == 0 or last):
             val_value, val_metrics = evaluate(params, base_gains, validation.plants, validation.x0s)
@@ -447,7 +503,12 @@ def tune(controller, config, base_gains, bounds, settings: Settings, reference, 
         io.write_json(Path(out_dir) / "history.json", history)
     params, _, best, _, _ = state
     validated = [r for r in history if "validation" in r]
-    best_iteration = (min(validated, key=lambda r: r["validation"]["loss"])["iteration"] if validated
-                      else settings.iterations)
-    return {"gains": to_gains(params, base_gains, bounds), "params": params, "history": history,
-            "best": {"iteration": best_iteration, "params": best, "gains": to_gains(best, base_gains, bounds)}}
+    best_iteration = (
+        min(validated, key=lambda r: r["validation"]["loss"])["iteration"] if validated else settings.iterations
+    )
+    return {
+        "gains": to_gains(params, base_gains, bounds),
+        "params": params,
+        "history": history,
+        "best": {"iteration": best_iteration, "params": best, "gains": to_gains(best, base_gains, bounds)},
+    }
