@@ -157,5 +157,6 @@ def lissajous(
 
 
 def paper_reference(dtype=jnp.float64) -> Reference:
-    """Default scenario (docs/paper-deviations.md §5): ``p_d(t) = [3 sin 0.3t, 1.5 sin 0.6t, −3 − sin 0.15t]``, yaw 0."""
+    """Default scenario (docs/paper-deviations.md §5), yaw 0:
+    ``p_d(t) = [3 sin 0.3t, 1.5 sin 0.6t, −3 − sin 0.15t]``."""
     return lissajous((0.0, 0.0, -3.0), (3.0, 1.5, -1.0), (0.3, 0.6, 0.15), dtype=dtype)

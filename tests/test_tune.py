@@ -55,9 +55,8 @@ def test_gain_names_and_aliases(problem):
     assert tune.resolve(gains, "c1/c2") == ("attitude", "power")
     assert tune.resolve(gains, "psi_hat(0)") == ("position", "psi_hat0")
     assert tune.resolve(gains, "position.theta") == ("position", "theta")
-    with pytest.raises(
-        tune.TuneError, match=r"^tune.gains = 'kp': unknown or ambiguous gain; accepted: position.theta, "
-    ):
+    assert tune.resolve(gains, "gains.attitude.mu1") == ("attitude", "mu1")
+    with pytest.raises(tune.TuneError, match=r"^tune.gains = 'kp' names no gain; accepted: position.theta, "):
         tune.resolve(gains, "kp")
 
 

@@ -39,6 +39,7 @@ import numpy as np
 from jaxquad.app import io, plotting
 from jaxquad.config import laws
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.controllers import gains as gain_paths
 from jaxquad.sim.metrics import Metrics
 from jaxquad.studies import montecarlo, sampling
 from jaxquad.studies import tuning as tune
@@ -292,7 +293,7 @@ def run(
 def _width_path(doc: dict, gains):
     """The field path of the law's switching width (None for a law without switching)."""
     width = _law(doc).width
-    return None if width is None else laws.path_of(gains, width)
+    return None if width is None else gain_paths.parse(gains, width)
 
 
 def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> dict:

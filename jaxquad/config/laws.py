@@ -25,12 +25,10 @@ import numpy as np
 
 from jaxquad.config.schema import LAW_SECTIONS, TUNABLE
 from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
+from jaxquad.controllers import gains as gain_paths
 from jaxquad.math.vector import Vector3
 
-__all__ = ["FIELD_NAMES", "LAWS", "Law", "gain_fields", "get_field", "path_of", "set_field", "tables", "tunable"]
-
-# Scenario key -> gains field, where the two differ.
-FIELD_NAMES = {"lambda": "lam"}
+__all__ = ["LAWS", "Law", "tables", "tunable"]
 
 
 class Law(NamedTuple):
@@ -125,40 +123,6 @@ def tunable(kind: str) -> tuple:
     return tuple(name for name, section in TUNABLE.items() if section in LAW_SECTIONS[kind])
 
 
-def gain_fields(gains, prefix=()):
-    """``(path, leaf)`` for every field of a gains pytree; a Vector3 counts as one field."""
-    if isinstance(gains, tuple) and hasattr(gains, "_fields") and not isinstance(gains, Vector3):
-        for name in gains._fields:
-            yield from gain_fields(getattr(gains, name), prefix + (name,))
-    else:
-        yield prefix, gains
-
-
-def path_of(gains, name: str) -> tuple | None:
-    """The field path of a gain named by its scenario key or a dotted field path (``mu1``,
-    ``attitude.mu1``, ``lambda``); None when no field or several fields match."""
-    wanted = tuple(FIELD_NAMES.get(part, part) for part in name.split("."))
-    matches = [path for path, _ in gain_fields(gains) if path[-len(wanted) :] == wanted]
-    return matches[0] if len(matches) == 1 else None
-
-
-def get_field(gains, path: tuple):
-    """The field of ``gains`` at ``path``."""
-    for name in path:
-        gains = getattr(gains, name)
-    return gains
-
-
-def set_field(gains, path: tuple, value):
-    """``gains`` with the field at ``path`` replaced by ``value`` (an array of 3 becomes a Vector3
-    where the field is one)."""
-    if not path:
-        if isinstance(gains, Vector3) and not isinstance(value, Vector3):
-            return Vector3.from_array(value)
-        return value
-    return gains._replace(**{path[0]: set_field(getattr(gains, path[0]), path[1:], value)})
-
-
 def tables(kind: str, gains, c2: float) -> dict:
     """``{section: {key: value}}`` of a law's gains pytree in the scenario's keys (floats, lists of 3);
     ``power`` becomes ``c1 = power · c2`` with the scenario's ``c2``."""
@@ -167,7 +131,7 @@ def tables(kind: str, gains, c2: float) -> dict:
         for name, key_section in TUNABLE.items():
             if key_section != section:
                 continue
-            value = get_field(gains, path_of(gains, name))
+            value = gain_paths.get(gains, gain_paths.parse(gains, name))
             value = [float(c) for c in value] if isinstance(value, Vector3) else float(value)
             if name == "power":
                 out.setdefault(section, {}).update({"c1": value * c2, "c2": c2})

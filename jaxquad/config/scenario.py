@@ -15,7 +15,6 @@ import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,13 +23,13 @@ import numpy as np
 from jaxquad import trajectories
 from jaxquad.config import laws
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS, Key
-from jaxquad.controllers.base import Controller
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant import disturbances, rotors, sensors, signals, truth_model
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.plant.vehicle import Vehicle
 from jaxquad.sim.rollout import Plant, SimConfig, rollout
+from jaxquad.sim.setup import Setup
 
 __all__ = [
     "ScenarioError",
@@ -48,18 +47,6 @@ __all__ = [
 
 class ScenarioError(ValueError):
     """A scenario key has a value that is not accepted; the message is one line."""
-
-
-class Setup(NamedTuple):
-    """Everything a rollout takes: ``controller``, ``config`` (SimConfig), ``gains``, ``plant``,
-    ``reference`` and ``x0`` (PlantState)."""
-
-    controller: Controller
-    config: SimConfig
-    gains: Any
-    plant: Plant
-    reference: trajectories.Reference
-    x0: PlantState
 
 
 def default_scenario() -> dict:

@@ -28,8 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config import laws
 from jaxquad.config.schema import DISPERSED
+from jaxquad.controllers import gains as gain_paths
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant import disturbances, signals, truth_model
@@ -216,7 +216,7 @@ def _assemble(nominal: Sample, values: dict, sample_key, horizon: float) -> Samp
     gains = nominal.gains
     for name, value in values.items():
         if name.startswith("controller."):  # a gain of the scenario's law (scenario.validate checks it)
-            gains = laws.set_field(gains, laws.path_of(gains, name.rsplit(".", 1)[1]), value)
+            gains = gain_paths.replace(gains, gain_paths.parse(gains, name.rsplit(".", 1)[1]), value)
     return Sample(gains, plant, x0)
 
 

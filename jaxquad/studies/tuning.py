@@ -38,13 +38,12 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 from jaxquad.app import io
-from jaxquad.config import laws
+from jaxquad.controllers import gains as gain_paths
 from jaxquad.math.vector import Vector3, norm
 from jaxquad.sim.rollout import rollout
 
 __all__ = [
     "FORWARD_MAX",
-    "GAIN_ALIASES",
     "Batch",
     "Bound",
     "Objective",
@@ -67,7 +66,6 @@ __all__ = [
 ]
 
 FORWARD_MAX = 8
-GAIN_ALIASES = {"c1/c2": "power", "psi_hat(0)": "psi_hat0", "Lambda_hat(0)": "Lambda_hat0"}
 
 
 class TuneError(ValueError):
@@ -141,11 +139,10 @@ class Settings:
 def resolve(gains, name: str) -> tuple:
     """The field path of a gain given by its name (``mu1``, ``attitude.mu1``; ``lambda``, ``c1/c2``,
     ``psi_hat(0)`` and ``Lambda_hat(0)`` are aliases); raises TuneError naming what is accepted."""
-    path = laws.path_of(gains, GAIN_ALIASES.get(name, name))
-    if path is None:
-        accepted = ", ".join(".".join(p) for p, _ in laws.gain_fields(gains))
-        raise TuneError(f"tune.gains = {name!r}: unknown or ambiguous gain; accepted: {accepted}")
-    return path
+    try:
+        return gain_paths.parse(gains, name)
+    except gain_paths.GainPathError as err:
+        raise TuneError(f"tune.gains = {err}") from None
 
 
 def check_bounds(gains, bounds) -> None:
@@ -154,7 +151,7 @@ def check_bounds(gains, bounds) -> None:
         name = ".".join(bound.path)
         if not (0.0 <= bound.low < bound.high) or math.isnan(bound.high):
             raise TuneError(f"tune.bounds.{name} = [{bound.low!r}, {bound.high!r}]: expected 0 <= low < high")
-        for value in jax.tree.leaves(laws.get_field(gains, bound.path)):
+        for value in jax.tree.leaves(gain_paths.get(gains, bound.path)):
             value = float(value)
             if not bound.low < value < bound.high:
                 raise TuneError(
@@ -216,7 +213,7 @@ def _inverse(x, bound: Bound):
 def to_unconstrained(gains, bounds) -> dict:
     """``{".".join(path): u}`` of the tuned gains (leaves as in the gains: scalars or Vector3s)."""
     return {
-        ".".join(b.path): jax.tree.map(lambda x, b=b: _inverse(x, b), laws.get_field(gains, b.path)) for b in bounds
+        ".".join(b.path): jax.tree.map(lambda x, b=b: _inverse(x, b), gain_paths.get(gains, b.path)) for b in bounds
     }
 
 
@@ -224,7 +221,7 @@ def to_gains(params: dict, base, bounds):
     """The gains pytree ``base`` with the tuned fields replaced by their values at ``params``."""
     for bound in bounds:
         value = jax.tree.map(lambda u, b=bound: _forward(u, b), params[".".join(bound.path)])
-        base = laws.set_field(base, bound.path, value)
+        base = gain_paths.replace(base, bound.path, value)
     return base
 
 
@@ -425,7 +422,7 @@ def tune(
     if validation is not None:
         val_config = dataclasses.replace(validation_config or config, log_every=0)
         evaluate = jax.jit(make_loss(validation_controller or controller, val_config, bounds, objective, reference))
-    phi_final = None if width is None else float(laws.get_field(base_gains, width))
+    phi_final = None if width is None else float(gain_paths.get(base_gains, width))
     dtype = jax.tree.leaves(params)[0].dtype
     opt_state = optimizer.init(params)
     # (params, optimiser state, best validated params, the step's starting point (params, optimiser
@@ -444,7 +441,7 @@ def tune(
 
     def gains_of(params):
         gains = to_gains(params, base_gains, bounds)
-        return {".".join(b.path): io.to_jsonable(laws.get_field(gains, b.path)) for b in bounds}
+        return {".".join(b.path): io.to_jsonable(gain_paths.get(gains, b.path)) for b in bounds}
 
     @jax.jit
     def apply(grads, opt_state, params, scale):
@@ -462,7 +459,7 @@ def tune(
     for iteration in range(start, settings.iterations):
         params, opt_state, best, start_point, scale = state
         phi = phi_schedule(settings, phi_final, iteration)
-        training_gains = base_gains if width is None else laws.set_field(base_gains, width, jnp.asarray(phi, dtype))
+        training_gains = base_gains if width is None else gain_paths.replace(base_gains, width, jnp.asarray(phi, dtype))
         (value, metrics), grads = value_and_grad(params, training_gains, train.plants, train.x0s)
         diverged = jnp.sum(metrics.diverged.astype(jnp.int32))
         record = {"iteration": iteration + 1, "loss": float(value), "diverged": int(diverged), "phi": phi}
