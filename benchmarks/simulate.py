@@ -347,29 +347,21 @@ def _table(results: dict, plan: dict) -> str:
         )
     )
     rows.append(("default run: pos RMS, final window [m]", [get(p, d("pos_rms_window_m", "{:.4g}")) for p in cols]))
+    columns = (
+        ("first call [s]", "first_call_s", "{:.2f}"),
+        (f"run, best of {plan['batch_repeats']} [s]", "run_best_s", "{:.3f}"),
+        ("sample-steps/s", "sample_steps_per_s", "{:,.0f}"),
+        ("diverged samples", "diverged", "{}/{size}"),
+    )
     for size in plan["batches"]:
         horizon = plan["horizons"][size]
-        entry = lambda data, s=size: next(b for b in data["batch"] if b["batch"] == s)
         steps = next((b["n_steps"] for r in results.values() for b in r.get("batch", []) if b["batch"] == size), "?")
         label = f"batch {size} ({horizon:g} s, {steps} steps)"
-        rows.append(
-            (f"{label}: first call [s]", [get(p, lambda data: f"{entry(data)['first_call_s']:.2f}") for p in cols])
-        )
-        rows.append(
-            (
-                f"{label}: run, best of {plan['batch_repeats']} [s]",
-                [get(p, lambda data: f"{entry(data)['run_best_s']:.3f}") for p in cols],
-            )
-        )
-        rows.append(
-            (
-                f"{label}: sample-steps/s",
-                [get(p, lambda data: f"{entry(data)['sample_steps_per_s']:,.0f}") for p in cols],
-            )
-        )
-        rows.append(
-            (f"{label}: diverged samples", [get(p, lambda data: f"{entry(data)['diverged']}/{size}") for p in cols])
-        )
+
+        def cell(name, fmt, size=size):
+            return lambda data: fmt.format(next(b for b in data["batch"] if b["batch"] == size)[name], size=size)
+
+        rows += [(f"{label}: {title}", [get(p, cell(name, fmt)) for p in cols]) for title, name, fmt in columns]
 
     width = max(len(label) for label, _ in rows)
     colw = max([12] + [len(v) for _, vals in rows for v in vals])

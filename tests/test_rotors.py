@@ -270,7 +270,7 @@ def test_mixer_is_finite_at_zero_thrust_with_no_idle_speed():
     zero = jnp.zeros(4, F64)
     for width in (0.0, 0.05):
         speeds, _ = mix_smooth(rotors, command(zero), width)
-        grad = jax.jit(jax.grad(lambda u: jnp.sum(mix(rotors, command(u), width)[0])))(zero)  # NaN would spread
+        grad = jax.jit(jax.grad(lambda u, w=width: jnp.sum(mix(rotors, command(u), w)[0])))(zero)  # NaN would spread
         assert np.all(np.isfinite(np.asarray(speeds))) and np.all(np.isfinite(np.asarray(grad)))
     np.testing.assert_array_equal(np.asarray(mix_hard(rotors, command(zero))[0]), np.zeros(4))
 
