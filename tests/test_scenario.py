@@ -8,7 +8,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import pytest
 
-from jaxquad.config import scenario, schema
+from jaxquad.config import reference, scenario, schema
 
 BAD_INPUTS = [
     # (override, key named in the message, words of what is accepted)
@@ -138,11 +138,11 @@ def test_every_reference_kind_builds():
         assert setup.reference.center.stack().shape == (3,)
 
 
-def test_readme_reference_is_generated_from_the_schema():
+def test_readme_reference_is_the_generated_one():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     begin, end = "<!-- scenario-reference:begin -->\n", "<!-- scenario-reference:end -->"
     block = readme[readme.index(begin) + len(begin) : readme.index(end)]
-    assert block == schema.markdown() + "\n"
+    assert block == reference.markdown() + "\n"
 
 
 def test_cli_rejects_bad_input_before_compiling(tmp_path):

@@ -1,6 +1,6 @@
 """The control laws a scenario can fly (``controller.kind``), and how gains pytrees are addressed.
 
-Each law's gains and static options are scenario sections (``schema.LAW_SECTIONS``):
+Each law's gains and static options are scenario sections (``Law.sections``; ``LAW_SECTIONS`` by kind):
 
 * ``qabc_qasmc``: the paper's QABC + QASMC cascade, ``[controller.position]`` and ``[controller.attitude]``;
 * ``euler_fts``: the Euler-angle adaptive backstepping fast-terminal sliding-mode baseline, the same
@@ -23,21 +23,32 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config.schema import LAW_SECTIONS, TUNABLE
 from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.math.vector import Vector3
 
-__all__ = ["LAWS", "Law", "tables", "tunable"]
+__all__ = ["LAWS", "LAW_SECTIONS", "TUNABLE", "Law", "tables", "tunable"]
+
+# Gains that `[tune.bounds]` can name (unique across laws) -> the section of their scenario key: a key
+# given there is tuned within [low, high] (high may be inf), when it is a gain of the scenario's controller.kind.
+TUNABLE = {
+    **dict.fromkeys(("theta", "eta", "psi_hat0"), "controller.position"),
+    **dict.fromkeys(("gamma1", "mu1", "lambda", "Lambda_hat0", "eps", "phi", "power"), "controller.attitude"),
+    **dict.fromkeys(("alpha", "beta", "gamma", "k_s", "rho", "k_hat0", "width", "threshold"), "controller.euler"),
+    **dict.fromkeys(("k_x", "k_v", "k_R", "k_omega"), "controller.se3"),
+    **dict.fromkeys(("kp", "ki", "kd", "k_att", "k_rate"), "controller.pid"),
+}
 
 
 class Law(NamedTuple):
     """One ``controller.kind``: ``build(values, vehicle, dtype) -> (Controller, gains)`` from
-    ``values(section) -> dict`` (a section's keys with their defaults); ``switching``: the dotted key
+    ``values(section) -> dict`` (a section's keys with their defaults); ``sections``: the scenario
+    sections of its gains and options; ``switching``: the dotted key
     of its switching law, which tuning replaces by a smooth one, and ``width``: the name of that
     law's boundary-layer width (both None for a law without switching)."""
 
     build: Callable
+    sections: tuple
     switching: str | None = None
     width: str | None = None
 
@@ -110,12 +121,20 @@ def _pid(values, vehicle, dtype):
 
 
 LAWS = {
-    "qabc_qasmc": Law(_qabc_qasmc, switching="controller.attitude.switching", width="phi"),
-    "euler_fts": Law(_euler_fts, switching="controller.euler.switching", width="width"),
-    "se3": Law(_se3),
-    "pid": Law(_pid),
+    "qabc_qasmc": Law(
+        _qabc_qasmc,
+        ("controller.position", "controller.attitude"),
+        switching="controller.attitude.switching",
+        width="phi",
+    ),
+    "euler_fts": Law(
+        _euler_fts, ("controller.position", "controller.euler"), switching="controller.euler.switching", width="width"
+    ),
+    "se3": Law(_se3, ("controller.se3",)),
+    "pid": Law(_pid, ("controller.pid",)),
 }
-assert set(LAWS) == set(LAW_SECTIONS)
+# The sections of each law's gains and options (``controller.kind``).
+LAW_SECTIONS = {kind: law.sections for kind, law in LAWS.items()}
 
 
 def tunable(kind: str) -> tuple:

@@ -1,0 +1,181 @@
+"""The ``[montecarlo]`` section: a Monte Carlo study's settings and, in the sub-sections
+``[montecarlo.<group>.<parameter>]``, one distribution per dispersed parameter (``DISPERSED``).
+
+A distribution is a kinded section (``DISTRIBUTIONS``): its keys take the type, unit and accepted
+range of the parameter it draws. ``rank_by`` accepts the scalar scores of ``sim.metrics.Metrics``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad.config.keys import Key, nonnegative, positive
+from jaxquad.config.kinds import KINDED
+from jaxquad.config.laws import TUNABLE
+from jaxquad.config.sections import SCENARIO_SECTIONS
+from jaxquad.math.vector import Vector3
+from jaxquad.sim import metrics
+
+__all__ = [
+    "DISPERSED",
+    "DISTRIBUTIONS",
+    "MONTECARLO_KINDED",
+    "MONTECARLO_SECTIONS",
+    "OFFSET_GROUPS",
+    "RANKING_METRICS",
+    "distribution_keys",
+]
+
+# The outcome of a run, not a score: the ranking only counts samples that did not diverge.
+_OUTCOME = ("diverged", "diverge_time")
+
+
+def _scalar_metrics() -> tuple:
+    """The fields of ``metrics.Metrics`` that hold one number per run (shape ()), less the outcome."""
+    scalar = jax.ShapeDtypeStruct((), jnp.float32)
+    estimate = Vector3(scalar, scalar, scalar)
+    window = metrics.MetricsWindow(n_steps=2, window_start=1, settle_start=0, step=1.0)
+    shapes = jax.eval_shape(
+        lambda psi_hat, Lambda_hat, diverged, time: metrics.finalize(
+            metrics.init_accumulator(jnp.float32), window, psi_hat, Lambda_hat, diverged, time
+        ),
+        estimate,
+        estimate,
+        jax.ShapeDtypeStruct((), jnp.bool_),
+        scalar,
+    )
+    return tuple(name for name, shape in shapes._asdict().items() if shape.shape == () and name not in _OUTCOME)
+
+
+# Scalar metrics that can rank the worst samples.
+RANKING_METRICS = _scalar_metrics()
+
+_SETTINGS = {
+    "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
+    "seed": nonnegative("int", 0, "-", "PRNG seed; sample i is drawn from fold_in(key(seed), i)"),
+    "chunk_size": Key(
+        "int", 1024, "samples", "samples per compiled batch; a multiple of the device count", low=1, open_low=False
+    ),
+    "record_every": positive(
+        0.5, "s", "interval of the per-sample error series; a multiple of the step that divides integration.duration"
+    ),
+    "worst": Key("int", 5, "-", "number of worst samples listed in summary.json and plotted", low=1, open_low=False),
+    "rank_by": Key("choice", "pos_rms_window", "-", "metric that ranks the worst samples", choices=RANKING_METRICS),
+    "dir": Key("str", "runs/montecarlo", "-", "output directory of `jaxquad montecarlo`"),
+}
+
+
+def _truth_parameters(kinds: dict) -> dict:
+    """The dispersible parameters of a truth profile, named after their kind's keys."""
+    return {
+        "amplitude": kinds["sinusoid"]["amplitude"],
+        "frequency": kinds["sinusoid"]["frequency"],
+        "phase": kinds["sinusoid"]["phase"],
+        "step_time": kinds["step"]["time"],
+        "step_size": kinds["step"]["size"],
+        "walk_sigma": kinds["random_walk"]["sigma"],
+    }
+
+
+def _disturbance_parameters(part: str, unit: str, frame: str) -> dict:
+    return {
+        "offset": Key("vec3", 0.0, unit, f"constant {part} in {frame} (replaces the scenario's constant part)"),
+        "gust_sigma": nonnegative(
+            "vec3", 0.0, unit, "std of a Dryden gust (correlation time 1 s) drawn anew for every sample"
+        ),
+    }
+
+
+def _gains(section: str, names=None) -> dict:
+    """The Keys of the gains of a controller section (``names``, or all its TUNABLE ones)."""
+    names = names if names is not None else [name for name, owner in TUNABLE.items() if owner == section]
+    return {name: SCENARIO_SECTIONS[section][name] for name in names}
+
+
+# Dispersed parameters: group -> {parameter: Key giving its type, unit, meaning and accepted range}.
+# A drawn value replaces the nominal one, except in OFFSET_GROUPS, where it is added to it.
+DISPERSED = {
+    "truth.mass": _truth_parameters(KINDED["truth.mass"]),
+    "truth.inertia": _truth_parameters(KINDED["truth.inertia"]),
+    "initial": {
+        "position": Key("vec3", 0.0, "m", "offset added to p(0) in {I}"),
+        "velocity": Key("vec3", 0.0, "m/s", "offset added to v(0) in {I}"),
+        "omega": Key("vec3", 0.0, "rad/s", "offset added to w(0) in {B}"),
+        "attitude_deg": Key(
+            "float",
+            0.0,
+            "deg",
+            "angle a of an extra rotation about a uniformly random body axis n: Q(0) <- Q(0) x [cos a/2, sin a/2 n]",
+        ),
+    },
+    "disturbance.force": _disturbance_parameters("force", "N", "{I}"),
+    "disturbance.torque": _disturbance_parameters("torque", "N m", "{B}"),
+    "controller.position": _gains("controller.position", ("theta", "eta", "psi_hat0")),
+    "controller.attitude": _gains("controller.attitude", ("gamma1", "mu1", "lambda", "Lambda_hat0")),
+    "controller.euler": _gains("controller.euler"),
+    "controller.se3": _gains("controller.se3"),
+    "controller.pid": _gains("controller.pid"),
+}
+OFFSET_GROUPS = ("initial",)
+
+# Distribution kinds and what they draw (their keys: distribution_keys).
+DISTRIBUTIONS = {
+    "fixed": "the scenario's value (not dispersed)",
+    "uniform": "uniform on [low, high]",
+    "normal": "normal, truncated to [low, high] and to the parameter's accepted range",
+    "choice": "one of the values, with probabilities proportional to the weights",
+}
+
+
+def distribution_keys(base: Key) -> dict:
+    """Distribution kinds of one parameter (``DISTRIBUTIONS``) and their keys: ``base`` gives the type,
+    unit and range of its values."""
+
+    def value(doc, required=True, type_=None):
+        return Key(
+            type_ or base.type,
+            None,
+            base.unit,
+            doc,
+            low=base.low,
+            high=base.high,
+            open_low=base.open_low,
+            required=required,
+        )
+
+    return {
+        "fixed": {},
+        "uniform": {"low": value("lower bound"), "high": value("upper bound (>= low)")},
+        "normal": {
+            "mean": value("mean"),
+            "std": Key(base.type, None, base.unit, "standard deviation", low=0.0, required=True),
+            "low": value("truncation below (default: the parameter's range)", required=False),
+            "high": value("truncation above, > low (default: the parameter's range)", required=False),
+        },
+        "choice": {
+            "values": value("values to choose from (each component independently)", type_="list"),
+            "weights": Key(
+                "list", None, "-", "relative probabilities of the values (default: equal)", low=0.0, open_low=False
+            ),
+        },
+    }
+
+
+def _group_tables() -> dict:
+    """The tables that hold the distributions: ``montecarlo.truth``, ``montecarlo.truth.mass``, ..."""
+    tables = {}
+    for group in DISPERSED:
+        parts = group.split(".")
+        for depth in range(1, len(parts) + 1):
+            tables.setdefault("montecarlo." + ".".join(parts[:depth]), {})
+    return tables
+
+
+MONTECARLO_SECTIONS = {"montecarlo": _SETTINGS, **_group_tables()}
+# ``[montecarlo.<group>.<parameter>]`` -> its distribution kinds; a parameter without a kind is "fixed".
+MONTECARLO_KINDED = {
+    f"montecarlo.{group}.{name}": distribution_keys(base)
+    for group, parameters in DISPERSED.items()
+    for name, base in parameters.items()
+}

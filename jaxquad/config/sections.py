@@ -1,0 +1,218 @@
+"""The scenario sections with fixed keys: vehicle, initial state, controllers, integration, divergence,
+metrics, sensors and output.
+
+Each choice list and each default that the code defines is read from it, not written again: the
+laws from ``laws.LAWS``, the integrators from ``sim.integrators.INTEGRATORS``, the modes from
+``sim.rollout.MODES``, the controllers' options and their defaults from their option dataclasses, and
+the rollout's defaults from ``sim.rollout.SimConfig``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from jaxquad.config.keys import INF, Key, dataclass_defaults, nonnegative, positive
+from jaxquad.config.laws import LAWS
+from jaxquad.controllers import euler_fts, qabc, qasmc
+from jaxquad.math import smooth
+from jaxquad.sim.integrators import INTEGRATORS
+from jaxquad.sim.rollout import MODES, SimConfig
+
+__all__ = ["SCENARIO_SECTIONS"]
+
+_SIM = dataclass_defaults(SimConfig)
+_POSITION = dataclass_defaults(qabc.PositionOptions)
+_GUARD = dataclass_defaults(qabc.GuardOptions)
+_ATTITUDE = dataclass_defaults(qasmc.AttitudeOptions)
+_EULER = dataclass_defaults(euler_fts.EulerFTSOptions)
+
+
+def _guard_keys(defaults: dict, law: str = "") -> dict:
+    """The singularity guard's keys (``qabc.limit_virtual_control``); ``law``: the doc's prefix."""
+    return {
+        "max_tilt_deg": Key(
+            "float",
+            math.degrees(defaults["max_tilt"]),
+            "deg",
+            f"{law}singularity guard: largest commanded tilt",
+            low=0.0,
+            high=89.0,
+        ),
+        "vertical_margin": positive(
+            defaults["vertical_margin"], "m/s^2", f"{law}singularity guard: F_z is kept below g - margin"
+        ),
+    }
+
+
+def _switching_key(default: str, width: str, law: str = "") -> Key:
+    return Key(
+        "choice", default, "-", f"{law}sw(s): clip(s/{width}), tanh(s/{width}) or sign", choices=smooth.SWITCHING_KINDS
+    )
+
+
+_VEHICLE = {
+    "mass": positive(3.5, "kg", "nominal mass m0 (the controller's model)"),
+    "inertia": Key("vec3", [2.0, 2.0, 3.5], "kg m^2", "nominal principal inertia diag J0", low=0.0),
+    "gravity": positive(9.8, "m/s^2", "gravitational acceleration g"),
+    "max_thrust": positive(INF, "N", "thrust limit (inf: none)", allow_inf=True),
+    "max_torque": Key("vec3", INF, "N m", "per-axis torque limit (inf: none)", low=0.0, allow_inf=True),
+}
+
+_INITIAL = {
+    "position_error": Key("vec3", [-4.0, 3.0, 2.5], "m", "p(0) - p_d(0) in {I}"),
+    "velocity": Key("vec3", [1.0, -1.0, 0.5], "m/s", "v(0) in {I}"),
+    "attitude_axis": Key("vec3", [1.0, -0.6, 0.8], "-", "axis of the initial rotation (normalised)"),
+    "attitude_angle_deg": Key("float", 100.0, "deg", "angle of the initial rotation"),
+    "quaternion": Key("vec4", None, "-", "Q(0), scalar first; replaces axis and angle when given"),
+    "omega": Key("vec3", [0.5, -0.8, 0.4], "rad/s", "body rate w(0) in {B}"),
+}
+
+_CONTROLLER = {
+    "kind": Key(
+        "choice",
+        "qabc_qasmc",
+        "-",
+        "control law: the paper's quaternion cascade, the "
+        "Euler-angle FTSMC baseline, the SE(3) geometric controller or a cascaded PID",
+        choices=tuple(LAWS),
+    )
+}
+
+_POSITION_LOOP = {
+    "theta": Key("vec3", [0.8, 0.5, 0.4], "1/s", "backstepping gains theta", low=0.0),
+    "eta": nonnegative("vec3", 0.5, "1/(m^2 s)", "adaptation rates eta of psi_hat"),
+    "psi_hat0": nonnegative("vec3", 2.0, "1/s", "initial adaptive gain psi_hat(0)"),
+    "law": Key(
+        "choice", _POSITION["law"], "-", "outer law: exact backstepping or eq19 as printed", choices=qabc.OUTER_LAWS
+    ),
+    "attitude_command": Key(
+        "choice",
+        _POSITION["attitude_command"],
+        "-",
+        "thrust/attitude map: corrected or eq23/24 as printed",
+        choices=qabc.ATTITUDE_COMMANDS,
+    ),
+    **_guard_keys(_POSITION),
+}
+
+_ATTITUDE_LOOP = {
+    "gamma1": positive(10.0, "rad/s", "surface weight gamma1"),
+    "c1": positive(3.0, "-", "numerator of the fractional power c = c1/c2 < 1"),
+    "c2": positive(5.0, "-", "denominator of c = c1/c2"),
+    "mu1": positive(10.0, "N m s/rad", "linear surface feedback mu1"),
+    "lambda": positive(0.2, "N m/rad", "adaptation rate lambda of Lambda_hat"),
+    "Lambda_hat0": nonnegative("vec3", 1.0, "N m", "initial switching gain Lambda_hat(0)"),
+    "eps": Key("float", 0.01, "-", "threshold epsilon of the fractional power", low=0.0, high=1.0),
+    "phi": positive(0.05, "rad/s", "boundary-layer width of the switching surrogate"),
+    "switching": _switching_key(_ATTITUDE["switching"], "phi"),
+    "surface": Key(
+        "choice",
+        _ATTITUDE["surface"],
+        "-",
+        "attitude error and surface: corrected or eq25-34 as printed",
+        choices=qasmc.SURFACES,
+    ),
+    "rho_patch": Key(
+        "choice",
+        _ATTITUDE["rho_patch"],
+        "-",
+        "rho inside eps: C1 patch or eq33 as printed (rho = x)",
+        choices=qasmc.RHO_PATCHES,
+    ),
+}
+
+_EULER_LOOP = {
+    "alpha": Key("vec3", 5.0, "1/s", "euler_fts: linear weight alpha of the Euler-angle error in s", low=0.0),
+    "beta": nonnegative("vec3", 3.0, "rad^(1-gamma)/s", "euler_fts: fast-terminal weight beta of sig(e)^gamma in s"),
+    "gamma": Key("float", 0.6, "-", "euler_fts: fast-terminal power gamma", low=0.0, high=0.999),
+    "k_s": Key("vec3", 5.0, "1/s", "euler_fts: linear reaching gain k_s", low=0.0),
+    "rho": nonnegative("vec3", 1.0, "1/s^2", "euler_fts: adaptation rate rho of k_hat"),
+    "k_hat0": nonnegative("vec3", 0.5, "rad/s^2", "euler_fts: initial switching gain k_hat(0)"),
+    "width": positive(0.05, "rad/s", "euler_fts: boundary-layer width of the switching surrogate"),
+    "threshold": Key("float", 0.01, "rad", "euler_fts: threshold eps of the fractional power", low=0.0, high=1.0),
+    "switching": _switching_key(_EULER["switching"], "width", "euler_fts: "),
+}
+
+_SE3 = {
+    "k_x": Key("vec3", 21.875, "N/m", "se3: position gain k_x (m0 wn^2, wn = 2.5 rad/s)", low=0.0),
+    "k_v": Key("vec3", 15.75, "N s/m", "se3: velocity gain k_v (2 zeta m0 wn, zeta = 0.9)", low=0.0),
+    "k_R": Key("vec3", [128.0, 128.0, 224.0], "N m/rad", "se3: attitude gain k_R (J0 wa^2, wa = 8 rad/s)", low=0.0),
+    "k_omega": Key(
+        "vec3", [28.8, 28.8, 50.4], "N m s/rad", "se3: body-rate gain k_omega (2 zeta_a J0 wa, zeta_a = 0.9)", low=0.0
+    ),
+    **_guard_keys(_GUARD, "se3: "),
+}
+
+_PID = {
+    "kp": nonnegative("vec3", 6.75, "1/s^2", "pid: position gain kp (poles at -1.5 rad/s: 3 x 1.5^2)"),
+    "ki": nonnegative("vec3", 3.375, "1/s^3", "pid: integral gain ki (1.5^3)"),
+    "kd": nonnegative("vec3", 4.5, "1/s", "pid: velocity gain kd (3 x 1.5)"),
+    "k_att": Key("vec3", 6.0, "1/s", "pid: attitude gain k_att (rate setpoint per rad of error)", low=0.0),
+    "k_rate": Key("vec3", 25.0, "1/s", "pid: body-rate gain k_rate (angular acceleration per rad/s)", low=0.0),
+    **_guard_keys(_GUARD, "pid: "),
+}
+
+_INTEGRATION = {
+    "method": Key("choice", _SIM["integrator"], "-", "integrator", choices=tuple(INTEGRATORS)),
+    "mode": Key(
+        "choice", _SIM["mode"], "-", "controller at every stage, or sampled with zero-order hold", choices=MODES
+    ),
+    "dt": positive(_SIM["dt"], "s", "plant integration step"),
+    "duration": positive(_SIM["duration"], "s", "simulated time, a multiple of dt"),
+    "control_dt": positive(
+        _SIM["dt"] * _SIM["control_substeps"], "s", "controller period in sampled mode, a multiple of dt"
+    ),
+    "delay": nonnegative(
+        "float",
+        _SIM["delay_steps"] * _SIM["dt"] * _SIM["control_substeps"],
+        "s",
+        "sampled mode: delay between computing a command and applying it, a multiple of control_dt",
+    ),
+}
+
+_DIVERGENCE = {
+    "max_position_error": positive(_SIM["max_position_error"], "m", "a sample is diverged past this ||p - p_d||"),
+    "max_speed": positive(_SIM["max_speed"], "m/s", "... or past this ||v||"),
+    "max_rate": positive(_SIM["max_rate"], "rad/s", "... or past this ||w|| (15 rad/s = 860 deg/s)"),
+}
+
+_METRICS = {
+    "window": positive(_SIM["metrics_window"], "s", "final evaluation window (<= duration)"),
+    "settle_time": nonnegative(
+        "float", _SIM["settle_time"], "s", "start of the settled phase for the max position error"
+    ),
+}
+
+_SENSORS = {
+    "position_sigma": nonnegative("float", 0.0, "m", "std of the position error the controller sees, per axis"),
+    "velocity_sigma": nonnegative("float", 0.0, "m/s", "std of the velocity error, per axis"),
+    "attitude_sigma_deg": nonnegative("float", 0.0, "deg", "std of the attitude error, per body axis"),
+    "rate_sigma": nonnegative("float", 0.0, "rad/s", "std of the body-rate error, per axis"),
+    "seed": nonnegative("int", 0, "-", "PRNG seed of the measurement errors (a new draw every step)"),
+}
+
+_OUTPUT = {
+    "dir": Key("str", "runs/paper", "-", "output directory of `jaxquad simulate`"),
+    "trajectory": Key("bool", True, "-", "write trajectory.npz"),
+    "figures": Key("bool", True, "-", "write the figures"),
+    "log_every": Key(
+        "int", _SIM["log_every"], "steps", "record every k-th step in the trajectory", low=1, open_low=False
+    ),
+}
+
+SCENARIO_SECTIONS = {
+    "": {"name": Key("str", "paper", "-", "scenario name, shown in outputs")},
+    "vehicle": _VEHICLE,
+    "initial": _INITIAL,
+    "controller": _CONTROLLER,
+    "controller.position": _POSITION_LOOP,
+    "controller.attitude": _ATTITUDE_LOOP,
+    "controller.euler": _EULER_LOOP,
+    "controller.se3": _SE3,
+    "controller.pid": _PID,
+    "integration": _INTEGRATION,
+    "divergence": _DIVERGENCE,
+    "metrics": _METRICS,
+    "sensors": _SENSORS,
+    "output": _OUTPUT,
+}

@@ -1,0 +1,148 @@
+"""The ``[tune]`` sections of gain tuning (``jaxquad tune``): the optimiser's settings, the tuned gains'
+bounds, the training and validation samples and the objective.
+
+The defaults of the settings and of the objective are those of ``studies.tuning.Settings`` and
+``studies.tuning.Objective``.
+"""
+
+from __future__ import annotations
+
+from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive
+from jaxquad.config.laws import TUNABLE
+from jaxquad.config.sections import SCENARIO_SECTIONS
+from jaxquad.math import smooth
+from jaxquad.studies import tuning
+
+__all__ = ["TUNE_SECTIONS"]
+
+_SETTINGS = dataclass_defaults(tuning.Settings)
+_OBJECTIVE = dataclass_defaults(tuning.Objective)
+
+
+def _count(default, doc):
+    return Key("int", default, "-", doc, low=1, open_low=False)
+
+
+def _weight(name: str, unit: str, doc: str) -> Key:
+    return nonnegative("float", _OBJECTIVE[name], unit, doc)
+
+
+_TUNE = {
+    "iterations": _count(_SETTINGS["iterations"], "optimiser iterations"),
+    "learning_rate": positive(
+        _SETTINGS["learning_rate"], "-", "Adam's initial learning rate (in the unconstrained space), cosine-decayed"
+    ),
+    "final_fraction": nonnegative(
+        "float",
+        _SETTINGS["final_fraction"],
+        "-",
+        "learning rate at the end, as a fraction of the initial one",
+        high=1.0,
+    ),
+    "clip_norm": positive(_SETTINGS["clip_norm"], "-", "gradients are clipped to this global norm"),
+    "gradient": Key(
+        "choice",
+        _SETTINGS["gradient"],
+        "-",
+        "gradient mode: forward (one jvp per tuned component), reverse, or forward for at most 8 components",
+        choices=("auto", "forward", "reverse"),
+    ),
+    "switching": Key(
+        "choice",
+        "tanh",
+        "-",
+        "smooth switching law flown while tuning (validation reports both it and controller.attitude.switching)",
+        choices=tuple(kind for kind in smooth.SWITCHING_KINDS if kind != "sign"),
+    ),
+    "phi_start": Key(
+        "float",
+        _SETTINGS["phi_start"],
+        "rad/s",
+        "anneal phi geometrically from this to controller.attitude.phi over the iterations (default: no annealing)",
+        low=0.0,
+    ),
+    "safeguard": Key(
+        "bool",
+        _SETTINGS["safeguard"],
+        "-",
+        "take back a step after which more training samples diverge, and halve "
+        "the step size (stalls at a sample on the edge of divergence)",
+    ),
+    "validate_every": _count(_SETTINGS["validate_every"], "iterations between two validations (and the last one)"),
+    "checkpoint_every": _count(_SETTINGS["checkpoint_every"], "iterations between two checkpoints (and the last one)"),
+    "dir": Key("str", "runs/tune", "-", "output directory of `jaxquad tune`"),
+}
+
+_BOUNDS = {
+    name: Key(
+        "vec2",
+        None,
+        SCENARIO_SECTIONS[section][name].unit if name in SCENARIO_SECTIONS[section] else "-",
+        f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else ""),
+        low=0.0,
+        open_low=False,
+        allow_inf=True,
+    )
+    for name, section in TUNABLE.items()
+}
+
+_TRAIN = {
+    "samples": _count(64, "training samples, drawn from the [montecarlo] distributions"),
+    "seed": nonnegative("int", 1, "-", "PRNG seed of the training samples"),
+    "duration": positive(30.0, "s", "training horizon"),
+    "dt": positive(None, "s", "integration step while training (default: integration.dt)"),
+    "divergence_margin": Key(
+        "float",
+        1.0,
+        "-",
+        "training counts a sample as diverged past this fraction of the "
+        "[divergence] bounds (a margin for the validation runs)",
+        low=0.0,
+        high=1.0,
+    ),
+}
+
+_VALIDATION = {
+    "samples": _count(256, "validation samples, drawn from the [montecarlo] distributions"),
+    "seed": nonnegative("int", 2, "-", "PRNG seed of the validation samples (must differ from tune.train.seed)"),
+    "duration": positive(None, "s", "validation horizon (default: integration.duration)"),
+}
+
+_OBJECTIVE_KEYS = {
+    "position": _weight("position", "1/m", "weight of the position RMS"),
+    "attitude": _weight("attitude", "1/deg", "weight of the attitude RMS"),
+    "transient": _weight(
+        "transient", "1/m", "weight of the whole run's position RMS (with window = final: the transient)"
+    ),
+    "effort": _weight("effort", "1/(N m)", "weight of the torque RMS norm"),
+    "chattering": _weight("chattering", "s/(N m)", "weight of the torque total variation per second"),
+    "limits": _weight(
+        "limits",
+        "-",
+        "weight of the limit violations: the fractions of time the guard and an actuator "
+        "limit acted, plus the peak body rate and the peak speed past rate_limit and speed_limit, "
+        "relative to them",
+    ),
+    "rate_limit": positive(_OBJECTIVE["rate_limit"], "rad/s", "body rate that the limits term starts to penalise"),
+    "speed_limit": positive(_OBJECTIVE["speed_limit"], "m/s", "speed that the limits term starts to penalise"),
+    "divergence": _weight("divergence", "-", "cost added by a diverged sample"),
+    "window": Key(
+        "choice", _OBJECTIVE["window"], "-", "score the final metrics window or the whole run", choices=("final", "run")
+    ),
+    "aggregate": Key(
+        "choice",
+        _OBJECTIVE["aggregate"],
+        "-",
+        "mean over the samples, or cvar: the mean of the worst 1 - alpha",
+        choices=("mean", "cvar"),
+    ),
+    "alpha": nonnegative("float", _OBJECTIVE["alpha"], "-", "CVaR level, in [0, 1)", high=0.999),
+}
+
+TUNE_SECTIONS = {
+    "tune": _TUNE,
+    "tune.bounds": _BOUNDS,
+    "tune.train": _TRAIN,
+    "tune.validation": _VALIDATION,
+    "tune.objective": _OBJECTIVE_KEYS,
+}

@@ -1,0 +1,208 @@
+"""Validation of a scenario dict against the schema, before anything is traced or compiled.
+
+``validate`` checks every key (``keys.check``), then the relations between keys (steps that divide
+the run, c1 < c2, rotors that can lift the vehicle, ...), and raises ``ScenarioError`` at the first
+value it does not accept, with a one-line message naming the key, the value and what is accepted.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jaxquad.config.keys import ScenarioError, check
+from jaxquad.config.lookup import section, values
+from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS
+
+__all__ = ["validate"]
+
+
+def _nested(path: str) -> set:
+    """Names of the sections directly inside ``path``."""
+    paths = list(SECTIONS) + list(KINDED)
+    if not path:
+        return {s.split(".")[0] for s in paths if s}
+    depth = path.count(".") + 1
+    return {s.split(".")[-1] for s in paths if s.startswith(path + ".") and s.count(".") == depth}
+
+
+def _check_section(doc: dict, path: str, keys: dict) -> None:
+    """Every key of the table at ``path`` is known and accepted; required keys are given."""
+    node = section(doc, path)
+    if not isinstance(node, dict):
+        raise ScenarioError(f"{path} = {node!r}: expected a table")
+    allowed = set(keys) | ({"kind"} if path in KINDED else set())
+    nested = _nested(path)
+    for name, value in node.items():
+        full = f"{path}.{name}" if path else name
+        if name in nested:
+            continue
+        if name not in allowed:
+            accepted = ", ".join(sorted(allowed | nested)) or "none"
+            raise ScenarioError(f"{full} = {value!r}: unknown key; accepted keys here: {accepted}")
+        if name in keys:  # a kinded section's "kind" was checked by the caller
+            check(full, value, keys[name])
+    for name, key in keys.items():
+        if key.required and name not in node:
+            raise ScenarioError(
+                f"{path}.{name} = (missing): expected {key.accepted()}, required with kind = {node.get('kind')!r}"
+            )
+
+
+def _groups() -> set:
+    """Tables that only hold sections (``truth``, ``disturbance``), not keys of their own."""
+    paths = set(SECTIONS) | set(KINDED)
+    prefixes = {".".join(p.split(".")[:i]) for p in paths for i in range(1, p.count(".") + 1)}
+    return prefixes - paths
+
+
+def _check_tables(doc: dict) -> None:
+    """Each key on its own: known, of its type and in its range; each kind one of its section's."""
+    for path in sorted(_groups()):
+        _check_section(doc, path, {})
+    for path, keys in SECTIONS.items():
+        _check_section(doc, path, keys)
+    for path, kinds in KINDED.items():
+        node = section(doc, path)
+        kind = node.get("kind", KIND_DEFAULTS.get(path)) if isinstance(node, dict) else None
+        if kind not in kinds:
+            raise ScenarioError(f"{path}.kind = {kind!r}: expected one of {', '.join(repr(k) for k in kinds)}")
+        _check_section(doc, path, kinds[kind])
+
+
+def _whole(ratio: float, tolerance: float) -> bool:
+    return abs(ratio - round(ratio)) <= tolerance
+
+
+def _check_integration(doc: dict) -> None:
+    """dt divides the run; in sampled mode control_dt is a multiple of dt and divides the run, and the
+    delay a multiple of control_dt."""
+    integ = values(doc, "integration")
+    dt, duration, control_dt, delay = integ["dt"], integ["duration"], integ["control_dt"], integ["delay"]
+    if not _whole(duration / dt, 1e-6 * max(1.0, duration / dt)):
+        raise ScenarioError(
+            f"integration.dt = {dt!r}: must divide integration.duration = {duration!r} into a whole number of steps"
+        )
+    if integ["mode"] == "sampled":
+        if not _whole(control_dt / dt, 1e-6) or round(control_dt / dt) < 1:
+            raise ScenarioError(
+                f"integration.control_dt = {control_dt!r}: must be a whole multiple of integration.dt = {dt!r}"
+            )
+        if not _whole(duration / control_dt, 1e-6 * max(1.0, duration / control_dt)):
+            raise ScenarioError(
+                f"integration.control_dt = {control_dt!r}: must divide integration.duration = {duration!r}"
+            )
+    if delay > 0.0 and (integ["mode"] != "sampled" or not _whole(delay / control_dt, 1e-6)):
+        raise ScenarioError(
+            f"integration.delay = {delay!r}: expected 0, or with integration.mode = "
+            f"'sampled' a whole multiple of integration.control_dt = {control_dt!r}"
+        )
+
+
+def _check_rotors(doc: dict) -> None:
+    """The rotor speed range is not empty, and the rotors can lift the vehicle at the largest mass of a
+    sinusoidal or step ``[truth.mass]`` (a random walk is unbounded and not checked)."""
+    given = values(doc, "vehicle.rotors")
+    if given["kind"] == "none":
+        return
+    if not given["speed_max"] > given["speed_min"]:
+        raise ScenarioError(
+            f"vehicle.rotors.speed_max = {given['speed_max']!r}: expected > vehicle.rotors.speed_min "
+            f"= {given['speed_min']!r}"
+        )
+    vehicle, mass = values(doc, "vehicle"), values(doc, "truth.mass")
+    growth = abs(mass["amplitude"]) if mass["kind"] == "sinusoid" else mass["size"] if mass["kind"] == "step" else 0.0
+    weight = vehicle["mass"] * (1.0 + max(0.0, growth)) * vehicle["gravity"]
+    lift = 4.0 * given["k_f"] * given["speed_max"] ** 2
+    if lift <= weight:
+        raise ScenarioError(
+            f"vehicle.rotors.speed_max = {given['speed_max']!r}: the rotors' most thrust, 4 k_f "
+            f"speed_max^2 = {lift:.4g} N, must exceed the heaviest weight of [truth.mass], "
+            f"{weight:.4g} N"
+        )
+
+
+def _check_window(doc: dict) -> None:
+    """The metrics window fits in the run."""
+    duration = values(doc, "integration")["duration"]
+    window = values(doc, "metrics")["window"]
+    if window > duration:
+        raise ScenarioError(
+            f"metrics.window = {window!r}: expected a number > 0 and <= integration.duration = {duration!r}"
+        )
+
+
+def _check_log_every(doc: dict) -> None:
+    """log_every divides the steps of the run."""
+    integ = values(doc, "integration")
+    duration = integ["duration"]
+    log_every = values(doc, "output")["log_every"]
+    n_steps = round(duration / (integ["control_dt"] if integ["mode"] == "sampled" else integ["dt"]))
+    if n_steps % log_every:
+        raise ScenarioError(f"output.log_every = {log_every!r}: must divide the {n_steps} steps of the run")
+
+
+def _check_attitude(doc: dict) -> None:
+    """The fractional power c1/c2 lies in (0, 1); the initial attitude is a rotation."""
+    att = values(doc, "controller.attitude")
+    if not att["c1"] < att["c2"]:
+        raise ScenarioError(
+            f"controller.attitude.c1 = {att['c1']!r}: expected c1 < c2 = {att['c2']!r} "
+            "(the power c1/c2 must lie in (0, 1))"
+        )
+    init = values(doc, "initial")
+    q = init["quaternion"]
+    if q is not None and math.sqrt(sum(x * x for x in q)) < 1e-12:
+        raise ScenarioError(f"initial.quaternion = {q!r}: expected a quaternion of non-zero norm")
+    axis = init["attitude_axis"]
+    axis = [axis] * 3 if isinstance(axis, (int, float)) else axis
+    if q is None and math.sqrt(sum(x * x for x in axis)) < 1e-12:
+        raise ScenarioError(f"initial.attitude_axis = {axis!r}: expected a non-zero axis")
+
+
+def _check_dispersed_gains(doc: dict) -> None:
+    """A dispersed gain must be one of the scenario's law (``controller.kind``)."""
+    kind = values(doc, "controller")["kind"]
+    for path in KIND_DEFAULTS:
+        group = path.split(".")[1:-1]
+        owner = "controller." + group[1] if group[0] == "controller" else None
+        if owner and section(doc, path).get("kind", "fixed") != "fixed" and owner not in LAW_SECTIONS[kind]:
+            raise ScenarioError(
+                f"{path} = {section(doc, path)!r}: controller.kind = {kind!r} has no such gain; its "
+                f"gains are in {', '.join(LAW_SECTIONS[kind])}"
+            )
+
+
+def _check_distributions(doc: dict) -> None:
+    """Relations inside each ``[montecarlo.<group>.<parameter>]`` distribution (bounds in order, weights)."""
+    for path in KIND_DEFAULTS:
+        node = section(doc, path)
+        kind = node.get("kind")
+        if kind in ("uniform", "normal") and "low" in node and "high" in node:
+            low, high = (np.broadcast_to(np.asarray(node[k], dtype=np.float64), (3,)) for k in ("low", "high"))
+            strict = kind == "normal"
+            if np.any(high <= low if strict else high < low):
+                raise ScenarioError(
+                    f"{path}.high = {node['high']!r}: expected {'>' if strict else '>='} "
+                    f"{path}.low = {node['low']!r} in every component"
+                )
+        if kind == "choice" and "weights" in node:
+            weights = node["weights"]
+            if len(weights) != len(node["values"]) or sum(weights) <= 0.0:
+                raise ScenarioError(
+                    f"{path}.weights = {weights!r}: expected {len(node['values'])} numbers >= 0, "
+                    f"one per value, not all zero"
+                )
+
+
+def validate(doc: dict) -> None:
+    """Raise ScenarioError at the first key whose value is not accepted (module docstring)."""
+    _check_tables(doc)
+    _check_distributions(doc)
+    _check_dispersed_gains(doc)
+    _check_integration(doc)
+    _check_rotors(doc)
+    _check_window(doc)
+    _check_attitude(doc)
+    _check_log_every(doc)
