@@ -80,15 +80,17 @@ def _disturbance(doc: dict, dtype) -> disturbances.Disturbance | None:
 
 def _sensor_noise(given: dict, dtype) -> sensors.SensorNoise | None:
     """The SensorNoise of ``[sensors]`` (None when every sigma is 0)."""
-    sigmas = (
-        given["position_sigma"],
-        given["velocity_sigma"],
-        math.radians(given["attitude_sigma_deg"]),
-        given["rate_sigma"],
-    )
-    if not any(sigma > 0.0 for sigma in sigmas):
+    sigmas = {
+        "position": given["position_sigma"],
+        "velocity": given["velocity_sigma"],
+        "attitude": math.radians(given["attitude_sigma_deg"]),
+        "rate": given["rate_sigma"],
+    }
+    if not any(sigma > 0.0 for sigma in sigmas.values()):
         return None
-    return sensors.SensorNoise(*(jnp.asarray(s, dtype) for s in sigmas), key=jax.random.PRNGKey(given["seed"]))
+    return sensors.SensorNoise(
+        **{name: jnp.asarray(sigma, dtype) for name, sigma in sigmas.items()}, key=jax.random.PRNGKey(given["seed"])
+    )
 
 
 def _rotors(given: dict, dtype) -> rotors.Rotors | None:

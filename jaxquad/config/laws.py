@@ -145,15 +145,16 @@ def tunable(kind: str) -> tuple:
 def tables(kind: str, gains, c2: float) -> dict:
     """``{section: {key: value}}`` of a law's gains pytree in the scenario's keys (floats, lists of 3);
     ``power`` becomes ``c1 = power · c2`` with the scenario's ``c2``."""
-    out = {}
+    out: dict = {}
     for section in LAW_SECTIONS[kind]:
         for name, key_section in TUNABLE.items():
             if key_section != section:
                 continue
             value = gain_paths.get(gains, gain_paths.parse(gains, name))
-            value = [float(c) for c in value] if isinstance(value, Vector3) else float(value)
             if name == "power":
-                out.setdefault(section, {}).update({"c1": value * c2, "c2": c2})
+                out.setdefault(section, {}).update({"c1": float(value) * c2, "c2": c2})
             else:
-                out.setdefault(section, {})[name] = value
+                out.setdefault(section, {})[name] = (
+                    [float(c) for c in value] if isinstance(value, Vector3) else float(value)
+                )
     return out

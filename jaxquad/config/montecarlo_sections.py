@@ -164,7 +164,7 @@ def distribution_keys(base: Key) -> dict:
 
 def _group_tables() -> dict:
     """The tables that hold the distributions: ``montecarlo.truth``, ``montecarlo.truth.mass``, ..."""
-    tables = {}
+    tables: dict = {}
     for group in DISPERSED:
         parts = group.split(".")
         for depth in range(1, len(parts) + 1):
