@@ -10,11 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from jaxquad.app.io import atomic_path
 from jaxquad.math import euler, quaternion
@@ -37,9 +34,16 @@ __all__ = [
 AXES = ("x (north)", "y (east)", "z (down)")
 
 
+def _subplots(nrows=1, ncols=1, figsize=None, **grid):
+    """A figure (``matplotlib.figure.Figure``: no pyplot, no backend, no global state) with an
+    ``nrows`` x ``ncols`` grid of axes (``Figure.subplots`` options in ``grid``), constrained layout."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(nrows, ncols, **grid)
+
+
 def tracking_figure(traj: dict, title: str = ""):
     """3-D path against the reference, and each inertial axis against time."""
-    fig = plt.figure(figsize=(12, 6.5), constrained_layout=True)
+    fig = Figure(figsize=(12, 6.5), layout="constrained")
     grid = fig.add_gridspec(3, 2, width_ratios=(1.2, 1))
     ax3d = fig.add_subplot(grid[:, 0], projection="3d")
     pos, ref = traj["pos"], traj["pos_des"]
@@ -65,7 +69,7 @@ def tracking_figure(traj: dict, title: str = ""):
 
 def error_figure(traj: dict, title: str = ""):
     """Position error per axis (linear), its norm and the attitude error angle (log scales)."""
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(3, 1, figsize=(10, 8), sharex=True)
     t, err = traj["t"], traj["pos"] - traj["pos_des"]
     for i in range(3):
         axes[0].plot(t, err[:, i], label=AXES[i])
@@ -84,7 +88,7 @@ def error_figure(traj: dict, title: str = ""):
 
 def input_figure(traj: dict, title: str = ""):
     """Thrust and body torques."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(2, 1, figsize=(10, 6), sharex=True)
     axes[0].plot(traj["t"], traj["thrust"], "C0")
     axes[0].set_ylabel("thrust [N]")
     for i, name in enumerate(("tau_1 (roll)", "tau_2 (pitch)", "tau_3 (yaw)")):
@@ -100,7 +104,7 @@ def input_figure(traj: dict, title: str = ""):
 
 def adaptation_figure(traj: dict, title: str = ""):
     """Adaptive estimates psi_hat (position loop) and Lambda_hat (attitude loop)."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(2, 1, figsize=(10, 6), sharex=True)
     for i, name in enumerate("xyz"):
         axes[0].plot(traj["t"], traj["psi_hat"][:, i], label=f"psi_hat_{name}")
         axes[1].plot(traj["t"], traj["Lambda_hat"][:, i], label=f"Lambda_hat_{i + 1}")
@@ -123,10 +127,9 @@ FIGURES = {
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` as a PNG file at ``path``, atomically, and close it."""
+    """Write ``fig`` as a PNG file at ``path``, atomically."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
     return path
 
 
@@ -153,7 +156,7 @@ ECDF_METRICS = (
 def envelope_figure(columns: dict, t, highlight=(), title: str = ""):
     """Error envelopes over time: median and 5-95 % band of each series over the non-diverged
     samples (log scale), with the samples at rows ``highlight`` drawn over them."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(2, 1, figsize=(10, 7), sharex=True)
     ok = ~np.asarray(columns["diverged"], bool)
     for ax, (name, label) in zip(axes, STUDY_SERIES):
         values = np.asarray(columns[name])
@@ -176,7 +179,7 @@ def envelope_figure(columns: dict, t, highlight=(), title: str = ""):
 def ecdf_figure(columns: dict, title: str = ""):
     """Empirical CDFs of the main metrics over the non-diverged samples (vector metrics: their
     largest component)."""
-    fig, axes = plt.subplots(2, 4, figsize=(14, 6.5), constrained_layout=True)
+    fig, axes = _subplots(2, 4, figsize=(14, 6.5))
     ok = ~np.asarray(columns["diverged"], bool)
     for ax, (name, label) in zip(axes.flat, ECDF_METRICS):
         values = np.asarray(columns[name])[ok]
@@ -208,7 +211,7 @@ def save_study_figures(columns: dict, t, worst_rows, out_dir, title: str = "") -
 
 def loss_figure(history: list, title: str = ""):
     """Training loss per iteration and the validation loss where validated (log scale)."""
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    fig, ax = _subplots(figsize=(8, 4.5))
     ax.plot([r["iteration"] for r in history], [r["loss"] for r in history], "C0", lw=1.2, label="training")
     validated = [r for r in history if "validation" in r]
     ax.plot(
@@ -232,7 +235,7 @@ def gains_figure(history: list, title: str = ""):
     names = list(history[0]["gains"]) if history else []
     columns = max(1, min(3, len(names)))
     rows = max(1, -(-len(names) // columns))
-    fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.0 * rows), squeeze=False, constrained_layout=True)
+    fig, axes = _subplots(rows, columns, figsize=(4.2 * columns, 3.0 * rows), squeeze=False)
     iterations = [r["iteration"] for r in history]
     for ax, name in zip(axes.flat, names):
         values = np.asarray([np.atleast_1d(r["gains"][name]) for r in history], dtype=np.float64)
@@ -253,7 +256,7 @@ def gains_figure(history: list, title: str = ""):
 def before_after_envelopes(studies: dict, title: str = ""):
     """Validation error envelopes (median and 5-95 % band over the non-diverged samples) of each
     labelled study ``{label: (columns, t)}``, overlaid."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(2, 1, figsize=(10, 7), sharex=True)
     for i, (label, (columns, t)) in enumerate(studies.items()):
         ok = ~np.asarray(columns["diverged"], bool)
         for ax, (name, ylabel) in zip(axes, STUDY_SERIES):
@@ -280,7 +283,7 @@ def before_after_envelopes(studies: dict, title: str = ""):
 def before_after_trajectory(runs: dict, title: str = ""):
     """The scenario's own run with each labelled gain set ``{label: trajectory}``: position error
     norm, attitude error and thrust."""
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(3, 1, figsize=(10, 8), sharex=True)
     for i, (label, traj) in enumerate(runs.items()):
         t = traj["t"]
         axes[0].semilogy(t, np.linalg.norm(traj["pos"] - traj["pos_des"], axis=-1), f"C{i}", lw=1, label=label)
@@ -310,7 +313,7 @@ def save_tuning_figures(history: list, studies: dict, runs: dict, out_dir, title
 def comparison_errors_figure(runs: dict, title: str = ""):
     """Position-error norm and attitude error of several runs ``{label: trajectory}`` (log scales);
     a diverged run's curve ends where it diverged."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(2, 1, figsize=(10, 6.5), sharex=True)
     for i, (label, traj) in enumerate(runs.items()):
         t = traj["t"]
         axes[0].semilogy(t, np.linalg.norm(traj["pos"] - traj["pos_des"], axis=1), f"C{i}", label=label)
@@ -340,7 +343,7 @@ def euler_errors(traj: dict) -> np.ndarray:
 def euler_quaternion_figure(euler_run: dict, quaternion_run: dict, title: str = ""):
     """The paper's Fig. 7: position errors per axis and ZYX Euler-angle attitude errors of the
     Euler-angle design (red, solid) against the quaternion design (blue, dashed)."""
-    fig, axes = plt.subplots(3, 2, figsize=(12, 7.5), sharex=True, constrained_layout=True)
+    fig, axes = _subplots(3, 2, figsize=(12, 7.5), sharex=True)
     names = ("roll", "pitch", "yaw")
     for traj, style, label in ((euler_run, "r-", "Euler-angle design"), (quaternion_run, "b--", "quaternion design")):
         err, angles = traj["pos"] - traj["pos_des"], euler_errors(traj)
