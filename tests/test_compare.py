@@ -1,14 +1,19 @@
 """``jaxquad compare``: settings checked before compiling, one row per law on the same samples."""
 
+import itertools
 import json
 import subprocess
 import sys
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxquad.config import laws, scenario
 from jaxquad.studies import compare
+
+F64 = jnp.float64
 
 SHORT = """
 name = "short"
@@ -50,11 +55,32 @@ def test_bad_settings_name_the_key(given, error, message):
         compare.settings(given)
 
 
-def test_the_default_comparison_covers_every_law_and_the_stress_scenarios():
+def test_the_default_comparison_flies_every_law_on_each_default_scenario():
+    """With no ``[compare]`` table the plan has one row per (scenario, law), for every registered law
+    (``laws.LAWS``) and distinct library scenarios, each with the default gains; each row builds as that
+    scenario (same loop, truth, reference and initial state as the scenario under its own law) flown
+    by that law (the law's gains pytree)."""
     config = compare.settings()
-    assert config["controllers"] == list(laws.LAWS)
-    assert {"paper", "inverted", "pitched_over", "loop", "figure8_fast"} <= set(config["scenarios"])
-    assert config["samples"] == 256
+    rows = compare._rows(config)
+    assert sorted(config["controllers"]) == sorted(laws.LAWS)
+    assert len(set(config["scenarios"])) == len(config["scenarios"])
+    assert set(config["scenarios"]) <= set(scenario.builtin_names())
+    assert [(r["scenario"], r["controller"]) for r in rows] == list(
+        itertools.product(config["scenarios"], config["controllers"])
+    )
+    assert {r["gains"] for r in rows} == {"default"}
+    own = {name: scenario.build(scenario.load([name]), F64) for name in config["scenarios"]}
+    paper = {kind: scenario.build(scenario.load(overrides=[f"controller.kind='{kind}'"]), F64) for kind in laws.LAWS}
+    for row in rows:
+        doc = compare._document(row, config)
+        assert doc["controller"]["kind"] == row["controller"]
+        setup, flown = scenario.build(doc, F64), own[row["scenario"]]
+        assert setup.config == flown.config
+        for part in ("plant", "reference", "x0"):
+            assert jax.tree.structure(getattr(setup, part)) == jax.tree.structure(getattr(flown, part))
+            for a, b in zip(jax.tree.leaves(getattr(setup, part)), jax.tree.leaves(getattr(flown, part))):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f"{row}: {part}")
+        assert jax.tree.structure(setup.gains) == jax.tree.structure(paper[row["controller"]].gains)
 
 
 def test_library_scenarios_load_under_every_law():
