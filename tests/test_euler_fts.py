@@ -1,6 +1,8 @@
 """The Euler-angle FTSMC baseline: its reaching law, exact feed-forward, flight, large initial attitudes, gradients."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -129,13 +131,16 @@ def paper_euler(paper_setup):
 
 
 def test_default_gains_fly_the_paper_scenario(paper_setup, paper_euler):
-    """10 s of the paper scenario (5.6 m, 100° initial error, ±20 % mass and inertia) without diverging."""
+    """The paper scenario's first seconds (5.6 m, 100° initial error, ±20 % mass and inertia) give the
+    metrics stored in ``data/default_gains_float64.json`` (its ``description``: this rollout, under its
+    ``config``, from the verified code) to rtol 1e-9."""
+    stored = json.loads((Path(__file__).parent / "data" / "default_gains_float64.json").read_text())
     ctrl, gains = paper_euler
-    config = dataclasses.replace(paper_setup.config, duration=10.0, metrics_window=2.0, log_every=0)
+    config = dataclasses.replace(paper_setup.config, log_every=0, **stored["config"])
     m = Simulator(ctrl, config).run(gains, paper_setup.plant, paper_setup.reference, paper_setup.x0).metrics
     assert not bool(m.diverged)
-    assert float(m.pos_rms_window) < 1.0 and float(m.att_rms_window_deg) < 1.0
-    assert float(m.rate_peak) < 10.0
+    for name, value in stored["metrics"]["euler_fts"].items():
+        np.testing.assert_allclose(np.ravel(getattr(m, name)), value, rtol=1e-9, atol=0, err_msg=name)
 
 
 STARTS = {"170x": ([1.0, 0.0, 0.0], 170.0), "90y": ([0.0, 1.0, 0.0], 90.0), "95y": ([0.0, 1.0, 0.0], 95.0)}

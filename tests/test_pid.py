@@ -2,6 +2,8 @@
 
 import dataclasses
 import functools
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -101,14 +103,17 @@ def test_attitude_step_decays_like_the_predicted_second_order_system(axis):
 
 
 def test_default_gains_fly_the_paper_scenario(paper_setup):
-    """The default gains fly the paper scenario's first 10 s (5.6 m, 100 deg initial error) without diverging."""
+    """The default gains fly the paper scenario's first seconds (5.6 m, 100 deg initial error) to the
+    metrics stored in ``data/default_gains_float64.json`` (its ``description``: this rollout, under its
+    ``config``, from the verified code) to rtol 1e-9; ``psi_hat_final`` is ξ, the integral state."""
+    stored = json.loads((Path(__file__).parent / "data" / "default_gains_float64.json").read_text())
     setup = paper_setup
     veh = setup.plant.vehicle
-    config = dataclasses.replace(setup.config, duration=10.0, log_every=0, metrics_window=2.0)
+    config = dataclasses.replace(setup.config, log_every=0, **stored["config"])
     ctrl = pid.pid(veh)
     metrics = jax.jit(lambda g: rollout(ctrl, config, g, setup.plant, setup.reference, setup.x0).metrics)(
         _default_gains()
     )
     assert not bool(metrics.diverged)
-    assert float(metrics.pos_rms_window) < 0.5
-    assert np.all(np.isfinite(np.asarray(metrics.psi_hat_final)))  # ξ, the integral state
+    for name, value in stored["metrics"]["pid"].items():
+        np.testing.assert_allclose(np.ravel(getattr(metrics, name)), value, rtol=1e-9, atol=0, err_msg=name)

@@ -2,6 +2,8 @@
 feed-forward, and the identities its laws rest on."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -145,14 +147,18 @@ def test_gradients_of_a_short_rollout_match_finite_differences(nominal):
 
 def test_default_gains_fly_the_paper_scenario():
     """The scenario file's default gains are the design rule's for the paper vehicle, and fly the paper
-    scenario's first 10 s (5.6 m, 100 deg initial error) without diverging."""
+    scenario's first seconds (5.6 m, 100 deg initial error) to the metrics stored in
+    ``data/default_gains_float64.json`` (its ``description``: this rollout, under its ``config``, from
+    the verified code) to rtol 1e-9."""
+    stored = json.loads((Path(__file__).parent / "data" / "default_gains_float64.json").read_text())
     setup = scenario.build(scenario.load(overrides=["controller.kind='se3'"]), jnp.float64)
     rule = se3.default_gains(setup.plant.vehicle, jnp.float64)
     for field, given in zip(rule, setup.gains):
         np.testing.assert_allclose(np.asarray(field.stack()), np.asarray(given.stack()), rtol=1e-15)
-    config = dataclasses.replace(setup.config, duration=10.0, log_every=0, metrics_window=2.0)
+    config = dataclasses.replace(setup.config, log_every=0, **stored["config"])
     metrics = jax.jit(lambda g: rollout(setup.controller, config, g, setup.plant, setup.reference, setup.x0).metrics)(
         setup.gains
     )
     assert not bool(metrics.diverged)
-    assert float(metrics.pos_rms_window) < 0.5
+    for name, value in stored["metrics"]["se3"].items():
+        np.testing.assert_allclose(np.ravel(getattr(metrics, name)), value, rtol=1e-9, atol=0, err_msg=name)
