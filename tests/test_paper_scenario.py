@@ -1,4 +1,5 @@
-"""The default "paper" scenario reproduces the reference numbers (float64, 100 s, RK4, dt = 1 ms)."""
+"""The default "paper" scenario reproduces the reference numbers of docs/equations.md, section 5 (float64,
+100 s, RK4, dt = 1 ms; metrics over the last 10 s, [90, 100) s)."""
 
 import dataclasses
 
@@ -17,7 +18,7 @@ def paper_and_nominal(paper_setup):
     nominal = scenario.build(
         scenario.load(overrides=["truth.mass.kind='constant'", "truth.inertia.kind='constant'"]), jnp.float64
     )
-    config = dataclasses.replace(paper_setup.config, log_every=0, settle_time=60.0)
+    config = dataclasses.replace(paper_setup.config, log_every=0, metrics_window=10.0, settle_time=60.0)
     sim = Simulator(paper_setup.controller, config, batch_axes=("plant",))
     plants = jax.tree.map(lambda a, b: jnp.stack([a, b]), paper_setup.plant, nominal.plant)
     metrics = sim.run_batch(paper_setup.gains, plants, paper_setup.reference, paper_setup.x0).metrics
@@ -28,13 +29,14 @@ def test_reference_numbers(paper_and_nominal):
     m, _ = paper_and_nominal
     assert not m.diverged
     assert float(m.guard_fraction) == 0.0  # the singularity guard never acts in this scenario
-    np.testing.assert_allclose(m.thrust_peak, 91.0, rtol=0.02)
+    np.testing.assert_allclose(m.thrust_peak, 91.04, rtol=0.005)
     np.testing.assert_allclose(m.psi_hat_final, [3.44, 5.20, 5.93], rtol=0.02)
     np.testing.assert_allclose(m.Lambda_hat_final, [1.55, 1.33, 1.35], rtol=0.02)
     np.testing.assert_allclose(m.torque_peak, [111.0, 78.0, 38.0], rtol=0.02)
-    np.testing.assert_allclose(m.pos_rms_window_axis[2], 0.330, rtol=0.025)
-    np.testing.assert_allclose(m.pos_rms_window, 0.330, rtol=0.025)
-    assert float(m.att_rms_window_deg) < 0.035
+    # Final 10 s to 0.5 % (the per-axis x and y values are given to 1e-4 m: their rounding is the tolerance).
+    np.testing.assert_allclose(m.pos_rms_window, 0.3374, rtol=0.005)
+    np.testing.assert_allclose(m.pos_rms_window_axis, [0.0068, 0.0156, 0.3370], rtol=0.005, atol=5e-5)
+    np.testing.assert_allclose(m.att_rms_window_deg, 0.0319, rtol=0.005)
 
 
 def test_nominal_truth_converges(paper_and_nominal):
