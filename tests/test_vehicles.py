@@ -21,7 +21,7 @@ from jaxquad.config import laws, scenario
 from jaxquad.controllers.base import Controller, Diagnostics
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
-from jaxquad.plant import rotors
+from jaxquad.plant import rotors, truth_model
 from jaxquad.plant.dynamics import Command, PlantState
 from jaxquad.sim.rollout import Plant, Simulator
 
@@ -88,7 +88,7 @@ def flights(presets):
     docs = [doc for doc, _ in presets.values()]
     configs = [setup.config for _, setup in presets.values()]
     loop = {(c.dt, c.control_substeps, c.delay_steps, c.mode, c.integrator, c.mixer_smoothing) for c in configs}
-    assert loop == {(0.001, 2, 1, "sampled", "rk4", 0.0)}  # both presets: 1 kHz plant, 500 Hz control, one period
+    assert len(loop) == 1  # both presets fly the same loop: one compiled rollout
     for section, keys in OPTION_KEYS.items():  # and the same law with the same static options
         assert len({tuple(scenario.values(doc, section)[k] for k in keys) for doc in docs}) == 1
     assert len({doc["controller"]["kind"] for doc in docs}) == 1
@@ -118,16 +118,29 @@ def flights(presets):
 # --- the presets -------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name, hover, thrust_to_weight", [("crazyflie", 1788.6, 1.954), ("lee434", 652.5, 2.010)])
-def test_preset_rotors_hover_and_lift(presets, name, hover, thrust_to_weight):
+@pytest.mark.parametrize("name", PRESETS)
+def test_preset_starts_at_hover_and_can_lift_what_its_reference_needs(presets, name):
+    """Four rotors at the hover speed w_h = √(m0 g / (4 k_f)) give the wrench (m0 g, 0): the speed each
+    preset starts at. At speed_max they give more thrust than flying the reference needs at the true
+    mass anywhere in the run, max_t m(t) ‖a_d(t) − g e3‖ (NED: e3 down)."""
     _, setup = presets[name]
-    vehicle, rotor_model = setup.plant.vehicle, setup.plant.rotors
-    weight = float(vehicle.mass * vehicle.gravity)
-    np.testing.assert_allclose(float(rotors.hover_speed(rotor_model, vehicle.mass, vehicle.gravity)), hover, atol=0.1)
-    np.testing.assert_allclose(
-        4.0 * float(rotor_model.k_f * rotor_model.speed_max**2) / weight, thrust_to_weight, atol=1e-3
-    )
-    np.testing.assert_allclose(np.asarray(setup.x0.rotor_speed), hover, atol=0.1)  # they start at hover
+    vehicle, model, truth = setup.plant.vehicle, setup.plant.rotors, setup.plant.truth
+    hover = rotors.hover_speed(model, vehicle.mass, vehicle.gravity)
+    at_hover = rotors.wrench(model, jnp.full(4, hover, F64))
+    np.testing.assert_allclose(float(at_hover.thrust), float(vehicle.mass * vehicle.gravity), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(at_hover.torque.stack()), 0.0, rtol=0, atol=1e-14 * float(at_hover.thrust))
+    np.testing.assert_allclose(np.asarray(setup.x0.rotor_speed), np.full(4, float(hover)), rtol=1e-15)
+
+    def needed_thrust(t):
+        mass = truth_model.true_parameters(truth, vehicle.mass, vehicle.inertia, t)[0]
+        _, _, acc = trajectories.time_derivatives(lambda s: trajectories.position(setup.reference, s), t, 2)
+        return mass * jnp.linalg.norm(acc.stack() - jnp.stack([0.0 * t, 0.0 * t, vehicle.gravity]))
+
+    times = jnp.linspace(0.0, setup.config.duration, 4001, dtype=F64)
+    needed = float(jnp.max(jax.jit(jax.vmap(needed_thrust))(times)))
+    full = float(rotors.wrench(model, jnp.full(4, model.speed_max, F64)).thrust)
+    assert needed > float(vehicle.mass * vehicle.gravity)  # the reference and the mass demand more than hover
+    assert full > needed, (full, needed)
 
 
 def test_lee_allocation_is_lees_up_to_the_spin_direction(presets):
@@ -328,21 +341,37 @@ def test_sampled_control_at_the_integration_rate_converges_to_the_continuous_loo
 # --- bad input ----------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "base, override, key",
-    [
-        ("crazyflie", "integration.delay=0.003", "integration.delay"),
-        (None, "integration.delay=0.002", "integration.delay"),  # the paper scenario: continuous mode
-        ("crazyflie", "vehicle.rotors.speed_max=1700.0", "vehicle.rotors.speed_max"),  # hover needs 1788.6 rad/s
-        ("crazyflie", "vehicle.rotors.speed_max=1850.0", "vehicle.rotors.speed_max"),  # at +10 % mass: 1876 rad/s
-        ("lee434", "vehicle.rotors.speed_max=600.0", "vehicle.rotors.speed_max"),  # hover needs 652.5 rad/s
-    ],
-)
-def test_bad_delay_and_too_slow_rotors_are_refused_by_name(base, override, key):
+def _hover_speed(doc) -> float:
+    """√(m0 g / (4 k_f)) [rad/s] of a scenario document."""
+    veh, rotor = scenario.values(doc, "vehicle"), scenario.values(doc, "vehicle.rotors")
+    return math.sqrt(veh["mass"] * veh["gravity"] / (4.0 * rotor["k_f"]))
+
+
+BAD_INPUT = {  # (base scenario, key, its refused value as a function of the base's document)
+    "delay_between_control_periods": (
+        "crazyflie",
+        "integration.delay",
+        lambda doc: 1.5 * doc["integration"]["control_dt"],
+    ),
+    "delay_in_continuous_mode": (None, "integration.delay", lambda doc: 0.002),
+    "rotors_below_hover": ("crazyflie", "vehicle.rotors.speed_max", lambda doc: 0.95 * _hover_speed(doc)),
+    "rotors_below_hover_at_the_largest_mass": (  # lift m0, not m0 (1 + amplitude)
+        "crazyflie",
+        "vehicle.rotors.speed_max",
+        lambda doc: _hover_speed(doc) * math.sqrt(1.0 + 0.5 * scenario.values(doc, "truth.mass")["amplitude"]),
+    ),
+    "lee_rotors_below_hover": ("lee434", "vehicle.rotors.speed_max", lambda doc: 0.95 * _hover_speed(doc)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUT))
+def test_bad_delay_and_too_slow_rotors_are_refused_by_name(case):
+    base, key, refused = BAD_INPUT[case]
+    value = refused(scenario.load(base))
     with pytest.raises(scenario.ScenarioError) as err:
-        scenario.load(base, [override])  # validation only: nothing is built, traced or compiled
+        scenario.load(base, [f"{key}={value!r}"])  # validation only: nothing is built, traced or compiled
     message = str(err.value)
-    assert message.startswith(key + " = ") and "\n" not in message
+    assert message.startswith(f"{key} = {value!r}") and "\n" not in message
 
 
 def test_the_cli_refuses_a_bad_delay_in_one_line(capsys):
@@ -353,10 +382,13 @@ def test_the_cli_refuses_a_bad_delay_in_one_line(capsys):
     assert len(lines) == 1 and "integration.delay" in lines[0]
 
 
-def test_the_presets_load_by_name():
+def test_the_presets_load_by_name_and_build_their_sampled_loop(presets):
+    """Each preset loads by its name and builds the sampled-data loop its file asks for: a control period
+    of ``control_substeps`` plant steps equal to ``control_dt``, and a delay of whole periods equal to ``delay``."""
     assert set(PRESETS) <= set(scenario.builtin_names())
-    for name in PRESETS:
-        doc = scenario.load(name)
-        assert doc["name"] == name and doc["integration"]["mode"] == "sampled"
-        integration = doc["integration"]
-        assert math.isclose(integration["control_dt"], 0.002) and math.isclose(integration["delay"], 0.002)
+    for name, (doc, setup) in presets.items():
+        integration, config = doc["integration"], setup.config
+        assert doc["name"] == name and config.mode == "sampled" and config.delay_steps >= 1
+        period = config.dt * config.control_substeps
+        assert math.isclose(period, integration["control_dt"])
+        assert math.isclose(config.delay_steps * period, integration["delay"])
