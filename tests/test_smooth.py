@@ -153,7 +153,10 @@ def test_switch_values():
     np.testing.assert_array_equal(np.asarray(switch(js, "sign", phi)), np.sign(s))
     np.testing.assert_allclose(np.asarray(switch(js, "boundary_layer", phi)), np.clip(s / phi, -1.0, 1.0), rtol=1e-15)
     np.testing.assert_allclose(np.asarray(switch(js, "tanh", phi)), np.tanh(s / phi), rtol=1e-15)
-    assert set(SWITCHING_KINDS) == {"sign", "boundary_layer", "tanh"}
+    for kind in SWITCHING_KINDS:  # every listed kind is a law of its own; any other is refused by name
+        assert np.all(np.abs(np.asarray(switch(js, kind, phi))) <= 1.0)
+    with pytest.raises(ValueError, match=r"^switching = 'sat': accepted values are "):
+        switch(js, "sat", phi)
 
 
 def test_boundary_layer_equals_sign_outside_the_layer():
