@@ -1,0 +1,185 @@
+"""The closed loop of one rollout step: actuation, the plant's and the closed loop's vector fields,
+and one control step in either mode of ``SimConfig``.
+
+* Actuation: a vehicle with a rotor model (``Plant.rotors``) turns the command into rotor-speed
+  commands by the mixer (``rotors.mix``); the rotor speeds follow them with the motor time constant
+  and give the thrust and torque that act. Otherwise the command's thrust and torque act directly,
+  clipped to the vehicle's limits.
+* ``"continuous"`` (the paper's): plant and controller state form one ODE, ``closed_loop_field``,
+  integrated with the chosen method; the controller is evaluated at every stage.
+* ``"sampled"``: the controller runs every ``control_substeps`` plant steps; its command is held
+  (zero-order hold) over those sub-steps and its internal state advances by forward Euler over the
+  control period. With ``delay_steps = n`` the command applied is the one computed n periods
+  earlier (a transport delay; before t = 0 the vehicle flew the command of t = 0).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad.plant import disturbances, rotors, sensors
+from jaxquad.plant.disturbances import Disturbance
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative, saturate
+from jaxquad.plant.rotors import Rotors
+from jaxquad.plant.sensors import SensorNoise
+from jaxquad.plant.truth_model import TruthModel, true_parameters
+from jaxquad.plant.vehicle import Vehicle
+from jaxquad.sim.config import SimConfig
+from jaxquad.sim.integrators import INTEGRATORS
+
+__all__ = [
+    "ClosedLoop",
+    "LoopState",
+    "Plant",
+    "actuate",
+    "closed_loop_field",
+    "control_step",
+    "initial_state",
+    "plant_field",
+]
+
+
+class Plant(NamedTuple):
+    """The true vehicle and what the controller cannot know about it.
+
+    Attributes:
+        vehicle: Vehicle, nominal parameters and limits.
+        truth: TruthModel, the variation of mass and inertia.
+        disturbance: optional Disturbance, external force and torque (None: none).
+        sensors: optional SensorNoise, errors in what the controller sees (None: exact).
+        rotors: optional Rotors, the rotor model between command and vehicle (None: the command's
+            thrust and torque act directly, within ``vehicle.max_thrust`` and ``max_torque``).
+    """
+
+    vehicle: Vehicle
+    truth: TruthModel
+    disturbance: Disturbance | None = None
+    sensors: SensorNoise | None = None
+    rotors: Rotors | None = None
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """What stays fixed over a run: the ``controller`` (Controller), its ``gains`` pytree, the ``plant``
+    (Plant), the reference pytree ``ref`` (trajectories.Reference) and the ``config`` (SimConfig)."""
+
+    controller: Any
+    config: SimConfig
+    gains: Any
+    plant: Plant
+    ref: Any
+
+
+class LoopState(NamedTuple):
+    """The state a rollout advances: ``plant`` (PlantState), ``controller`` (the law's state pytree) and
+    ``queue``, the commands in flight (a Command with a leading axis of ``delay_steps``, oldest first;
+    ``()`` without a delay)."""
+
+    plant: PlantState
+    controller: Any
+    queue: Any = ()
+
+
+def actuate(loop: ClosedLoop, x: PlantState, command: Command):
+    """What the vehicle applies for ``command`` at state ``x`` (module docstring).
+
+    Returns:
+        the applied Command (thrust () [N], torque Vector3 {B} [N m]), the rotor speeds' rate (tuple of
+        four () [rad/s²]; None without a rotor model) and a () flag, 1.0 where a limit acted.
+    """
+    plant = loop.plant
+    if plant.rotors is None:
+        applied, saturated = saturate(command, plant.vehicle.max_thrust, plant.vehicle.max_torque)
+        return applied, None, saturated
+    speeds_command, saturated = rotors.mix(plant.rotors, command, loop.config.mixer_smoothing)
+    return (
+        rotors.wrench(plant.rotors, x.rotor_speed),
+        rotors.motor_rate(plant.rotors, x.rotor_speed, speeds_command),
+        saturated,
+    )
+
+
+def plant_field(loop: ClosedLoop, x: PlantState, command: Command, t):
+    """The true plant's ``ẋ`` (PlantState of rates) under ``command`` at time ``t`` [s], with the
+    actuation ``(applied Command, saturation flag ())`` as aux: the true m(t), J(t), J̇(t), the
+    disturbance's force and torque, and the rotor speeds' rate."""
+    vehicle = loop.plant.vehicle
+    applied, rotor_rate, saturated = actuate(loop, x, command)
+    mass, inertia, inertia_rate = true_parameters(loop.plant.truth, vehicle.mass, vehicle.inertia, t)
+    external = None if loop.plant.disturbance is None else disturbances.at(loop.plant.disturbance, t)
+    rate = plant_derivative(x, applied, mass, inertia, inertia_rate, vehicle.gravity, external)
+    return rate._replace(rotor_speed=rotor_rate), (applied, saturated)
+
+
+def _measured(errors, x: PlantState) -> PlantState:
+    """What the controller sees of ``x``: ``x`` itself, or ``x`` corrupted by the sensor ``errors``."""
+    return x if errors is None else sensors.apply(errors, x)
+
+
+def closed_loop_field(loop: ClosedLoop, errors, y, t):
+    """``(ẋ, ċ)`` of ``y = (x, c)`` (PlantState, controller state) at time ``t`` [s]: the plant under the
+    controller's command, ``c`` by the controller's state rate; aux ``((applied Command, saturation
+    flag), Diagnostics)``. ``errors``: the step's sensor errors (``sensors.Errors``; None: exact)."""
+    x, c = y
+    command, c_rate, diagnostics = loop.controller.step(loop.gains, c, _measured(errors, x), loop.ref, t)
+    x_rate, actuation = plant_field(loop, x, command, t)
+    return (x_rate, c_rate), (actuation, diagnostics)
+
+
+def _continuous_step(loop: ClosedLoop, errors, y: LoopState, t):
+    """One integrator step of ``closed_loop_field`` over ``dt``."""
+    integrate = INTEGRATORS[loop.config.integrator]
+    field = functools.partial(closed_loop_field, loop, errors)
+    (x, c), aux = integrate(field, (y.plant, y.controller), t, loop.config.dt)
+    return y._replace(plant=x, controller=c), aux
+
+
+def _sampled_step(loop: ClosedLoop, errors, y: LoopState, t):
+    """One control period: the command (delayed through the queue), held over ``control_substeps``
+    plant steps; the controller's state by forward Euler over the period."""
+    config = loop.config
+    integrate = INTEGRATORS[config.integrator]
+    x, c, queue = y
+    command, c_rate, diagnostics = loop.controller.step(loop.gains, c, _measured(errors, x), loop.ref, t)
+    if config.delay_steps:  # apply the command of delay_steps periods ago; queue the new one
+        command, queue = (
+            jax.tree.map(lambda q: q[0], queue),
+            jax.tree.map(lambda q, new: jnp.concatenate([q[1:], new[None]]), queue, command),
+        )
+    applied, _, saturated = actuate(loop, x, command)  # logged: what acts at the start of the period
+
+    def substep(i, x):
+        held = lambda x, s: plant_field(loop, x, command, s)
+        return integrate(held, x, t + i.astype(t.dtype) * config.dt, config.dt)[0]
+
+    x = jax.lax.fori_loop(0, config.control_substeps, substep, x)
+    c = jax.tree.map(lambda a, b: a + config.step * b, c, c_rate)
+    return LoopState(x, c, queue), ((applied, saturated), diagnostics)
+
+
+def control_step(loop: ClosedLoop, errors, y: LoopState, t):
+    """One step (one control period) from ``y`` at ``t`` [s] in the config's mode (module docstring).
+
+    Returns:
+        the next LoopState (not renormalised) and ``((applied Command, saturation flag ()), Diagnostics)``
+        at the start of the step.
+    """
+    if loop.config.mode == "continuous":
+        return _continuous_step(loop, errors, y, t)
+    return _sampled_step(loop, errors, y, t)
+
+
+def initial_state(loop: ClosedLoop, x0: PlantState) -> LoopState:
+    """The LoopState at t = 0: ``x0``, the controller's ``init`` and, with a delay in sampled mode, a
+    queue holding the command of t = 0 (what the vehicle flew before t = 0)."""
+    c0 = loop.controller.init(loop.gains)
+    queue0 = ()
+    if loop.config.mode == "sampled" and loop.config.delay_steps:
+        first = loop.controller.step(loop.gains, c0, x0, loop.ref, jnp.zeros((), x0.pos.x.dtype))[0]
+        queue0 = jax.tree.map(lambda a: jnp.repeat(a[None], loop.config.delay_steps, axis=0), first)
+    return LoopState(x0, c0, queue0)

@@ -1,0 +1,48 @@
+"""``Simulator``: jitted single and batched rollouts of one controller and one SimConfig."""
+
+from __future__ import annotations
+
+import jax
+
+from jaxquad.sim.config import SimConfig
+from jaxquad.sim.time_loop import Result, rollout
+
+__all__ = ["Simulator"]
+
+
+class Simulator:
+    """Jitted rollouts of one controller and one SimConfig, traced once per input structure.
+
+    ``run(gains, plant, ref, x0)`` simulates one sample; ``run_batch`` the same with a leading
+    sample axis on the arguments named in ``batch_axes`` (default: ``plant`` and ``x0``), as one
+    ``vmap``. New gains, samples or initial states reuse the compiled code (``compilations``).
+    """
+
+    def __init__(self, controller, config: SimConfig, batch_axes=("plant", "x0")):
+        self.controller = controller
+        self.config = config
+        names = ("gains", "plant", "ref", "x0")
+        unknown = set(batch_axes) - set(names)
+        if unknown:
+            raise ValueError(f"batch_axes = {sorted(unknown)}: accepted names are {', '.join(names)}")
+        in_axes = tuple(0 if name in batch_axes else None for name in names)
+
+        def single(gains, plant, ref, x0):
+            return rollout(controller, config, gains, plant, ref, x0)
+
+        self._single = jax.jit(single)
+        self._batch = jax.jit(jax.vmap(single, in_axes=in_axes))
+
+    @property
+    def compilations(self) -> int:
+        """Programs compiled so far for ``run`` and ``run_batch`` together: one per input structure
+        (shapes, dtypes, tree structure) seen, read from the jitted functions' caches."""
+        return self._single._cache_size() + self._batch._cache_size()
+
+    def run(self, gains, plant, ref, x0) -> Result:
+        """One sample."""
+        return self._single(gains, plant, ref, x0)
+
+    def run_batch(self, gains, plant, ref, x0) -> Result:
+        """A batch: leading axis on the arguments of ``batch_axes``."""
+        return self._batch(gains, plant, ref, x0)

@@ -1,0 +1,248 @@
+"""The time loop of a rollout: one ``lax.scan`` over steps, each a ``closed_loop.control_step``, with
+the per-step record, the metrics sample and the divergence check.
+
+A step is one control period (= dt in continuous mode). Values are logged at the start of each
+step. The quaternion is renormalised after each step.
+
+Divergence: a sample whose next state is non-finite, or whose logged values leave the bounds of
+``SimConfig`` (position error, speed, body rate), is flagged with the time of that step. From then
+on its state is frozen, its integrator is fed the initial state (so no NaN can arise, not even in
+a gradient), its metrics stop accumulating and its logged values are NaN.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad.math import quaternion as quat
+from jaxquad.math.vector import Vector3, norm, where
+from jaxquad.plant import sensors
+from jaxquad.plant.dynamics import PlantState
+from jaxquad.sim import metrics as metrics_lib
+from jaxquad.sim.closed_loop import ClosedLoop, LoopState, Plant, control_step, initial_state
+from jaxquad.sim.config import SimConfig
+
+__all__ = ["Result", "Trajectory", "rollout"]
+
+
+class Trajectory(NamedTuple):
+    """Logged values, leading axis time (R records); frames and units as in their sources.
+
+    t (R,) [s]; pos, vel (R, 3) {I}; quat (R, 4); omega (R, 3) {B}; pos_des (R, 3); quat_des (R, 4);
+    omega_des (R, 3); thrust (R,) [N]; torque (R, 3) [N m] (applied: after the limits, or those of the
+    rotor speeds); psi_hat, Lambda_hat (R, 3) (the controller's ``estimates``); s_bar (R, 3);
+    att_err (R,) [rad]; guard (R,) flag; saturated (R,) flag (a thrust, torque or rotor-speed limit
+    acted); rotor_speed (R, 4) [rad/s] (zeros without a rotor model). Inside the scan a record holds
+    the component form (Vector3, Quaternion); ``rollout`` stacks the components once, after the scan.
+    """
+
+    t: jnp.ndarray
+    pos: jnp.ndarray
+    vel: jnp.ndarray
+    quat: jnp.ndarray
+    omega: jnp.ndarray
+    pos_des: jnp.ndarray
+    quat_des: jnp.ndarray
+    omega_des: jnp.ndarray
+    thrust: jnp.ndarray
+    torque: jnp.ndarray
+    psi_hat: jnp.ndarray
+    Lambda_hat: jnp.ndarray
+    s_bar: jnp.ndarray
+    att_err: jnp.ndarray
+    guard: jnp.ndarray
+    saturated: jnp.ndarray
+    rotor_speed: jnp.ndarray
+
+
+class Result(NamedTuple):
+    """``trajectory`` (Trajectory or None when nothing is logged) and ``metrics`` (Metrics)."""
+
+    trajectory: Trajectory | None
+    metrics: metrics_lib.Metrics
+
+
+class _Carry(NamedTuple):
+    y: LoopState
+    acc: metrics_lib.Accumulator
+    diverged: jnp.ndarray
+    diverge_time: jnp.ndarray
+
+
+def _all_finite(tree):
+    """True when every element of every leaf is finite: one sum, which any NaN or inf poisons."""
+    return jnp.isfinite(sum(jnp.sum(x) for x in jax.tree.leaves(tree)))
+
+
+def _divisor_at_most(n: int, limit: int) -> int:
+    """The largest divisor of ``n`` that is at most ``limit``."""
+    return max(d for d in range(1, min(n, limit) + 1) if n % d == 0)
+
+
+def _renormalize(y: LoopState) -> LoopState:
+    return y._replace(plant=y.plant._replace(quat=quat.normalize(y.plant.quat)))
+
+
+def _estimates(loop: ClosedLoop, c, dtype):
+    """The controller's two logged estimates (``Controller.estimates``), in the run's dtype."""
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype), loop.controller.estimates(c))
+
+
+def _diverging(config: SimConfig, y_next: LoopState, pos_err):
+    """() bool: ``y_next`` is not finite or a divergence bound of ``config`` is exceeded."""
+    x_next = y_next.plant
+    bad = jnp.logical_not(_all_finite(y_next))  # a non-finite command or rate reaches y_next
+    bad = bad | (norm(pos_err) > config.max_position_error)
+    return bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
+
+
+def _record(loop: ClosedLoop, k, t, y: LoopState, actuation, diag):
+    """The metrics Sample and the Trajectory record (component form) of step ``k`` at time ``t``."""
+    x, c = y.plant, y.controller
+    dtype = t.dtype
+    command, saturated = actuation
+    position_estimate, attitude_estimate = _estimates(loop, c, dtype)
+    pos_err = x.pos - diag.pos_des  # the true tracking errors
+    att_err = quat.angle(quat.multiply(quat.conjugate(diag.quat_des), x.quat))
+    speed, rate = norm(x.vel), norm(x.omega)
+    sample = metrics_lib.Sample(
+        k, pos_err, att_err, command.thrust, command.torque, diag.s_bar, diag.guard, speed, rate, saturated
+    )
+    rotor_speed = tuple(jnp.zeros(4, dtype) if x.rotor_speed is None else x.rotor_speed)
+    record = Trajectory(
+        t,
+        x.pos,
+        x.vel,
+        x.quat,
+        x.omega,
+        diag.pos_des,
+        diag.quat_des,
+        diag.omega_des,
+        command.thrust,
+        command.torque,
+        position_estimate,
+        attitude_estimate,
+        diag.s_bar,
+        att_err,
+        diag.guard,
+        saturated,
+        rotor_speed,
+    )
+    return sample, record
+
+
+def _step(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
+    """One step of the scan: ``(next carry, record (Trajectory, component form), valid () bool)``."""
+    t = k.astype(y0.plant.pos.x.dtype) * loop.config.step
+    y_in = where(carry.diverged, y0, carry.y)
+    errors = None if loop.plant.sensors is None else sensors.draw(loop.plant.sensors, k, t.dtype)
+    y_next, (actuation, diag) = control_step(loop, errors, y_in, t)
+    y_next = _renormalize(y_next)
+    sample, record = _record(loop, k, t, y_in, actuation, diag)
+    bad = _diverging(loop.config, y_next, sample.pos_err)
+    valid = jnp.logical_not(carry.diverged)
+    diverged = carry.diverged | bad
+    carry = _Carry(
+        y=where(diverged, carry.y, y_next),
+        acc=metrics_lib.accumulate(carry.acc, sample, loop.config.window, valid),
+        diverged=diverged,
+        diverge_time=jnp.where(valid & bad, t, carry.diverge_time),
+    )
+    return carry, record, valid
+
+
+def _step_row(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
+    """``_step`` with its record as one row of leaves (one store per step), NaN after a divergence."""
+    carry, record, valid = _step(loop, y0, carry, k)
+    return carry, jnp.where(valid, jnp.stack(jax.tree.leaves(record), axis=-1), jnp.nan)
+
+
+def _unlogged(step, carry, ks):
+    """The steps ``ks`` (an int array), keeping no record."""
+    return jax.lax.scan(lambda c, k: (step(c, k)[0], None), carry, ks)[0]
+
+
+def _logged_block(step, block: int, carry, r):
+    """Record ``r``: its first step logged, the following ``block − 1`` unlogged."""
+    ks = r * block + jnp.arange(block)
+    carry, row = step(carry, ks[0])
+    return _unlogged(step, carry, ks[1:]), row
+
+
+def _chunk(step, config: SimConfig, per_chunk: int, progress, carry, chunk):
+    """Chunk ``chunk`` of ``per_chunk`` records; reports its first step index to ``progress``."""
+    block = max(config.log_every, 1)
+    if progress is not None:
+        jax.debug.callback(progress, chunk * per_chunk * block)
+    records = chunk * per_chunk + jnp.arange(per_chunk)
+    if config.log_every > 0:
+        return jax.lax.scan(functools.partial(_logged_block, step, block), carry, records)
+    return _unlogged(step, carry, records), None
+
+
+def _scan(step, config: SimConfig, carry, progress):
+    """The whole run: ``(final carry, rows (R, leaves) or None)``.
+
+    Time is split into chunks (progress is reported once per chunk) of records (one logged step
+    followed by ``log_every − 1`` unlogged ones); without logging a chunk is a plain scan.
+    """
+    n_records = config.n_steps // max(config.log_every, 1)
+    n_chunks = _divisor_at_most(n_records, 100)
+    # and per chunk: reverse mode keeps one carry per chunk plus one chunk's steps
+    chunk = jax.checkpoint(functools.partial(_chunk, step, config, n_records // n_chunks, progress))
+    carry, rows = jax.lax.scan(chunk, carry, jnp.arange(n_chunks))
+    return carry, None if rows is None else rows.reshape((n_records, -1))
+
+
+def _stacked(field):
+    """A record field after the scan: Vector3, Quaternion and tuple components stacked on a last axis."""
+    if isinstance(field, (Vector3, quat.Quaternion)):
+        return field.stack()
+    if isinstance(field, tuple):
+        return jnp.stack(field, axis=-1)
+    return field
+
+
+def _trajectory(rows, structure) -> Trajectory:
+    """The Trajectory of the rows (R, leaves) of records of tree structure ``structure``."""
+    fields = jax.tree.unflatten(structure, [rows[:, i] for i in range(rows.shape[1])])
+    return Trajectory(*(_stacked(f) for f in fields))
+
+
+def rollout(
+    controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantState, progress: Callable | None = None
+) -> Result:
+    """Simulate one sample of the closed loop (module docstring); pure and jit/vmap/grad-able.
+
+    Args:
+        controller: Controller(init, step).
+        config: SimConfig (static).
+        gains: the controller's gains pytree.
+        plant: Plant, the truth.
+        ref: the reference pytree (trajectories.Reference).
+        x0: PlantState at t = 0 (component form).
+        progress: optional host function ``progress(step_index)``, called at the start of each of
+            (up to) 100 equal chunks of the run.
+
+    Returns:
+        Result(trajectory, metrics).
+    """
+    dtype = x0.pos.x.dtype
+    loop = ClosedLoop(controller, config, gains, plant, ref)
+    y0 = initial_state(loop, x0)
+    carry0 = _Carry(y0, metrics_lib.init_accumulator(dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
+    # reverse mode stores only the carry per step and recomputes the rest
+    step = jax.checkpoint(functools.partial(_step_row, loop, y0))
+    carry, rows = _scan(step, config, carry0, progress)
+    trajectory = None
+    if rows is not None:  # the record's tree structure, from an abstract evaluation of one step
+        structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, y0, carry0, jnp.int32(0))[1]))
+        trajectory = _trajectory(rows, structure)
+    final_estimates = _estimates(loop, carry.y.controller, dtype)
+    metrics = metrics_lib.finalize(carry.acc, config.window, *final_estimates, carry.diverged, carry.diverge_time)
+    return Result(trajectory=trajectory, metrics=metrics)
