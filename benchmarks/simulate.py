@@ -273,7 +273,7 @@ def worker(precision: str, mode: str) -> dict:
                 "run_all_s": times,
                 "repeats": plan["batch_repeats"],
                 "sample_steps_per_s": size * steps / best,
-                "traces": sim.trace_count,
+                "compilations": sim.compilations,
                 "diverged": int(np.sum(np.asarray(result.metrics.diverged))),
             }
         )

@@ -50,11 +50,12 @@ def test_batch_equals_single_runs(short):
 def test_traced_once_across_new_gains_and_samples(short):
     setup, sim = short
     sim.run(setup.gains, setup.plant, setup.reference, setup.x0)
-    traces = sim.trace_count
+    compiled = sim.compilations
+    assert compiled >= 1  # the count sees the first compilation
     for seed in range(3):
         (gains, plants, x0s), _ = _samples(setup, 1, seed)
         sim.run(gains[0], plants[0], setup.reference, x0s[0])
-    assert sim.trace_count == traces
+    assert sim.compilations == compiled
 
 
 def test_progress_reporting_does_not_change_the_result(short):

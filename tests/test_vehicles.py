@@ -111,7 +111,7 @@ def flights(presets):
                 _row(result.trajectory._asdict(), slice(None)),
                 {k: np.asarray(v) for k, v in result.metrics._asdict().items()},
             )
-    assert sim.trace_count == 1
+    assert sim.compilations == 1
     return out
 
 
