@@ -20,9 +20,10 @@ from scipy.integrate import solve_ivp
 from jaxquad.config import scenario
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
-from jaxquad.plant.dynamics import Command, PlantState, plant_derivative, saturate
+from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
 from jaxquad.plant.truth_model import paper_truth, true_parameters
 from jaxquad.plant.vehicle import paper_vehicle
+from jaxquad.sim.closed_loop import ClosedLoop, closed_loop_field
 from jaxquad.sim.integrators import euler_step, rk4_step
 
 F64 = jnp.float64
@@ -128,7 +129,7 @@ def test_euler_is_first_order_on_the_plant(plant_reference):
 
 
 # ---------------------------------------------------------------------------------------------
-# (b), (c) The closed loop of the paper scenario, written as rollout.closed_loop writes it.
+# (b), (c) The closed loop of the paper scenario: the rollout's own field, sim.closed_loop.closed_loop_field.
 
 # 3 s rather than 5 s keeps this file fast: every non-smooth event of these runs happens before
 # t = 2.8 s, after which the loop contracts; the final errors at 3 s and 5 s agree to 1 % (measured).
@@ -147,7 +148,8 @@ def _options(switching, rho_patch):
 
 @functools.cache
 def closed_loop(switching, rho_patch):
-    """Jitted flat closed-loop field ``(p, t, y) -> ẏ`` and RK4 integrator ``(p, y0, dt, n) -> y_n``.
+    """Jitted flat closed-loop field ``(p, t, y) -> ẏ`` and RK4 integrator ``(p, y0, dt, n) -> y_n``
+    of ``closed_loop_field`` (exact measurements, no renormalisation of the quaternion).
 
     ``p`` holds gains, plant and reference as one flat vector, so cases that differ only in those
     share one compilation per set of static options.
@@ -159,12 +161,7 @@ def closed_loop(switching, rho_patch):
 
     def field(p, y, t):
         gains, plant, ref = unravel_p(p)
-        vehicle = plant.vehicle
-        x, c = y
-        command, c_rate, diag = controller.step(gains, c, x, ref, t)
-        command, _ = saturate(command, vehicle.max_thrust, vehicle.max_torque)
-        mass, inertia, inertia_rate = true_parameters(plant.truth, vehicle.mass, vehicle.inertia, t)
-        return (plant_derivative(x, command, mass, inertia, inertia_rate, vehicle.gravity), c_rate), diag
+        return closed_loop_field(ClosedLoop(controller, setup.config, gains, plant, ref), None, y, t)
 
     flat_field = jax.jit(lambda p, t, y: ravel_pytree(field(p, unravel_y(y), t)[0])[0])
 
