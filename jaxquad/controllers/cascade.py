@@ -19,9 +19,9 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.controllers.thrust_vector import thrust_vector
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant.dynamics import Command
@@ -71,13 +71,10 @@ class DesiredAttitude(NamedTuple):
 def _position_loop(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t):
     """Q_d of the position loop at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux."""
     pos, vel, psi_hat, _, _ = y
-    pos_opts = options.position
-    pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
-    accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel, ref_acc, pos_opts.law)
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, pos_opts.max_tilt, pos_opts.vertical_margin)
-    thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, pos_opts.attitude_command)
-    q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
-    return q_des, (thrust, vel_err, pos_des, guard)
+    opts = options.position
+    law = lambda r: qabc.virtual_control(gains.position, psi_hat, pos - r.pos, vel, r.vel, r.acc, opts.law)
+    target, vel_err = thrust_vector(vehicle, opts, law, ref, t, opts.attitude_command)
+    return target.quat_des, (target.thrust, vel_err, target.pos_des, target.guard)
 
 
 def desired_attitude(

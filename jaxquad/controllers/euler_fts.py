@@ -40,12 +40,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.controllers.thrust_vector import thrust_vector
 from jaxquad.math import euler
 from jaxquad.math.smooth import fractional_power, safe_sqrt, switch
-from jaxquad.math.vector import Vector3, cross, norm
+from jaxquad.math.vector import Vector3, cross
 from jaxquad.plant.dynamics import Command
 
 __all__ = [
@@ -109,15 +109,14 @@ def _desired_angles(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, 
     """η_d at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux (module docstring)."""
     pos, vel, psi_hat, _, _ = y
     opts = options.position
-    pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
-    accel, vel_err = qabc.virtual_control(gains.position, psi_hat, pos - pos_des, vel, ref_vel, ref_acc, opts.law)
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, opts.max_tilt, opts.vertical_margin)
+    law = lambda r: qabc.virtual_control(gains.position, psi_hat, pos - r.pos, vel, r.vel, r.acc, opts.law)
+    target, vel_err = thrust_vector(vehicle, opts, law, ref, t)  # ℑ = m0 ‖g e3 − F‖; Q_d unused
+    accel, yaw = target.accel, target.yaw
     up = Vector3(-accel.x, -accel.y, vehicle.gravity - accel.z)  # g e3 − F = (ℑ/m0) b
-    yaw = trajectories.yaw(ref, t)
     cy, sy = jnp.cos(yaw), jnp.sin(yaw)
     bx, by = cy * up.x + sy * up.y, cy * up.y - sy * up.x  # Rz(−ψ_d)(g e3 − F); b'_z = g − F_z ≥ δ
     eta_des = Vector3(jnp.arctan2(-by, safe_sqrt(bx * bx + up.z * up.z)), jnp.arctan2(bx, up.z), yaw)
-    return eta_des, (vehicle.mass * norm(up), vel_err, pos_des, guard)
+    return eta_des, (target.thrust, vel_err, target.pos_des, target.guard)
 
 
 def desired_euler(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, ref, t):

@@ -22,10 +22,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import trajectories
 from jaxquad.controllers import qabc, qasmc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.math import quaternion as quat
+from jaxquad.controllers.thrust_vector import ThrustVector, thrust_vector
 from jaxquad.math.vector import Vector3
 from jaxquad.plant.dynamics import Command
 
@@ -56,8 +55,8 @@ class PIDState(NamedTuple):
     integral: Vector3
 
 
-def position_command(vehicle, options: qabc.GuardOptions, gains: PIDGains, integral, pos, vel, ref, t):
-    """Thrust ℑ () [N], Q_d (Quaternion), F (Vector3) [m/s²], p_d (Vector3) [m] and the guard flag ().
+def position_command(vehicle, options: qabc.GuardOptions, gains: PIDGains, integral, pos, vel, ref, t) -> ThrustVector:
+    """The ThrustVector (ℑ, Q_d, F, p_d, guard) of the position PID (module docstring).
 
     Args:
         vehicle: the nominal Vehicle (m0, g).
@@ -66,12 +65,8 @@ def position_command(vehicle, options: qabc.GuardOptions, gains: PIDGains, integ
         integral: Vector3, ξ [m s]; pos: Vector3, p in {I} [m]; vel: Vector3, v in {I} [m/s].
         ref: trajectories.Reference; t: () time [s].
     """
-    pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
-    accel = ref_acc - gains.kp * (pos - pos_des) - gains.kd * (vel - ref_vel) - gains.ki * integral
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options.max_tilt, options.vertical_margin)
-    thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, "corrected")
-    q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
-    return thrust, q_des, accel, pos_des, guard
+    law = lambda r: (r.acc - gains.kp * (pos - r.pos) - gains.kd * (vel - r.vel) - gains.ki * integral, None)
+    return thrust_vector(vehicle, options, law, ref, t)[0]
 
 
 def rate_setpoint(gains: PIDGains, q, q_des) -> Vector3:
@@ -102,14 +97,14 @@ def pid(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller
         return PIDState(integral=jax.tree.map(jnp.zeros_like, gains.kp))
 
     def step(gains: PIDGains, state: PIDState, x, ref, t):
-        thrust, q_des, _, pos_des, guard = position_command(
-            vehicle, options, gains, state.integral, x.pos, x.vel, ref, t
-        )
-        omega_setpoint = rate_setpoint(gains, x.quat, q_des)
+        target = position_command(vehicle, options, gains, state.integral, x.pos, x.vel, ref, t)
+        omega_setpoint = rate_setpoint(gains, x.quat, target.quat_des)
         torque = attitude_torque(gains, vehicle.inertia, x.omega, omega_setpoint)
         zero = jax.tree.map(jnp.zeros_like, x.omega)
-        diagnostics = Diagnostics(pos_des=pos_des, quat_des=q_des, omega_des=omega_setpoint, s_bar=zero, guard=guard)
-        return Command(thrust=thrust, torque=torque), PIDState(integral=x.pos - pos_des), diagnostics
+        diagnostics = Diagnostics(
+            pos_des=target.pos_des, quat_des=target.quat_des, omega_des=omega_setpoint, s_bar=zero, guard=target.guard
+        )
+        return Command(thrust=target.thrust, torque=torque), PIDState(integral=x.pos - target.pos_des), diagnostics
 
     def estimates(state: PIDState):
         return state.integral, jax.tree.map(jnp.zeros_like, state.integral)

@@ -36,9 +36,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.controllers.thrust_vector import thrust_vector
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3, cross, dot
 from jaxquad.plant.dynamics import Command, translational_acceleration
@@ -118,15 +118,12 @@ def attitude_target(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref
         guard ().
     """
     pos, vel, q, _ = y
-    pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
-    accel = ref_acc - (gains.k_x * (pos - pos_des) + gains.k_v * (vel - ref_vel)) / vehicle.mass
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options.max_tilt, options.vertical_margin)
-    _, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, "corrected")
-    q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
-    lift = -accel
+    law = lambda r: (r.acc - (gains.k_x * (pos - r.pos) + gains.k_v * (vel - r.vel)) / vehicle.mass, None)
+    target, _ = thrust_vector(vehicle, options, law, ref, t)
+    lift = -target.accel
     lift = lift._replace(z=lift.z + vehicle.gravity)  # g e3 − F = −A/m0
     thrust = vehicle.mass * dot(lift, quat.thrust_direction(q))
-    return q_des, (thrust, accel, pos_des, guard)
+    return target.quat_des, (thrust, target.accel, target.pos_des, target.guard)
 
 
 def nominal_field(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref, t):
