@@ -67,7 +67,7 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
             x, c = y
             command, c_rate, diag = ctrl.step(gains, c, x, setup.reference, time)
             xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, components(np.zeros(3)), vehicle.gravity)
-            return diag.s_bar, ((xdot, c_rate), diag)
+            return diag.surface, ((xdot, c_rate), diag)
 
         s_bar, (ydot, diag) = s_bar_and_field((x, state), t)
         q_err = quat.multiply(quat.conjugate(diag.quat_des), x.quat)

@@ -55,7 +55,7 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
         x, c = y
         command, c_rate, diag = ctrl.step(gains, c, x, setup.reference, t)
         xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, zero, vehicle.gravity)
-        return diag.s_bar, ((xdot, c_rate), diag)
+        return diag.surface, ((xdot, c_rate), diag)
 
     @jax.jit
     def surface_and_rate(y, t):

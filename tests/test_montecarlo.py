@@ -15,7 +15,7 @@ import pytest
 from scipy import stats
 
 from jaxquad.config import scenario, schema
-from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.metrics import Metrics, named_arrays
 from jaxquad.sim.rollout import Simulator
 from jaxquad.studies import montecarlo
 
@@ -105,7 +105,7 @@ def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study)
     # The same study without the breaking gains: every other sample is bitwise the same.
     clean = montecarlo.montecarlo(scenario.load(overrides=SHORT + DISTRIBUTIONS), N, SEED, chunk_size=CHUNK)
     assert not clean.columns["diverged"].any()
-    for name in Metrics._fields + montecarlo.SERIES:
+    for name in tuple(n for n in columns if n.split(".")[0] in Metrics._fields) + montecarlo.SERIES:
         np.testing.assert_array_equal(columns[name][~breaking], clean.columns[name][~breaking], err_msg=name)
 
 
@@ -160,7 +160,7 @@ def test_a_sample_alone_gives_the_studys_metrics(study):
     for k in (int(np.argmax(columns["diverged"])), int(np.argmin(columns["diverged"]))):
         one = montecarlo.sample_setup(record, setup, k)
         metrics = simulator.run(one.gains, one.plant, one.reference, one.x0).metrics
-        for name, value in metrics._asdict().items():
+        for name, value in named_arrays(metrics).items():
             np.testing.assert_allclose(value, columns[name][k], rtol=0, atol=1e-10, err_msg=f"sample {k}: {name}")
 
 
@@ -246,7 +246,14 @@ def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sampl
     assert proc.returncode == 0, proc.stderr
     single = json.loads((tmp_path / "mc" / f"sample_{k}" / "summary.json").read_text())
     assert single["dtype"] == "float64" and single["study"]["sample"] == k
-    for name in ("pos_rms", "pos_rms_window", "att_rms_window_deg", "thrust_peak", "torque_peak", "psi_hat_final"):
+    for name in (
+        "pos_rms",
+        "pos_rms_window",
+        "att_rms_window_deg",
+        "thrust_peak",
+        "torque_peak",
+        "estimates_final.psi_hat",
+    ):
         np.testing.assert_allclose(single["metrics"][name], result.columns[name][k], rtol=0, atol=1e-10)
     assert (tmp_path / "mc" / f"sample_{k}" / "errors.png").is_file()
 

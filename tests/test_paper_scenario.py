@@ -29,8 +29,8 @@ def test_reference_numbers(paper_and_nominal):
     assert not m.diverged
     assert float(m.guard_fraction) == 0.0  # the singularity guard never acts in this scenario
     np.testing.assert_allclose(m.thrust_peak, 91.0, rtol=0.02)
-    np.testing.assert_allclose(m.psi_hat_final, [3.44, 5.20, 5.93], rtol=0.02)
-    np.testing.assert_allclose(m.Lambda_hat_final, [1.55, 1.33, 1.35], rtol=0.02)
+    np.testing.assert_allclose(m.estimates_final.psi_hat, [3.44, 5.20, 5.93], rtol=0.02)
+    np.testing.assert_allclose(m.estimates_final.Lambda_hat, [1.55, 1.33, 1.35], rtol=0.02)
     np.testing.assert_allclose(m.torque_peak, [111.0, 78.0, 38.0], rtol=0.02)
     np.testing.assert_allclose(m.pos_rms_window_axis[2], 0.330, rtol=0.025)
     np.testing.assert_allclose(m.pos_rms_window, 0.330, rtol=0.025)

@@ -65,7 +65,7 @@ def test_integral_removes_the_offset_of_a_constant_mass_mismatch(with_integral):
     if with_integral:
         assert abs(z_err) < 1e-6
         np.testing.assert_allclose(
-            float(result.metrics.psi_hat_final[2]), gravity_excess / float(gains.ki.z), rtol=1e-6
+            float(result.metrics.estimates_final.integral[2]), gravity_excess / float(gains.ki.z), rtol=1e-6
         )
     else:
         np.testing.assert_allclose(z_err, gravity_excess / float(gains.kp.z), rtol=0, atol=1e-6)
@@ -111,4 +111,4 @@ def test_default_gains_fly_the_paper_scenario(paper_setup):
     )
     assert not bool(metrics.diverged)
     assert float(metrics.pos_rms_window) < 0.5
-    assert np.all(np.isfinite(np.asarray(metrics.psi_hat_final)))  # ξ, the integral state
+    assert np.all(np.isfinite(np.asarray(metrics.estimates_final.integral)))  # ξ, the integral state

@@ -9,6 +9,7 @@ import pytest
 from components import components
 
 from jaxquad.config import scenario
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Plant, Simulator, rollout
 
 HORIZON = 2.0
@@ -78,7 +79,7 @@ def test_progress_reporting_does_not_change_the_result(short):
 def test_streamed_metrics_equal_numpy_on_the_trajectory(short):
     setup, sim = short
     result = sim.run(setup.gains, setup.plant, setup.reference, setup.x0)
-    traj = {k: np.asarray(v) for k, v in result.trajectory._asdict().items()}
+    traj = named_arrays(result.trajectory)
     m = result.metrics
     err = traj["pos"] - traj["pos_des"]
     window = traj["t"] >= HORIZON - 1.0 - 1e-9
@@ -93,9 +94,10 @@ def test_streamed_metrics_equal_numpy_on_the_trajectory(short):
     np.testing.assert_allclose(m.torque_rms, np.sqrt(np.mean(traj["torque"] ** 2, axis=0)), rtol=1e-12)
     tv = np.sum(np.abs(np.diff(traj["torque"][window], axis=0)), axis=0) / 1.0
     np.testing.assert_allclose(m.torque_variation_rate, tv, rtol=1e-10)
-    s = traj["s_bar"][window]
-    np.testing.assert_allclose(m.s_bar_flip_rate, np.sum(s[1:] * s[:-1] < 0) / 1.0, rtol=1e-12)
-    np.testing.assert_allclose(m.psi_hat_final, traj["psi_hat"][-1], rtol=1e-3)
+    s = traj["surface"][window]
+    np.testing.assert_allclose(m.surface_flip_rate, np.sum(s[1:] * s[:-1] < 0) / 1.0, rtol=1e-12)
+    np.testing.assert_allclose(m.estimates_final.psi_hat, traj["estimates.psi_hat"][-1], rtol=1e-3)
+    np.testing.assert_allclose(m.estimates_final.Lambda_hat, traj["estimates.Lambda_hat"][-1], rtol=1e-3)
 
 
 def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
@@ -111,8 +113,8 @@ def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
     traj = bad.trajectory
     before = np.asarray(traj.t) < t_div
     assert before.sum() > 0
-    for name, values in traj._asdict().items():
-        assert np.all(np.isfinite(np.asarray(values)[before])), name
+    for name, values in named_arrays(traj).items():
+        assert np.all(np.isfinite(values[before])), name
     assert all(np.all(np.isfinite(np.asarray(v))) for v in bad.metrics[:-1])
     both = jax.tree.map(lambda a, b: jnp.stack([a, b]), broken.gains, paper_setup.gains)
     batch = sim.run_batch(both, broken.plant, broken.reference, broken.x0)

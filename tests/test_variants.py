@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from jaxquad.config import scenario
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Simulator
 
 HORIZON = 30.0  # [s]; metrics over the last 10 s
@@ -38,8 +39,8 @@ def test_diverging_variants_are_flagged_near_the_listed_time(override, listed_ti
     assert bool(m.diverged)
     assert abs(float(m.diverge_time) - listed_time) <= 0.2, float(m.diverge_time)
     before = np.asarray(traj.t) < float(m.diverge_time)
-    for name, values in traj._asdict().items():
-        assert np.all(np.isfinite(np.asarray(values)[before])), name
+    for name, values in named_arrays(traj).items():
+        assert np.all(np.isfinite(values[before])), name
     assert np.all(np.isnan(np.asarray(traj.pos)[~before][1:]))  # after the flag: NaN, not garbage
 
 
@@ -62,6 +63,6 @@ def test_sign_switching_tracks_as_well_but_chatters(corrected):
     m = _run(["controller.attitude.switching='sign'"]).metrics
     assert not bool(m.diverged)
     np.testing.assert_allclose(float(m.pos_rms_window), float(corrected.pos_rms_window), rtol=0.05)
-    assert 100.0 <= float(m.s_bar_flip_rate) <= 200.0, float(m.s_bar_flip_rate)
-    assert float(corrected.s_bar_flip_rate) < 10.0
+    assert 100.0 <= float(m.surface_flip_rate) <= 200.0, float(m.surface_flip_rate)
+    assert float(corrected.surface_flip_rate) < 10.0
     assert np.all(np.asarray(m.torque_variation_rate) > 10 * np.asarray(corrected.torque_variation_rate))

@@ -75,9 +75,7 @@ def _law_with_the_vehicle_in_its_gains(doc) -> Controller:
     law = laws.LAWS[doc["controller"]["kind"]]
     build = lambda vehicle: law.build(lambda section: scenario.values(doc, section), vehicle, F64)[0]
     return Controller(
-        init=lambda g: build(g[0]).init(g[1]),
-        step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t),
-        estimates=lambda state: build(None).estimates(state),
+        init=lambda g: build(g[0]).init(g[1]), step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t)
     )
 
 
@@ -194,7 +192,7 @@ def _open_loop() -> Controller:
             pos_des=trajectories.position(ref, t),
             quat_des=level,
             omega_des=zero,
-            s_bar=zero,
+            surface=zero,
             guard=jnp.zeros((), t.dtype),
         )
         return Command(thrust=thrust, torque=torque), (), diagnostics
@@ -307,10 +305,8 @@ def test_sampled_control_at_the_integration_rate_converges_to_the_continuous_loo
         traj = Simulator(setup.controller, config).run(setup.gains, setup.plant, setup.reference, setup.x0).trajectory
         k = int(round(when / config.step))
         return np.concatenate(
-            [
-                np.ravel(np.asarray(getattr(traj, f))[k])
-                for f in ("pos", "vel", "quat", "omega", "psi_hat", "Lambda_hat")
-            ]
+            [np.ravel(np.asarray(getattr(traj, f))[k]) for f in ("pos", "vel", "quat", "omega")]
+            + [np.ravel(np.asarray(traj.estimates.integral)[k])]
         )
 
     when = duration - h

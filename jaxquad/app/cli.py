@@ -109,9 +109,9 @@ def simulate(args) -> int:
 
     jax.config.update("jax_enable_x64", x64)
     import jax.numpy as jnp
-    import numpy as np
 
     from jaxquad.app import io, plotting
+    from jaxquad.sim import metrics as metrics_lib
     from jaxquad.sim.rollout import rollout
 
     dtype = jnp.float64 if x64 else jnp.float32
@@ -145,7 +145,7 @@ def simulate(args) -> int:
     progress(config.n_steps)
     print(f"\n  compiled in {compile_seconds:.1f} s, simulated in {run_seconds:.2f} s", file=sys.stderr)
 
-    metrics = io.to_jsonable(result.metrics._asdict())
+    metrics = io.to_jsonable(metrics_lib.named_arrays(result.metrics))
     summary = {
         "scenario": name,
         "dtype": jnp.dtype(dtype).name,
@@ -158,7 +158,7 @@ def simulate(args) -> int:
     io.write_json(out_dir / "summary.json", summary)
     written = [out_dir / "summary.json"]
     if result.trajectory is not None:
-        traj = {k: np.asarray(v) for k, v in result.trajectory._asdict().items()}
+        traj = metrics_lib.named_arrays(result.trajectory)
         if doc.get("output", {}).get("trajectory", True):
             io.write_npz(out_dir / "trajectory.npz", traj)
             written.append(out_dir / "trajectory.npz")

@@ -99,16 +99,23 @@ def input_figure(traj: dict, title: str = ""):
 
 
 def adaptation_figure(traj: dict, title: str = ""):
-    """Adaptive estimates psi_hat (position loop) and Lambda_hat (attitude loop)."""
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
-    for i, name in enumerate("xyz"):
-        axes[0].plot(traj["t"], traj["psi_hat"][:, i], label=f"psi_hat_{name}")
-        axes[1].plot(traj["t"], traj["Lambda_hat"][:, i], label=f"Lambda_hat_{i + 1}")
-    axes[0].set_ylabel("psi_hat [1/s]")
-    axes[1].set_ylabel("Lambda_hat [N m]")
-    axes[1].set_xlabel("t [s]")
-    for ax in axes:
+    """The controller's adaptive estimates, one panel per ``estimates.*`` entry of ``traj`` (the
+    cascade's psi_hat and Lambda_hat, the Euler FTSMC's psi_hat and k_hat, the PID's integral)."""
+    names = [key for key in traj if key.startswith("estimates.")]
+    rows = max(len(names), 1)
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 3 * rows), sharex=True, constrained_layout=True, squeeze=False)
+    axes = axes[:, 0]
+    for ax, key in zip(axes, names):
+        label = key.removeprefix("estimates.")
+        values = np.reshape(traj[key], (len(traj["t"]), -1))
+        for i in range(values.shape[1]):
+            ax.plot(traj["t"], values[:, i], label=f"{label}_{i + 1}")
+        ax.set_ylabel(label)
         ax.legend(loc="lower right")
+    if not names:
+        axes[0].text(0.5, 0.5, "no adaptive estimates", ha="center", va="center", transform=axes[0].transAxes)
+    axes[-1].set_xlabel("t [s]")
+    for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle(f"Adaptive estimates {title}".strip())
     return fig

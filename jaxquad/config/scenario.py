@@ -28,6 +28,7 @@ from jaxquad.math.vector import Vector3
 from jaxquad.plant import disturbances, rotors, sensors, signals, truth_model
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.plant.vehicle import Vehicle
+from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.rollout import Plant, SimConfig, rollout
 from jaxquad.sim.setup import Setup
 
@@ -509,12 +510,10 @@ def build(doc: dict, dtype=jnp.float64) -> Setup:
 
 def own_run(doc: dict, dtype) -> tuple:
     """The logged run of a validated scenario with its own gains and initial state:
-    ``(trajectory, metrics)``, each a dict of NumPy arrays (``rollout.Trajectory``, ``metrics.Metrics``)."""
+    ``(trajectory, metrics)``, each a dict of NumPy arrays (``rollout.Trajectory``, ``metrics.Metrics``;
+    ``metrics.named_arrays``: nested fields by dotted names, ``estimates_final.psi_hat``)."""
     setup = build(doc, dtype)
     result = jax.jit(rollout, static_argnums=(0, 1))(
         setup.controller, setup.config, setup.gains, setup.plant, setup.reference, setup.x0
     )
-    return (
-        {name: np.asarray(value) for name, value in result.trajectory._asdict().items()},
-        {name: np.asarray(value) for name, value in result.metrics._asdict().items()},
-    )
+    return metrics_lib.named_arrays(result.trajectory), metrics_lib.named_arrays(result.metrics)

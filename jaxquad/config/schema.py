@@ -406,7 +406,7 @@ RANKING_METRICS = (
     "att_max_window_deg",
     "thrust_peak",
     "thrust_rms",
-    "s_bar_flip_rate",
+    "surface_flip_rate",
     "guard_fraction",
     "speed_peak",
     "rate_peak",

@@ -101,7 +101,7 @@ def desired_attitude(
 def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controller:
     """QABC + QASMC for the nominal ``vehicle`` (a Vehicle; only m0, J0 and g are used).
 
-    Returns ``Controller(init, step)``.
+    Returns ``Controller(init, step)``; the state is CascadeState (ψ̂, Λ̂).
     """
 
     def init(gains: CascadeGains) -> CascadeState:
@@ -123,8 +123,8 @@ def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controlle
         )
         rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)
         diagnostics = Diagnostics(
-            pos_des=des.pos_des, quat_des=des.quat_des, omega_des=des.omega_des, s_bar=s_bar, guard=des.guard
+            pos_des=des.pos_des, quat_des=des.quat_des, omega_des=des.omega_des, surface=s_bar, guard=des.guard
         )
         return Command(thrust=des.thrust, torque=torque), rate, diagnostics
 
-    return Controller(init=init, step=step, estimates=lambda state: (state.psi_hat, state.Lambda_hat))
+    return Controller(init=init, step=step)

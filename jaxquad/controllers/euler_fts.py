@@ -168,7 +168,8 @@ def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, ome
 
 
 def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controller:
-    """``Controller(init, step, estimates)``: QABC + Euler FTSMC for the nominal ``vehicle`` (m0, J0, g)."""
+    """``Controller(init, step)``: QABC + Euler FTSMC for the nominal ``vehicle`` (m0, J0, g); the state
+    is EulerFTSState (ψ̂, k̂)."""
 
     def init(gains: EulerFTSGains) -> EulerFTSState:
         return EulerFTSState(psi_hat=gains.position.psi_hat0, k_hat=gains.attitude.k_hat0)
@@ -194,9 +195,9 @@ def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controll
             pos_des=pos_des,
             quat_des=euler.to_quaternion(eta_des),
             omega_des=euler.body_rates(eta_des, eta_des_dot),
-            s_bar=surface,
+            surface=surface,
             guard=guard,
         )
         return Command(thrust=thrust, torque=torque), rate, diagnostics
 
-    return Controller(init=init, step=step, estimates=lambda state: (state.psi_hat, state.k_hat))
+    return Controller(init=init, step=step)

@@ -88,8 +88,8 @@ def attitude_torque(gains: PIDGains, inertia, omega, omega_setpoint) -> Vector3:
 def pid(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller:
     """The cascaded PID for the nominal ``vehicle`` (a Vehicle; m0, J0, g).
 
-    Returns ``Controller(init, step, estimates)``. ``estimates`` gives ``(ξ, 0)``, so a trajectory's
-    ``psi_hat`` column holds the integral ξ [m s]. The diagnostics' ``omega_des`` is the rate
+    Returns ``Controller(init, step)``; the state is PIDState (the integral ξ [m s]), logged as the
+    trajectory's ``estimates.integral``. The diagnostics' ``omega_des`` is the rate
     setpoint ω_sp in {B}: this law computes no desired rate of Q_d.
     """
 
@@ -102,11 +102,8 @@ def pid(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller
         torque = attitude_torque(gains, vehicle.inertia, x.omega, omega_setpoint)
         zero = jax.tree.map(jnp.zeros_like, x.omega)
         diagnostics = Diagnostics(
-            pos_des=target.pos_des, quat_des=target.quat_des, omega_des=omega_setpoint, s_bar=zero, guard=target.guard
+            pos_des=target.pos_des, quat_des=target.quat_des, omega_des=omega_setpoint, surface=zero, guard=target.guard
         )
         return Command(thrust=target.thrust, torque=torque), PIDState(integral=x.pos - target.pos_des), diagnostics
 
-    def estimates(state: PIDState):
-        return state.integral, jax.tree.map(jnp.zeros_like, state.integral)
-
-    return Controller(init=init, step=step, estimates=estimates)
+    return Controller(init=init, step=step)

@@ -45,6 +45,7 @@ from jaxquad.plant.dynamics import Command, translational_acceleration
 
 __all__ = [
     "SE3Gains",
+    "SE3State",
     "SE3Target",
     "attitude_target",
     "attitude_torque",
@@ -64,6 +65,10 @@ class SE3Gains(NamedTuple):
     k_v: Vector3
     k_R: Vector3
     k_omega: Vector3
+
+
+class SE3State(NamedTuple):
+    """The law's state: empty, it has no adaptive estimates."""
 
 
 class SE3Target(NamedTuple):
@@ -172,12 +177,12 @@ def attitude_torque(gains: SE3Gains, inertia, q, omega, q_des, omega_des, omega_
 def se3(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller:
     """Lee's geometric controller for the nominal ``vehicle`` (a Vehicle; m0, J0, g); no internal state.
 
-    Returns ``Controller(init, step)``; ``init`` gives ``()`` and the logged estimates are zeros.
+    Returns ``Controller(init, step)``; the state is the empty SE3State.
     """
 
-    def init(gains: SE3Gains):
+    def init(gains: SE3Gains) -> SE3State:
         del gains
-        return ()
+        return SE3State()
 
     def step(gains: SE3Gains, state, x, ref, t):
         del state
@@ -188,8 +193,12 @@ def se3(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller
         )
         zero = jax.tree.map(jnp.zeros_like, x.omega)
         diagnostics = Diagnostics(
-            pos_des=target.pos_des, quat_des=target.quat_des, omega_des=target.omega_des, s_bar=zero, guard=target.guard
+            pos_des=target.pos_des,
+            quat_des=target.quat_des,
+            omega_des=target.omega_des,
+            surface=zero,
+            guard=target.guard,
         )
-        return Command(thrust=target.thrust, torque=torque), (), diagnostics
+        return Command(thrust=target.thrust, torque=torque), SE3State(), diagnostics
 
     return Controller(init=init, step=step)

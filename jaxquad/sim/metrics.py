@@ -9,11 +9,17 @@ these). With step index k, step length h and N steps:
 * position RMS ``√(mean ‖p̃_k‖²)``, per axis ``√(mean p̃_{k,i}²)``; attitude error
   ``2 arccos|q̃0|`` in degrees.
 * chattering over the window: torque total variation per second ``Σ|τ_k − τ_{k−1}| / window``
-  [N m/s] and sign flips of s̄ per second (summed over the three axes) [1/s].
+  [N m/s] and sign flips of the law's sliding variable (``Diagnostics.surface``) per second
+  (summed over the three axes) [1/s].
 * peaks over the whole run: speed ‖v‖ [m/s] and body rate ‖ω‖ [rad/s] (what the divergence
   bounds test), thrust and per-axis torque; the fraction of steps at which an actuator limit acted
   (thrust or torque clip, or the rotor mixer's).
+* the controller's final state, its adaptive estimates (``estimates_final``: the law's own
+  NamedTuple, each Vector3 as a (3,) array).
 * steps after a divergence are not counted.
+
+``named_arrays`` flattens a Metrics (or a Trajectory) into named arrays for tables and files:
+nested fields get dotted names, e.g. ``estimates_final.psi_hat``.
 """
 
 from __future__ import annotations
@@ -23,11 +29,23 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3, norm
 
-__all__ = ["Accumulator", "Metrics", "MetricsWindow", "Sample", "accumulate", "finalize", "init_accumulator"]
+__all__ = [
+    "Accumulator",
+    "Metrics",
+    "MetricsWindow",
+    "Sample",
+    "accumulate",
+    "finalize",
+    "init_accumulator",
+    "named_arrays",
+    "stacked",
+]
 
 
 @dataclass(frozen=True)
@@ -42,15 +60,16 @@ class MetricsWindow:
 
 class Sample(NamedTuple):
     """Values logged at the start of step ``index``: p̃ (Vector3) [m], attitude error () [rad],
-    thrust () [N], torque (Vector3) [N m], s̄ (Vector3) [rad/s], guard flag (), speed ‖v‖ () [m/s],
-    body rate ‖ω‖ () [rad/s] and saturation flag () (a thrust, torque or rotor-speed limit acted)."""
+    thrust () [N], torque (Vector3) [N m], the sliding variable ``surface`` (Vector3) [rad/s], guard
+    flag (), speed ‖v‖ () [m/s], body rate ‖ω‖ () [rad/s] and saturation flag () (a thrust, torque or
+    rotor-speed limit acted)."""
 
     index: jnp.ndarray
     pos_err: jnp.ndarray
     att_err: jnp.ndarray
     thrust: jnp.ndarray
     torque: jnp.ndarray
-    s_bar: jnp.ndarray
+    surface: jnp.ndarray
     guard: jnp.ndarray
     speed: jnp.ndarray
     rate: jnp.ndarray
@@ -75,18 +94,18 @@ class Accumulator(NamedTuple):
     torque_peak: jnp.ndarray
     sq_torque: jnp.ndarray
     torque_variation: jnp.ndarray
-    s_bar_flips: jnp.ndarray
+    surface_flips: jnp.ndarray
     guard_count: jnp.ndarray
     prev_torque: jnp.ndarray
-    prev_s_bar: jnp.ndarray
+    prev_surface: jnp.ndarray
     speed_peak: jnp.ndarray
     rate_peak: jnp.ndarray
     saturation_count: jnp.ndarray
 
 
 class Metrics(NamedTuple):
-    """Scores of one rollout (units: m, deg, N, N m, s); per-axis ones are (3,) arrays. See the
-    module docstring."""
+    """Scores of one rollout (units: m, deg, N, N m, s); per-axis ones are (3,) arrays; ``estimates_final``
+    the controller's final state (its own NamedTuple of (3,) arrays). See the module docstring."""
 
     pos_rms: jnp.ndarray
     pos_rms_axis: jnp.ndarray
@@ -102,13 +121,12 @@ class Metrics(NamedTuple):
     torque_peak: jnp.ndarray
     torque_rms: jnp.ndarray
     torque_variation_rate: jnp.ndarray
-    s_bar_flip_rate: jnp.ndarray
+    surface_flip_rate: jnp.ndarray
     guard_fraction: jnp.ndarray
     speed_peak: jnp.ndarray
     rate_peak: jnp.ndarray
     saturation_fraction: jnp.ndarray
-    psi_hat_final: jnp.ndarray
-    Lambda_hat_final: jnp.ndarray
+    estimates_final: tuple
     diverged: jnp.ndarray
     diverge_time: jnp.ndarray
 
@@ -151,7 +169,7 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
     settled = jnp.logical_and(sample.index >= window.settle_start, valid)
     sq_pos = sample.pos_err * sample.pos_err
     sq_att = sample.att_err * sample.att_err
-    flips = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.s_bar, acc.prev_s_bar))
+    flips = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.surface, acc.prev_surface))
     keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)
     maximum = lambda a, b: jax.tree.map(jnp.maximum, a, b)
     magnitude = lambda v: v.map(jnp.abs)
@@ -170,10 +188,10 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
         torque_peak=keep(maximum(acc.torque_peak, magnitude(sample.torque)), acc.torque_peak),
         sq_torque=acc.sq_torque + use * sample.torque * sample.torque,
         torque_variation=acc.torque_variation + pair * magnitude(sample.torque - acc.prev_torque),
-        s_bar_flips=acc.s_bar_flips + pair * flips,
+        surface_flips=acc.surface_flips + pair * flips,
         guard_count=acc.guard_count + use * sample.guard,
         prev_torque=keep(sample.torque, acc.prev_torque),
-        prev_s_bar=keep(sample.s_bar, acc.prev_s_bar),
+        prev_surface=keep(sample.surface, acc.prev_surface),
         speed_peak=keep(jnp.maximum(acc.speed_peak, sample.speed), acc.speed_peak),
         rate_peak=keep(jnp.maximum(acc.rate_peak, sample.rate), acc.rate_peak),
         saturation_count=acc.saturation_count + use * sample.saturated,
@@ -184,8 +202,26 @@ def _rms(total, count):
     return safe_sqrt(total / jnp.maximum(count, 1.0))
 
 
-def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diverged, diverge_time) -> Metrics:
-    """Turn the sums into metrics; ``psi_hat``, ``Lambda_hat`` (Vector3) are the final estimates."""
+def stacked(tree):
+    """``tree`` with every Vector3 and Quaternion as one array, its components on a last axis."""
+    is_vector = lambda v: isinstance(v, (Vector3, Quaternion))
+    return jax.tree.map(lambda v: v.stack() if is_vector(v) else v, tree, is_leaf=is_vector)
+
+
+def named_arrays(record, prefix: str = "") -> dict:
+    """The arrays of a NamedTuple (Metrics, Trajectory) by name, nested NamedTuples flattened into dotted
+    names (``estimates_final.psi_hat``); an empty one gives no entry."""
+    out = {}
+    for name, value in record._asdict().items():
+        if hasattr(value, "_asdict"):
+            out.update(named_arrays(value, f"{prefix}{name}."))
+        elif not (isinstance(value, tuple) and not value):  # () : a state without fields
+            out[prefix + name] = np.asarray(value)
+    return out
+
+
+def finalize(acc: Accumulator, window: MetricsWindow, estimates, diverged, diverge_time) -> Metrics:
+    """Turn the sums into metrics; ``estimates`` is the controller's final state (a NamedTuple of Vector3s)."""
     degrees = 180.0 / jnp.pi
     window_seconds = (window.n_steps - window.window_start) * window.step
     total = lambda v: v.x + v.y + v.z
@@ -204,13 +240,12 @@ def finalize(acc: Accumulator, window: MetricsWindow, psi_hat, Lambda_hat, diver
         torque_peak=acc.torque_peak.stack(),
         torque_rms=_rms(acc.sq_torque.stack(), acc.count_all),
         torque_variation_rate=acc.torque_variation.stack() / window_seconds,
-        s_bar_flip_rate=acc.s_bar_flips / window_seconds,
+        surface_flip_rate=acc.surface_flips / window_seconds,
         guard_fraction=acc.guard_count / jnp.maximum(acc.count_all, 1.0),
         speed_peak=acc.speed_peak,
         rate_peak=acc.rate_peak,
         saturation_fraction=acc.saturation_count / jnp.maximum(acc.count_all, 1.0),
-        psi_hat_final=psi_hat.stack(),
-        Lambda_hat_final=Lambda_hat.stack(),
+        estimates_final=stacked(estimates),
         diverged=diverged,
         diverge_time=diverge_time,
     )

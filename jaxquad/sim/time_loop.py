@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad.math import quaternion as quat
-from jaxquad.math.vector import Vector3, norm, where
+from jaxquad.math.vector import norm, where
 from jaxquad.plant import sensors
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.sim import metrics as metrics_lib
@@ -35,10 +35,12 @@ class Trajectory(NamedTuple):
 
     t (R,) [s]; pos, vel (R, 3) {I}; quat (R, 4); omega (R, 3) {B}; pos_des (R, 3); quat_des (R, 4);
     omega_des (R, 3); thrust (R,) [N]; torque (R, 3) [N m] (applied: after the limits, or those of the
-    rotor speeds); psi_hat, Lambda_hat (R, 3) (the controller's ``estimates``); s_bar (R, 3);
-    att_err (R,) [rad]; guard (R,) flag; saturated (R,) flag (a thrust, torque or rotor-speed limit
-    acted); rotor_speed (R, 4) [rad/s] (zeros without a rotor model). Inside the scan a record holds
-    the component form (Vector3, Quaternion); ``rollout`` stacks the components once, after the scan.
+    rotor speeds); estimates: the controller's state, its adaptive estimates (the law's NamedTuple,
+    each Vector3 as (R, 3), e.g. the cascade's ``psi_hat`` [1/s] and ``Lambda_hat`` [N m]); surface
+    (R, 3) [rad/s] (``Diagnostics.surface``); att_err (R,) [rad]; guard (R,) flag; saturated (R,) flag
+    (a thrust, torque or rotor-speed limit acted); rotor_speed (R, 4) [rad/s] (zeros without a rotor
+    model). Inside the scan a record holds the component form (Vector3, Quaternion); ``rollout``
+    stacks the components once, after the scan.
     """
 
     t: jnp.ndarray
@@ -51,9 +53,8 @@ class Trajectory(NamedTuple):
     omega_des: jnp.ndarray
     thrust: jnp.ndarray
     torque: jnp.ndarray
-    psi_hat: jnp.ndarray
-    Lambda_hat: jnp.ndarray
-    s_bar: jnp.ndarray
+    estimates: tuple
+    surface: jnp.ndarray
     att_err: jnp.ndarray
     guard: jnp.ndarray
     saturated: jnp.ndarray
@@ -88,9 +89,9 @@ def _renormalize(y: LoopState) -> LoopState:
     return y._replace(plant=y.plant._replace(quat=quat.normalize(y.plant.quat)))
 
 
-def _estimates(loop: ClosedLoop, c, dtype):
-    """The controller's two logged estimates (``Controller.estimates``), in the run's dtype."""
-    return jax.tree.map(lambda a: jnp.asarray(a, dtype), loop.controller.estimates(c))
+def _estimates(c, dtype):
+    """The controller's state ``c`` (its adaptive estimates, a NamedTuple), in the run's dtype."""
+    return jax.tree.map(lambda a: jnp.asarray(a, dtype), c)
 
 
 def _diverging(config: SimConfig, y_next: LoopState, pos_err):
@@ -101,17 +102,16 @@ def _diverging(config: SimConfig, y_next: LoopState, pos_err):
     return bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
 
 
-def _record(loop: ClosedLoop, k, t, y: LoopState, actuation, diag):
+def _record(k, t, y: LoopState, actuation, diag):
     """The metrics Sample and the Trajectory record (component form) of step ``k`` at time ``t``."""
     x, c = y.plant, y.controller
     dtype = t.dtype
     command, saturated = actuation
-    position_estimate, attitude_estimate = _estimates(loop, c, dtype)
     pos_err = x.pos - diag.pos_des  # the true tracking errors
     att_err = quat.angle(quat.multiply(quat.conjugate(diag.quat_des), x.quat))
     speed, rate = norm(x.vel), norm(x.omega)
     sample = metrics_lib.Sample(
-        k, pos_err, att_err, command.thrust, command.torque, diag.s_bar, diag.guard, speed, rate, saturated
+        k, pos_err, att_err, command.thrust, command.torque, diag.surface, diag.guard, speed, rate, saturated
     )
     rotor_speed = tuple(jnp.zeros(4, dtype) if x.rotor_speed is None else x.rotor_speed)
     record = Trajectory(
@@ -125,9 +125,8 @@ def _record(loop: ClosedLoop, k, t, y: LoopState, actuation, diag):
         diag.omega_des,
         command.thrust,
         command.torque,
-        position_estimate,
-        attitude_estimate,
-        diag.s_bar,
+        _estimates(c, dtype),
+        diag.surface,
         att_err,
         diag.guard,
         saturated,
@@ -143,7 +142,7 @@ def _step(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
     errors = None if loop.plant.sensors is None else sensors.draw(loop.plant.sensors, k, t.dtype)
     y_next, (actuation, diag) = control_step(loop, errors, y_in, t)
     y_next = _renormalize(y_next)
-    sample, record = _record(loop, k, t, y_in, actuation, diag)
+    sample, record = _record(k, t, y_in, actuation, diag)
     bad = _diverging(loop.config, y_next, sample.pos_err)
     valid = jnp.logical_not(carry.diverged)
     diverged = carry.diverged | bad
@@ -199,19 +198,11 @@ def _scan(step, config: SimConfig, carry, progress):
     return carry, None if rows is None else rows.reshape((n_records, -1))
 
 
-def _stacked(field):
-    """A record field after the scan: Vector3, Quaternion and tuple components stacked on a last axis."""
-    if isinstance(field, (Vector3, quat.Quaternion)):
-        return field.stack()
-    if isinstance(field, tuple):
-        return jnp.stack(field, axis=-1)
-    return field
-
-
 def _trajectory(rows, structure) -> Trajectory:
-    """The Trajectory of the rows (R, leaves) of records of tree structure ``structure``."""
-    fields = jax.tree.unflatten(structure, [rows[:, i] for i in range(rows.shape[1])])
-    return Trajectory(*(_stacked(f) for f in fields))
+    """The Trajectory of the rows (R, leaves) of records of tree structure ``structure``: every Vector3
+    and Quaternion, and the rotor speeds' tuple, stacked on a last axis."""
+    record = metrics_lib.stacked(jax.tree.unflatten(structure, [rows[:, i] for i in range(rows.shape[1])]))
+    return record._replace(rotor_speed=jnp.stack(record.rotor_speed, axis=-1))
 
 
 def rollout(
@@ -243,6 +234,6 @@ def rollout(
     if rows is not None:  # the record's tree structure, from an abstract evaluation of one step
         structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, y0, carry0, jnp.int32(0))[1]))
         trajectory = _trajectory(rows, structure)
-    final_estimates = _estimates(loop, carry.y.controller, dtype)
-    metrics = metrics_lib.finalize(carry.acc, config.window, *final_estimates, carry.diverged, carry.diverge_time)
+    final_estimates = _estimates(carry.y.controller, dtype)
+    metrics = metrics_lib.finalize(carry.acc, config.window, final_estimates, carry.diverged, carry.diverge_time)
     return Result(trajectory=trajectory, metrics=metrics)

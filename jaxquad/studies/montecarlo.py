@@ -46,6 +46,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxquad import __version__
 from jaxquad.app import io
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Simulator
 from jaxquad.studies import sampling
@@ -116,10 +117,10 @@ def summarize(columns: dict, rank_by: str = "pos_rms_window", worst: int = 5) ->
     index = np.asarray(columns["index"])
     n, failures = len(diverged), int(np.sum(diverged))
     ok = ~diverged
-    metrics = {
-        name: _statistics(np.asarray(columns[name])[ok])
-        for name in Metrics._fields
-        if name not in ("diverged", "diverge_time")
+    metrics = {  # a nested metric's columns are named by dotted paths (metrics.named_arrays)
+        name: _statistics(np.asarray(values)[ok])
+        for name, values in columns.items()
+        if name.split(".")[0] in Metrics._fields and name not in ("diverged", "diverge_time")
     }
     ranked = np.argsort(-np.asarray(columns[rank_by])[ok], kind="stable")[:worst]
     return {
@@ -259,7 +260,7 @@ class _Chunks:
         columns = {"index": indices[keep]}
         drawn_names = [d.name for d in self.dispersions] + [n for n in (sampling.ATTITUDE_AXIS,) if n in drawn]
         columns.update({name: np.asarray(drawn[name])[keep] for name in drawn_names})
-        columns.update({name: np.asarray(value)[keep] for name, value in metrics._asdict().items()})
+        columns.update({name: value[keep] for name, value in metrics_lib.named_arrays(metrics).items()})
         columns.update({SERIES[0]: pos_err[keep], SERIES[1]: att_err[keep]})
         return columns
 
