@@ -41,8 +41,9 @@ def test_batch_equals_single_runs(short):
     batch = sim.run_batch(batched[0], batched[1], setup.reference, batched[2])
     for i in range(8):
         single = sim.run(gains[i], plants[i], setup.reference, x0s[i])
-        for name, a, b in zip(single.metrics._fields, single.metrics, batch.metrics):
-            np.testing.assert_allclose(np.asarray(b)[i], np.asarray(a), rtol=1e-12, atol=1e-12, err_msg=name)
+        batch_metrics = named_arrays(batch.metrics)
+        for name, a in named_arrays(single.metrics).items():
+            np.testing.assert_allclose(batch_metrics[name][i], a, rtol=1e-12, atol=1e-12, err_msg=name)
         np.testing.assert_allclose(
             np.asarray(batch.trajectory.pos)[i], np.asarray(single.trajectory.pos), rtol=1e-12, atol=1e-12
         )
@@ -71,7 +72,9 @@ def test_progress_reporting_does_not_change_the_result(short):
     )(setup.gains)
     jax.effects_barrier()
     plain = sim.run(setup.gains, setup.plant, setup.reference, setup.x0).metrics
-    for a, b in zip(with_progress, plain):  # equal up to the rounding of a differently fused program
+    for a, b in zip(
+        jax.tree.leaves(with_progress), jax.tree.leaves(plain)
+    ):  # up to the rounding of a differently fused program
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14)
     assert len(calls) >= 50
 
