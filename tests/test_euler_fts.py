@@ -16,6 +16,7 @@ from jaxquad.controllers import euler_fts, qabc
 from jaxquad.math import quaternion as quat
 from jaxquad.math.smooth import switch
 from jaxquad.plant.dynamics import PlantState, plant_derivative, translational_acceleration
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Simulator, rollout
 
 YAW = ["reference.yaw_rate=0.1", "reference.yaw_amplitude=0.4", "reference.yaw_frequency=0.5"]
@@ -57,7 +58,7 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
         x, c = y
         command, c_rate, diag = ctrl.step(gains, c, x, setup.reference, t)
         xdot = plant_derivative(x, command, vehicle.mass, vehicle.inertia, zero, vehicle.gravity)
-        return diag.s_bar, ((xdot, c_rate), diag)
+        return diag.surface, ((xdot, c_rate), diag)
 
     @jax.jit
     def surface_and_rate(y, t):
@@ -139,8 +140,9 @@ def test_default_gains_fly_the_paper_scenario(paper_setup, paper_euler):
     config = dataclasses.replace(paper_setup.config, log_every=0, **stored["config"])
     m = Simulator(ctrl, config).run(gains, paper_setup.plant, paper_setup.reference, paper_setup.x0).metrics
     assert not bool(m.diverged)
+    named = named_arrays(m)
     for name, value in stored["metrics"]["euler_fts"].items():
-        np.testing.assert_allclose(np.ravel(getattr(m, name)), value, rtol=1e-9, atol=0, err_msg=name)
+        np.testing.assert_allclose(np.ravel(named[name]), value, rtol=1e-9, atol=0, err_msg=name)
 
 
 STARTS = {"170x": ([1.0, 0.0, 0.0], 170.0), "90y": ([0.0, 1.0, 0.0], 90.0), "95y": ([0.0, 1.0, 0.0], 95.0)}

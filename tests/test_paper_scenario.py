@@ -30,8 +30,8 @@ def test_reference_numbers(paper_and_nominal):
     assert not m.diverged
     assert float(m.guard_fraction) == 0.0  # the singularity guard never acts in this scenario
     np.testing.assert_allclose(m.thrust_peak, 91.04, rtol=0.005)
-    np.testing.assert_allclose(m.psi_hat_final, [3.44, 5.20, 5.93], rtol=0.02)
-    np.testing.assert_allclose(m.Lambda_hat_final, [1.55, 1.33, 1.35], rtol=0.02)
+    np.testing.assert_allclose(m.estimates_final.psi_hat, [3.44, 5.20, 5.93], rtol=0.02)
+    np.testing.assert_allclose(m.estimates_final.Lambda_hat, [1.55, 1.33, 1.35], rtol=0.02)
     np.testing.assert_allclose(m.torque_peak, [111.0, 78.0, 38.0], rtol=0.02)
     # Final 10 s to 0.5 % (the per-axis x and y values are given to 1e-4 m: their rounding is the tolerance).
     np.testing.assert_allclose(m.pos_rms_window, 0.3374, rtol=0.005)

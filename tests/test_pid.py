@@ -18,6 +18,7 @@ from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant import signals, truth_model, vehicle
 from jaxquad.plant.dynamics import PlantState
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Plant, SimConfig, rollout
 
 HOVER = (0.0, 0.0, -3.0)
@@ -67,7 +68,7 @@ def test_integral_removes_the_offset_of_a_constant_mass_mismatch(with_integral):
     if with_integral:
         assert abs(z_err) < 1e-6
         np.testing.assert_allclose(
-            float(result.metrics.psi_hat_final[2]), gravity_excess / float(gains.ki.z), rtol=1e-6
+            float(result.metrics.estimates_final.integral[2]), gravity_excess / float(gains.ki.z), rtol=1e-6
         )
     else:
         np.testing.assert_allclose(z_err, gravity_excess / float(gains.kp.z), rtol=0, atol=1e-6)
@@ -115,5 +116,7 @@ def test_default_gains_fly_the_paper_scenario(paper_setup):
         _default_gains()
     )
     assert not bool(metrics.diverged)
+    named = named_arrays(metrics)
     for name, value in stored["metrics"]["pid"].items():
-        np.testing.assert_allclose(np.ravel(getattr(metrics, name)), value, rtol=1e-9, atol=0, err_msg=name)
+        np.testing.assert_allclose(np.ravel(named[name]), value, rtol=1e-9, atol=0, err_msg=name)
+    assert np.all(np.isfinite(np.asarray(metrics.estimates_final.integral)))  # ξ, the integral state

@@ -9,6 +9,7 @@ import pytest
 from components import components
 
 from jaxquad.config import scenario
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Plant, Simulator, rollout
 
 HORIZON = 2.0
@@ -40,8 +41,9 @@ def test_batch_equals_single_runs(short):
     batch = sim.run_batch(batched[0], batched[1], setup.reference, batched[2])
     for i in range(8):
         single = sim.run(gains[i], plants[i], setup.reference, x0s[i])
-        for name, a, b in zip(single.metrics._fields, single.metrics, batch.metrics):
-            np.testing.assert_allclose(np.asarray(b)[i], np.asarray(a), rtol=1e-12, atol=1e-12, err_msg=name)
+        batch_metrics = named_arrays(batch.metrics)
+        for name, a in named_arrays(single.metrics).items():
+            np.testing.assert_allclose(batch_metrics[name][i], a, rtol=1e-12, atol=1e-12, err_msg=name)
         np.testing.assert_allclose(
             np.asarray(batch.trajectory.pos)[i], np.asarray(single.trajectory.pos), rtol=1e-12, atol=1e-12
         )
@@ -50,11 +52,12 @@ def test_batch_equals_single_runs(short):
 def test_traced_once_across_new_gains_and_samples(short):
     setup, sim = short
     sim.run(setup.gains, setup.plant, setup.reference, setup.x0)
-    traces = sim.trace_count
+    compiled = sim.compilations
+    assert compiled >= 1  # the count sees the first compilation
     for seed in range(3):
         (gains, plants, x0s), _ = _samples(setup, 1, seed)
         sim.run(gains[0], plants[0], setup.reference, x0s[0])
-    assert sim.trace_count == traces
+    assert sim.compilations == compiled
 
 
 def test_progress_reporting_does_not_change_the_result(short):
@@ -69,7 +72,9 @@ def test_progress_reporting_does_not_change_the_result(short):
     )(setup.gains)
     jax.effects_barrier()
     plain = sim.run(setup.gains, setup.plant, setup.reference, setup.x0).metrics
-    for a, b in zip(with_progress, plain):  # equal up to the rounding of a differently fused program
+    for a, b in zip(
+        jax.tree.leaves(with_progress), jax.tree.leaves(plain)
+    ):  # up to the rounding of a differently fused program
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14)
     assert len(calls) >= 50
 
@@ -77,7 +82,7 @@ def test_progress_reporting_does_not_change_the_result(short):
 def test_streamed_metrics_equal_numpy_on_the_trajectory(short):
     setup, sim = short
     result = sim.run(setup.gains, setup.plant, setup.reference, setup.x0)
-    traj = {k: np.asarray(v) for k, v in result.trajectory._asdict().items()}
+    traj = named_arrays(result.trajectory)
     m = result.metrics
     err = traj["pos"] - traj["pos_des"]
     window = traj["t"] >= HORIZON - 1.0 - 1e-9
@@ -92,9 +97,10 @@ def test_streamed_metrics_equal_numpy_on_the_trajectory(short):
     np.testing.assert_allclose(m.torque_rms, np.sqrt(np.mean(traj["torque"] ** 2, axis=0)), rtol=1e-12)
     tv = np.sum(np.abs(np.diff(traj["torque"][window], axis=0)), axis=0) / 1.0
     np.testing.assert_allclose(m.torque_variation_rate, tv, rtol=1e-10)
-    s = traj["s_bar"][window]
-    np.testing.assert_allclose(m.s_bar_flip_rate, np.sum(s[1:] * s[:-1] < 0) / 1.0, rtol=1e-12)
-    np.testing.assert_allclose(m.psi_hat_final, traj["psi_hat"][-1], rtol=1e-3)
+    s = traj["surface"][window]
+    np.testing.assert_allclose(m.surface_flip_rate, np.sum(s[1:] * s[:-1] < 0) / 1.0, rtol=1e-12)
+    np.testing.assert_allclose(m.estimates_final.psi_hat, traj["estimates.psi_hat"][-1], rtol=1e-3)
+    np.testing.assert_allclose(m.estimates_final.Lambda_hat, traj["estimates.Lambda_hat"][-1], rtol=1e-3)
 
 
 def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
@@ -110,8 +116,8 @@ def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
     traj = bad.trajectory
     before = np.asarray(traj.t) < t_div
     assert before.sum() > 0
-    for name, values in traj._asdict().items():
-        assert np.all(np.isfinite(np.asarray(values)[before])), name
+    for name, values in named_arrays(traj).items():
+        assert np.all(np.isfinite(values[before])), name
     assert all(np.all(np.isfinite(np.asarray(v))) for v in bad.metrics[:-1])
     both = jax.tree.map(lambda a, b: jnp.stack([a, b]), broken.gains, paper_setup.gains)
     batch = sim.run_batch(both, broken.plant, broken.reference, broken.x0)

@@ -18,6 +18,7 @@ from jaxquad.controllers import qabc, se3
 from jaxquad.math import quaternion as quat
 from jaxquad.plant import truth_model, vehicle
 from jaxquad.plant.dynamics import PlantState, translational_acceleration
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Plant, SimConfig, rollout
 
 
@@ -60,7 +61,7 @@ def _random_states(ref, count, seed):
 
 def test_tracks_a_figure8_exponentially_on_the_nominal_plant(nominal):
     """From 0.52 m off a figure-8 (and 20 deg tilted), the error is below 1e-6 m over [20, 25] s."""
-    veh, plant, ctrl, gains, ref = nominal
+    _veh, plant, ctrl, gains, ref = nominal
     x0 = _start(ref, [0.3, -0.3, 0.3], [1.0, 1.0, 0.0], np.radians(20.0))
     config = SimConfig(dt=0.01, duration=25.0, log_every=0, metrics_window=5.0, settle_time=20.0)
     metrics = jax.jit(lambda g: rollout(ctrl, config, g, plant, ref, x0).metrics)(gains)
@@ -133,7 +134,7 @@ def test_gradients_of_a_short_rollout_match_finite_differences(nominal):
     check_grads compares ⟨∇L, d⟩ with a central difference along a random d, so a non-finite
     gradient fails it. Forward Euler keeps the reverse pass quick to compile; the controller is the same.
     """
-    veh, plant, ctrl, gains, ref = nominal
+    _veh, plant, ctrl, gains, ref = nominal
     x0 = _start(ref, [0.3, -0.3, 0.3], [1.0, 1.0, 0.0], np.radians(20.0))
     config = SimConfig(dt=0.01, duration=1.0, integrator="euler", log_every=0, metrics_window=1.0, settle_time=0.0)
 
@@ -160,5 +161,6 @@ def test_default_gains_fly_the_paper_scenario():
         setup.gains
     )
     assert not bool(metrics.diverged)
+    named = named_arrays(metrics)
     for name, value in stored["metrics"]["se3"].items():
-        np.testing.assert_allclose(np.ravel(getattr(metrics, name)), value, rtol=1e-9, atol=0, err_msg=name)
+        np.testing.assert_allclose(np.ravel(named[name]), value, rtol=1e-9, atol=0, err_msg=name)

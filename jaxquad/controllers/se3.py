@@ -36,15 +36,16 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.controllers.thrust_vector import thrust_vector
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3, cross, dot
 from jaxquad.plant.dynamics import Command, translational_acceleration
 
 __all__ = [
     "SE3Gains",
+    "SE3State",
     "SE3Target",
     "attitude_target",
     "attitude_torque",
@@ -64,6 +65,10 @@ class SE3Gains(NamedTuple):
     k_v: Vector3
     k_R: Vector3
     k_omega: Vector3
+
+
+class SE3State(NamedTuple):
+    """The law's state: empty, it has no adaptive estimates."""
 
 
 class SE3Target(NamedTuple):
@@ -118,15 +123,12 @@ def attitude_target(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref
         guard ().
     """
     pos, vel, q, _ = y
-    pos_des, ref_vel, ref_acc = trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2)
-    accel = ref_acc - (gains.k_x * (pos - pos_des) + gains.k_v * (vel - ref_vel)) / vehicle.mass
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options.max_tilt, options.vertical_margin)
-    _, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, "corrected")
-    q_des = quat.multiply(q_tilt, quat.about_z(trajectories.yaw(ref, t)))
-    lift = -accel
+    law = lambda r: (r.acc - (gains.k_x * (pos - r.pos) + gains.k_v * (vel - r.vel)) / vehicle.mass, None)
+    target, _ = thrust_vector(vehicle, options, law, ref, t)
+    lift = -target.accel
     lift = lift._replace(z=lift.z + vehicle.gravity)  # g e3 − F = −A/m0
     thrust = vehicle.mass * dot(lift, quat.thrust_direction(q))
-    return q_des, (thrust, accel, pos_des, guard)
+    return target.quat_des, (thrust, target.accel, target.pos_des, target.guard)
 
 
 def nominal_field(vehicle, options: qabc.GuardOptions, gains: SE3Gains, y, ref, t):
@@ -175,12 +177,12 @@ def attitude_torque(gains: SE3Gains, inertia, q, omega, q_des, omega_des, omega_
 def se3(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller:
     """Lee's geometric controller for the nominal ``vehicle`` (a Vehicle; m0, J0, g); no internal state.
 
-    Returns ``Controller(init, step)``; ``init`` gives ``()`` and the logged estimates are zeros.
+    Returns ``Controller(init, step)``; the state is the empty SE3State.
     """
 
-    def init(gains: SE3Gains):
+    def init(gains: SE3Gains) -> SE3State:
         del gains
-        return ()
+        return SE3State()
 
     def step(gains: SE3Gains, state, x, ref, t):
         del state
@@ -191,8 +193,12 @@ def se3(vehicle, options: qabc.GuardOptions = qabc.GuardOptions()) -> Controller
         )
         zero = jax.tree.map(jnp.zeros_like, x.omega)
         diagnostics = Diagnostics(
-            pos_des=target.pos_des, quat_des=target.quat_des, omega_des=target.omega_des, s_bar=zero, guard=target.guard
+            pos_des=target.pos_des,
+            quat_des=target.quat_des,
+            omega_des=target.omega_des,
+            surface=zero,
+            guard=target.guard,
         )
-        return Command(thrust=target.thrust, torque=torque), (), diagnostics
+        return Command(thrust=target.thrust, torque=torque), SE3State(), diagnostics
 
     return Controller(init=init, step=step)
