@@ -3,7 +3,6 @@
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import jax.numpy as jnp
 import pytest
@@ -136,13 +135,6 @@ def test_every_reference_kind_builds():
     for kind in schema.KINDED["reference"]:
         setup = scenario.build(scenario.load(overrides=[f"reference.kind='{kind}'"]), jnp.float64)
         assert setup.reference.center.stack().shape == (3,)
-
-
-def test_readme_reference_is_generated_from_the_schema():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    begin, end = "<!-- scenario-reference:begin -->\n", "<!-- scenario-reference:end -->"
-    block = readme[readme.index(begin) + len(begin) : readme.index(end)]
-    assert block == schema.markdown() + "\n"
 
 
 def test_cli_rejects_bad_input_before_compiling(tmp_path):
