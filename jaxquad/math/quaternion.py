@@ -137,7 +137,7 @@ def about_z(yaw) -> Quaternion:
 
 
 def angle(q: Quaternion):
-    """Rotation angle ``2 arccos|q0|`` in [0, π] [rad] of a unit quaternion.
+    """Rotation angle ``2 arccos|q0|`` in ``[0, π]`` [rad] of a unit quaternion.
 
     Written as ``2 atan2(‖q‖, |q0|)``, which equals it for unit quaternions and keeps a finite
     derivative at the identity, where ``arccos`` has an infinite one.

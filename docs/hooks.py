@@ -1,0 +1,112 @@
+"""Pages of the documentation site that are made when it is built (mkdocs.yml ``hooks``).
+
+* ``index.md``: the README, its links into ``docs/`` made relative to the site.
+* ``scenario-reference.md``: the scenario-file reference, generated from the schema, so it cannot
+  drift from what ``jaxquad.config`` accepts.
+* ``api/<layer>.md``: the API reference, one page per layer, from the module table ``API`` below;
+  a module of the package missing from it, or listed but gone, is a warning (an error under
+  ``mkdocs build --strict``).
+* ``notebooks/*.ipynb``: the notebooks as executed by ``tests/test_notebooks.py``, which writes
+  them to ``build/notebooks/``. A notebook that was not executed, or was edited since, is a warning
+  and the site shows its stored copy, without outputs.
+"""
+
+import json
+import re
+from pathlib import Path
+
+from mkdocs.plugins import event_priority, get_plugin_logger
+from mkdocs.structure.files import File, Files
+
+from jaxquad.config.schema import markdown as scenario_reference
+
+log = get_plugin_logger("jaxquad-docs")
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = ROOT / "notebooks"
+EXECUTED_NOTEBOOKS = ROOT / "build" / "notebooks"  # written by tests/test_notebooks.py
+
+# The API reference: layer -> (what it holds, its modules in reading order; none: the layer is one module).
+API = {
+    "app": ("The command line, result files, resuming and figures.", ["cli", "io", "plotting", "tune_study"]),
+    "config": ("Scenario files to typed set-ups.", ["schema", "scenario", "laws"]),
+    "studies": ("Batched studies: typed objects in, results out.", ["sampling", "montecarlo", "tuning", "compare"]),
+    "sim": ("The closed loop over time and its metrics.", ["integrators", "rollout", "metrics", "setup"]),
+    "controllers": (
+        "The control laws and their gains.",
+        ["base", "gains", "feedforward", "qabc", "qasmc", "cascade", "euler_fts", "se3", "pid"],
+    ),
+    "plant": (
+        "The vehicle and what the controller does not know about it.",
+        ["vehicle", "dynamics", "rotors", "signals", "truth_model", "disturbances", "sensors"],
+    ),
+    "trajectories": ("Reference trajectories p_d(t), psi_d(t) with exact derivatives.", []),
+    "math": (
+        "Component-form vectors and quaternions, Euler angles, smooth surrogates.",
+        ["vector", "quaternion", "euler", "smooth"],
+    ),
+}
+
+
+def _modules(layer: str) -> list:
+    """The dotted names of a layer's modules (a layer that is one module: that module)."""
+    return [f"jaxquad.{layer}.{name}" for name in API[layer][1]] or [f"jaxquad.{layer}"]
+
+
+def _package_modules() -> set:
+    """The dotted names of the package's modules, read from the source tree."""
+    paths = (ROOT / "jaxquad").rglob("*.py")
+    names = {".".join(p.relative_to(ROOT).with_suffix("").parts) for p in paths}
+    return {n for n in names if not n.endswith(("__init__", "__main__"))}
+
+
+def _api_pages(config) -> list:
+    listed = {module for layer in API for module in _modules(layer)}
+    for module in sorted(_package_modules() - listed):
+        log.warning(f"module {module} is not in the API reference: add it to API in docs/hooks.py")
+    for module in sorted(listed - _package_modules()):
+        log.warning(f"module {module} in the API reference (API in docs/hooks.py) does not exist")
+    index = ["# API reference", "", "Generated from the docstrings, one page per layer, top to bottom.", ""]
+    index += [f"- [`jaxquad.{layer}`]({layer}.md): {about}" for layer, (about, _) in API.items()]
+    pages = [File.generated(config, "api/index.md", content="\n".join(index) + "\n")]
+    for layer, (about, _) in API.items():
+        body = [f"# `jaxquad.{layer}`", "", about, ""] + [f"::: {module}\n" for module in _modules(layer)]
+        pages.append(File.generated(config, f"api/{layer}.md", content="\n".join(body)))
+    return pages
+
+
+def _cell_sources(path: Path) -> list:
+    cells = json.loads(path.read_text())["cells"]
+    return [(c["cell_type"], "".join(c["source"])) for c in cells]
+
+
+def _notebook_page(config, stored: Path) -> File:
+    """The executed copy of a stored notebook if it is current, else the stored one and a warning."""
+    executed = EXECUTED_NOTEBOOKS / stored.name
+    shown = f"showing {stored.relative_to(ROOT)} without outputs"
+    rerun = "run `python -m pytest tests/test_notebooks.py` before building the site"
+    if not executed.exists():
+        log.warning(f"{executed.relative_to(ROOT)} does not exist: {shown}; {rerun}")
+    elif _cell_sources(executed) != _cell_sources(stored):
+        log.warning(f"{executed.relative_to(ROOT)} is older than {stored.relative_to(ROOT)}: {shown}; {rerun}")
+    else:
+        stored = executed
+    # A File with a source folder, not File.generated: mkdocs-jupyter reads the notebook from its path.
+    source_folder = stored.parents[1]  # build/ or the repository root: both hold notebooks/<name>
+    return File(f"notebooks/{stored.name}", str(source_folder), config.site_dir, config.use_directory_urls)
+
+
+def _readme_as_index(config) -> File:
+    readme = (ROOT / "README.md").read_text()
+    return File.generated(config, "index.md", content=re.sub(r"\]\(docs/", "](", readme))
+
+
+@event_priority(100)  # before mkdocs-jupyter's on_files, which takes the notebooks
+def on_files(files: Files, config) -> Files:
+    reference = "# Scenario-file reference\n\n" + scenario_reference()
+    pages = [_readme_as_index(config), File.generated(config, "scenario-reference.md", content=reference)]
+    pages += _api_pages(config)
+    pages += [_notebook_page(config, stored) for stored in sorted(NOTEBOOKS.glob("*.ipynb"))]
+    for page in pages:
+        files.append(page)
+    return files
