@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
 EXECUTED_NOTEBOOKS = ROOT / "build" / "notebooks"  # written by tests/test_notebooks.py
 
-# The API reference: layer -> (what it holds, its modules in reading order; none: the layer is one module).
+# The API reference: layer -> (what it holds, its modules in reading order; empty: the layer is one module).
 API = {
     "app": ("The command line, result files, resuming and figures.", ["cli", "io", "plotting", "tune_study"]),
     "config": ("Scenario files to typed set-ups.", ["schema", "scenario", "laws"]),
@@ -83,17 +83,18 @@ def _cell_sources(path: Path) -> list:
 def _notebook_page(config, stored: Path) -> File:
     """The executed copy of a stored notebook if it is current, else the stored one and a warning."""
     executed = EXECUTED_NOTEBOOKS / stored.name
-    shown = f"showing {stored.relative_to(ROOT)} without outputs"
+    fallback = f"showing {stored.relative_to(ROOT)} without outputs"
     rerun = "run `python -m pytest tests/test_notebooks.py` before building the site"
+    shown = stored
     if not executed.exists():
-        log.warning(f"{executed.relative_to(ROOT)} does not exist: {shown}; {rerun}")
+        log.warning(f"{executed.relative_to(ROOT)} does not exist: {fallback}; {rerun}")
     elif _cell_sources(executed) != _cell_sources(stored):
-        log.warning(f"{executed.relative_to(ROOT)} is older than {stored.relative_to(ROOT)}: {shown}; {rerun}")
+        log.warning(f"{executed.relative_to(ROOT)} is older than {stored.relative_to(ROOT)}: {fallback}; {rerun}")
     else:
-        stored = executed
+        shown = executed
     # A File with a source folder, not File.generated: mkdocs-jupyter reads the notebook from its path.
-    source_folder = stored.parents[1]  # build/ or the repository root: both hold notebooks/<name>
-    return File(f"notebooks/{stored.name}", str(source_folder), config.site_dir, config.use_directory_urls)
+    source_folder = shown.parents[1]  # build/ or the repository root: both hold notebooks/<name>
+    return File(f"notebooks/{shown.name}", str(source_folder), config.site_dir, config.use_directory_urls)
 
 
 def _readme_as_index(config) -> File:
