@@ -1,4 +1,5 @@
-"""Monte Carlo studies: files, reproducibility, chunking, resuming, sharding, divergence, CLI."""
+"""Monte Carlo studies: the typed study, its directory (files, resuming), reproducibility, chunking,
+sharding, divergence, CLI."""
 
 import dataclasses
 import json
@@ -14,10 +15,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jaxquad.config import scenario, schema
+from jaxquad.app import study_dir
+from jaxquad.config import dispersion, scenario, schema
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Simulator
-from jaxquad.studies import montecarlo
+from jaxquad.studies import montecarlo, sampling, statistics
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["integration.duration=2", "metrics.window=1", "metrics.settle_time=1", "montecarlo.record_every=0.25"]
@@ -30,10 +32,15 @@ DISTRIBUTIONS = [
 # mu1 = 2 breaks the loop (equations.md, section 5): those samples diverge at about 1.2 s.
 BREAKING = ["montecarlo.controller.attitude.mu1={ kind = 'choice', values = [2.0, 10.0], weights = [1.0, 2.0] }"]
 N, SEED, CHUNK = 10, 3, 4  # three chunks, the last one padded
+DOUBLE = sampling.parameter("initial.position", sampling.Normal(0.0, 0.5))
 
 
-def _doc(overrides=()):
-    return scenario.load(overrides=SHORT + DISTRIBUTIONS + BREAKING + list(overrides))
+def _study(n=N, seed=SEED, chunk=CHUNK):
+    return [f"montecarlo.samples={n}", f"montecarlo.seed={seed}", f"montecarlo.chunk_size={chunk}"]
+
+
+def _doc(overrides=(), breaking=True):
+    return scenario.load(overrides=SHORT + DISTRIBUTIONS + BREAKING * breaking + _study() + list(overrides))
 
 
 def _same_columns(a: dict, b: dict, rtol=0.0):
@@ -49,7 +56,7 @@ def _same_columns(a: dict, b: dict, rtol=0.0):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    return out, montecarlo.montecarlo(_doc(), N, SEED, out_dir=out, chunk_size=CHUNK)
+    return out, study_dir.run(_doc(), out)
 
 
 def test_study_writes_columns_summary_and_figures(study):
@@ -65,7 +72,7 @@ def test_study_writes_columns_summary_and_figures(study):
     ]
     for name in ("pos_rms_window", "att_rms_window_deg", "thrust_peak"):
         entry = summary["metrics"][name]
-        assert set(entry) == set(montecarlo.STATISTICS)
+        assert set(entry) == set(statistics.STATISTICS)
         assert entry["p5"] <= entry["median"] <= entry["p95"] <= entry["p99"] <= entry["max"]
     assert len(summary["metrics"]["torque_peak"]["p95"]) == 3
     assert len(summary["worst"]["indices"]) == 5
@@ -88,7 +95,7 @@ def test_study_writes_columns_summary_and_figures(study):
 
 
 def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study):
-    out, result = study
+    _, result = study
     columns, summary = result.columns, result.summary
     breaking = columns["controller.attitude.mu1"] == 2.0
     diverged = columns["diverged"]
@@ -97,13 +104,13 @@ def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study)
     assert np.all(np.isnan(columns["pos_err_series"][diverged, -1]))
     assert summary["diverged"]["count"] == int(diverged.sum())
     assert summary["diverged"]["indices"] == np.flatnonzero(diverged).tolist()
-    assert summary["diverged"]["wilson95"] == list(montecarlo.wilson_interval(int(diverged.sum()), N))
+    assert summary["diverged"]["wilson95"] == list(statistics.wilson_interval(int(diverged.sum()), N))
     # Statistics are over the non-diverged samples alone.
     assert summary["metrics"]["pos_rms_window"]["median"] == np.median(columns["pos_rms_window"][~diverged])
     assert summary["metrics"]["thrust_peak"]["max"] == np.max(columns["thrust_peak"][~diverged])
     assert set(summary["worst"]["indices"]).isdisjoint(np.flatnonzero(diverged))
     # The same study without the breaking gains: every other sample is bitwise the same.
-    clean = montecarlo.montecarlo(scenario.load(overrides=SHORT + DISTRIBUTIONS), N, SEED, chunk_size=CHUNK)
+    clean = study_dir.run(_doc(breaking=False))
     assert not clean.columns["diverged"].any()
     for name in Metrics._fields + montecarlo.SERIES:
         np.testing.assert_array_equal(columns[name][~breaking], clean.columns[name][~breaking], err_msg=name)
@@ -111,9 +118,9 @@ def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study)
 
 def test_same_seed_gives_a_bitwise_identical_summary(study, tmp_path):
     out, _ = study
-    montecarlo.montecarlo(_doc(), N, SEED, out_dir=tmp_path, chunk_size=CHUNK)
+    study_dir.run(_doc(), tmp_path)
     assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
-    other = montecarlo.montecarlo(_doc(), N, SEED + 1, chunk_size=CHUNK)
+    other = study_dir.run(_doc(_study(seed=SEED + 1)))
     assert other.summary["metrics"] != json.loads((out / "summary.json").read_text())["metrics"]
 
 
@@ -121,7 +128,7 @@ def test_chunked_equals_unchunked(study):
     """The draws are bitwise equal; the simulated values to rounding, as XLA vectorises a batch of
     another width differently (a study is bitwise reproducible for a given chunk size)."""
     _, result = study
-    whole = montecarlo.montecarlo(_doc(), N, SEED, chunk_size=N)
+    whole = study_dir.run(_doc(_study(chunk=N)))
     for name in result.summary["parameters"] + ["initial.attitude_axis", "index"]:
         np.testing.assert_array_equal(whole.columns[name], result.columns[name])
     _same_columns(whole.columns, result.columns, rtol=1e-12)
@@ -135,7 +142,7 @@ def test_resumed_equals_uninterrupted(study, tmp_path, capsys):
     shutil.copy(out / "study.json", tmp_path / "study.json")
     shutil.copy(out / "chunks" / "chunk_000000.npz", tmp_path / "chunks" / "chunk_000000.npz")
     first = (tmp_path / "chunks" / "chunk_000000.npz").stat().st_mtime_ns
-    montecarlo.montecarlo(_doc(), N, SEED, out_dir=tmp_path, chunk_size=CHUNK, progress=True)
+    study_dir.run(_doc(), tmp_path, progress=True)
     err = capsys.readouterr().err
     assert "chunk 1/3  4/10 samples  (loaded from an earlier run)" in err and "chunk 3/3  10/10 samples" in err
     assert (tmp_path / "chunks" / "chunk_000000.npz").stat().st_mtime_ns == first
@@ -146,19 +153,19 @@ def test_resumed_equals_uninterrupted(study, tmp_path, capsys):
 def test_a_directory_of_another_study_is_refused_before_compiling(study):
     out, _ = study
     tic = time.perf_counter()
-    with pytest.raises(montecarlo.StudyError, match=r"^--out = .*: holds a study of another configuration"):
-        montecarlo.montecarlo(_doc(), N, SEED + 1, out_dir=out, chunk_size=CHUNK)
+    with pytest.raises(study_dir.StudyDirError, match=r"^--out = .*: holds a study of another configuration"):
+        study_dir.run(_doc(_study(seed=SEED + 1)), out)
     assert time.perf_counter() - tic < 5.0
 
 
 def test_a_sample_alone_gives_the_studys_metrics(study):
     out, result = study
-    record = montecarlo.read_study(out)
+    record = study_dir.read_study(out)
     setup = scenario.build(record["config"], jnp.float64)
     simulator = Simulator(setup.controller, dataclasses.replace(setup.config, log_every=0))
     columns = result.columns
     for k in (int(np.argmax(columns["diverged"])), int(np.argmin(columns["diverged"]))):
-        one = montecarlo.sample_setup(record, setup, k)
+        one = study_dir.sample_setup(record, k, jnp.float64)
         metrics = simulator.run(one.gains, one.plant, one.reference, one.x0).metrics
         for name, value in metrics._asdict().items():
             np.testing.assert_allclose(value, columns[name][k], rtol=0, atol=1e-10, err_msg=f"sample {k}: {name}")
@@ -166,11 +173,11 @@ def test_a_sample_alone_gives_the_studys_metrics(study):
 
 def test_wilson_interval_against_known_values():
     # Wilson (1927) score interval, 95 %: 0/10 -> [0, 0.2775]; 5/10 -> [0.2366, 0.7634].
-    np.testing.assert_allclose(montecarlo.wilson_interval(0, 10), (0.0, 0.27753), atol=1e-5)
-    np.testing.assert_allclose(montecarlo.wilson_interval(5, 10), (0.23659, 0.76341), atol=1e-5)
+    np.testing.assert_allclose(statistics.wilson_interval(0, 10), (0.0, 0.27753), atol=1e-5)
+    np.testing.assert_allclose(statistics.wilson_interval(5, 10), (0.23659, 0.76341), atol=1e-5)
     for k, n in ((1, 1000), (37, 250), (999, 1000)):
         ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-        np.testing.assert_allclose(montecarlo.wilson_interval(k, n), (ci.low, ci.high), rtol=1e-9)
+        np.testing.assert_allclose(statistics.wilson_interval(k, n), (ci.low, ci.high), rtol=1e-9)
 
 
 def test_ranking_metrics_are_scalar_metrics(study):
@@ -180,26 +187,76 @@ def test_ranking_metrics_are_scalar_metrics(study):
 
 
 @pytest.mark.parametrize(
-    "kwargs, message",
+    "override, message",
     [
-        (dict(n_samples=0), "montecarlo.samples = 0: expected an integer >= 1"),
-        (dict(chunk_size=0), "montecarlo.chunk_size = 0: expected an integer >= 1"),
-        (dict(seed=-1), "montecarlo.seed = -1: expected an integer >= 0"),
+        ("montecarlo.samples=0", "montecarlo.samples = 0: expected an integer >= 1"),
+        ("montecarlo.chunk_size=0", "montecarlo.chunk_size = 0: expected an integer >= 1"),
+        ("montecarlo.seed=-1", "montecarlo.seed = -1: expected an integer >= 0"),
     ],
 )
-def test_bad_arguments_are_errors_naming_the_key(kwargs, message):
+def test_bad_study_settings_are_errors_naming_the_key(override, message):
     with pytest.raises(scenario.ScenarioError) as info:
-        montecarlo.montecarlo(_doc(), **{"n_samples": N, **kwargs})
+        study_dir.run(_doc([override]))
     assert str(info.value) == message
 
 
 def test_record_interval_must_fit_the_run():
     with pytest.raises(
         scenario.ScenarioError,
-        match=r"^montecarlo.record_every = 0.3: expected a multiple of the "
-        r"step 0.001 s that divides integration.duration = 2 s$",
+        match=r"^montecarlo.record_every = 0.3: expected a multiple of the step 0.001 s that divides the duration 2 s$",
     ):
-        montecarlo.montecarlo(_doc(["montecarlo.record_every=0.3"]), N)
+        study_dir.run(_doc(["montecarlo.record_every=0.3"]))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(samples=0), "samples = 0: expected an integer >= 1"),
+        (dict(seed=-1), "seed = -1: expected an integer >= 0"),
+        (dict(chunk_size=2.5), "chunk_size = 2.5: expected an integer >= 1"),
+        (dict(record_every=0.3), "record_every = 0.3: expected a multiple of the step 0.001 s"),
+        (dict(rank_by="pos"), "rank_by = 'pos': expected one of pos_rms, "),
+        (dict(dispersions=(DOUBLE, DOUBLE)), "dispersions = ['initial.position', 'initial.position']: expected "),
+    ],
+)
+def test_bad_arguments_of_the_typed_study_are_errors_naming_them(kwargs, message):
+    setup = scenario.build(_doc(), jnp.float64)
+    arguments = {"dispersions": (), "samples": N, "seed": SEED, "record_every": 0.25, **kwargs}
+    positional = [arguments.pop(name) for name in ("dispersions", "samples", "seed")]
+    with pytest.raises(montecarlo.StudyError) as info:
+        montecarlo.montecarlo(setup, *positional, **arguments)
+    assert str(info.value).startswith(message)
+
+
+class _MemoryStore:
+    """A chunk store in a dict (``montecarlo.ChunkStore``)."""
+
+    def __init__(self):
+        self.saved = {}
+
+    def load(self, chunk):
+        return self.saved.get(chunk)
+
+    def save(self, chunk, columns):
+        self.saved[chunk] = columns
+
+
+def test_the_typed_study_equals_the_study_of_its_scenario_file(study):
+    """The scenario's setup and dispersions passed in Python give the study's columns bitwise; the
+    store is given every simulated chunk, and a rerun loads them all."""
+    _, result = study
+    doc = _doc()
+    setup = scenario.build(doc, jnp.float64)
+    dispersions = dispersion.dispersions(doc, setup.gains)
+    store, done = _MemoryStore(), []
+    typed = montecarlo.montecarlo(setup, dispersions, N, SEED, chunk_size=CHUNK, record_every=0.25, store=store)
+    _same_columns(typed.columns, result.columns)
+    assert sorted(store.saved) == [0, 1, 2]
+    again = montecarlo.montecarlo(
+        setup, dispersions, N, SEED, chunk_size=CHUNK, record_every=0.25, store=store, progress=done.append
+    )
+    _same_columns(again.columns, result.columns)
+    assert [(d.chunk, d.done, d.loaded) for d in done] == [(0, 4, True), (1, 8, True), (2, 10, True)]
 
 
 def _cli(*args):
@@ -211,7 +268,7 @@ def _cli(*args):
 
 
 def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sample(study, tmp_path):
-    out, result = study
+    _, result = study
     sets = [item for override in SHORT + DISTRIBUTIONS + BREAKING for item in ("--set", override)]
     proc = _cli(
         "montecarlo",

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.config import scenario, schema
+from jaxquad.config import dispersion, scenario, schema
 from jaxquad.math import quaternion as quat
 from jaxquad.studies import sampling
 
@@ -35,7 +35,11 @@ def _draw(items, indices, seed=0, kind="qabc_qasmc"):
     setup = _setup(kind)
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
     batch, drawn = sampling.draw(
-        jax.random.key(seed), sampling.dispersions(doc), nominal, np.asarray(indices), setup.config.duration
+        jax.random.key(seed),
+        dispersion.dispersions(doc, setup.gains),
+        nominal,
+        np.asarray(indices),
+        setup.config.duration,
     )
     return setup, batch, {k: np.asarray(v) for k, v in drawn.items()}
 
@@ -135,3 +139,63 @@ def test_every_dispersed_parameter_reaches_the_sample():
             ]
             assert changed, f"{group}.{name} changed nothing"
             assert f"{group}.{name}" in drawn
+
+
+def test_typed_dispersions_draw_what_the_scenario_file_draws():
+    """Dispersions built in Python (a parameter by name, a gain by its path) equal the scenario's."""
+    doc = scenario.load(overrides=DISPERSED)
+    setup = _setup("qabc_qasmc")
+    typed = (
+        sampling.parameter("truth.mass.amplitude", sampling.Uniform(0.1, 0.3)),
+        sampling.parameter("truth.inertia.phase", sampling.Normal(0.0, 1.0, -1.5, (1.5, 2.0, 2.5))),
+        sampling.parameter("truth.mass.walk_sigma", sampling.Uniform(0.0, 0.02)),
+        sampling.parameter("initial.position", sampling.Normal(0.0, 0.5)),
+        sampling.parameter("initial.attitude_deg", sampling.Uniform(0.0, 30.0)),
+        sampling.gain(setup.gains, "attitude.mu1", sampling.Choice([2.0, 10.0], [1.0, 3.0]), "controller.attitude.mu1"),
+        sampling.gain(setup.gains, "lam", sampling.Uniform(0.1, 0.3), "controller.attitude.lambda"),
+    )
+    by_name = lambda dispersions: sorted(dispersions, key=lambda d: d.name)
+    assert by_name(typed) == by_name(dispersion.dispersions(doc, setup.gains))
+    assert typed[-1].gain == ("attitude", "lam") and typed[1].shape == (3,)
+    assert sampling.gain(setup.gains, "mu1", sampling.Uniform(1.0, 2.0)).name == "gains.attitude.mu1"
+
+
+def test_the_parameters_are_those_of_the_scenario_schema():
+    from_schema = {
+        f"{group}.{name}": (3,) if key.type == "vec3" else ()
+        for group, parameters in schema.DISPERSED.items()
+        if not group.startswith("controller.")
+        for name, key in parameters.items()
+    }
+    assert from_schema == sampling.PARAMETERS
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (
+            lambda g: sampling.parameter("truth.mas.amplitude", sampling.Uniform(0.1, 0.2)),
+            r"^parameter 'truth.mas.amplitude': expected one of truth.mass.amplitude, ",
+        ),
+        (
+            lambda g: sampling.parameter("initial.position", sampling.Uniform(0.0, (1.0, 2.0))),
+            r"^initial.position.high = \(1.0, 2.0\): expected a number or 3 numbers$",
+        ),
+        (
+            lambda g: sampling.parameter("truth.mass.amplitude", sampling.Uniform(0.3, 0.1)),
+            r"^truth.mass.amplitude.high = 0.1: expected >= truth.mass.amplitude.low = 0.3 in every component$",
+        ),
+        (
+            lambda g: sampling.parameter("initial.omega", sampling.Normal(0.0, 0.0)),
+            r"^initial.omega = Normal\(.*\): expected std > 0 and high > low in every component$",
+        ),
+        (
+            lambda g: sampling.gain(g, "mu1", sampling.Choice([1.0, 2.0], [0.0, 0.0])),
+            r"^gains.attitude.mu1.weights = \(0.0, 0.0\): expected 2 numbers >= 0, one per value, not all zero$",
+        ),
+        (lambda g: sampling.gain(g, "k_R", sampling.Uniform(1.0, 2.0)), r"^gain 'k_R' names no gain; accepted: "),
+    ],
+)
+def test_bad_dispersions_are_one_line_errors_naming_them(make, message):
+    with pytest.raises(sampling.DispersionError, match=message):
+        make(_setup("qabc_qasmc").gains)

@@ -36,12 +36,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.app import io, plotting
-from jaxquad.config import laws
+from jaxquad.app import io, plotting, study_dir
+from jaxquad.config import dispersion, laws
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.sim.metrics import Metrics
-from jaxquad.studies import montecarlo, sampling
+from jaxquad.studies import sampling
 from jaxquad.studies import tuning as tune
 
 __all__ = [
@@ -167,7 +167,11 @@ def draw_batch(doc: dict, setup: scenario_lib.Setup, seed: int, n_samples: int) 
     """Samples 0 … n − 1 of the scenario's distributions under ``seed``, for ``setup``'s horizon."""
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
     batch, _ = sampling.draw_jit(
-        jax.random.key(seed), sampling.dispersions(doc), nominal, np.arange(n_samples), setup.config.duration
+        jax.random.key(seed),
+        dispersion.dispersions(doc, setup.gains),
+        nominal,
+        np.arange(n_samples),
+        setup.config.duration,
     )
     return tune.Batch(batch.plant, batch.x0)
 
@@ -306,9 +310,7 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
     for label, gains_doc, law, switching in runs + ([("tuned", tables, "smooth", smooth)] if key else []):
         name = f"{label}_{law}"
         study_doc = _overlay(validation_document(doc, switching), gains_doc)
-        studies[name] = montecarlo.montecarlo(
-            study_doc, out_dir=out_dir / "validation" / name, dtype=dtype, figures=False
-        )
+        studies[name] = study_dir.run(study_doc, out_dir / "validation" / name, dtype, figures=False)
         rows[name] = _row(studies[name].columns)
     ratios = {
         metric: rows["tuned_flown"][metric] / rows["default_flown"][metric]

@@ -1,41 +1,31 @@
-"""Monte Carlo studies: N closed-loop samples in fixed-size chunks, sharded over devices, resumable.
+"""Monte Carlo studies: N closed-loop samples in fixed-size chunks, sharded over devices.
 
-``montecarlo(doc, ...)`` draws the scenario's dispersed parameters (``jaxquad.studies.sampling``) and
-simulates every sample with metrics and a coarse error series. Chunk ``c`` holds samples
-``c·C … c·C + C − 1`` (C = chunk size); the last one is padded to C with samples beyond N, which
-are simulated and dropped, so every chunk reuses one compiled function and memory is bounded for
-any N. A chunk is one ``vmap`` (``Simulator.run_batch`` with gains, plant and x0 batched) whose
-sample axis is sharded over a 1-D mesh of all devices (``NamedSharding``; C is a multiple of the
-device count). Across hosts, call ``jax.distributed.initialize()`` first: every process draws the
-whole chunk, feeds its own devices, and process 0 writes the files.
+``montecarlo(setup, dispersions, samples, seed)`` draws the dispersed parameters of every sample
+(``jaxquad.studies.sampling``) and simulates it with metrics and a coarse error series. Chunk ``c``
+holds samples ``c·C … c·C + C − 1`` (C = chunk size); the last one is padded to C with samples
+beyond N, which are simulated and dropped, so every chunk reuses one compiled function and memory
+is bounded for any N. A chunk is one ``vmap`` of the rollout over gains, plant and x0 whose sample
+axis is sharded over a 1-D mesh of all devices (``NamedSharding``; C is a multiple of the device
+count). Across hosts, call ``jax.distributed.initialize()`` first: every process draws the whole
+chunk and feeds its own devices.
 
 Per sample: the drawn parameters, every field of ``metrics.Metrics``, and two series at
 ``t_r = r · record_every``: ``pos_err_series`` ‖p − p_d‖ [m] and ``att_err_deg_series`` the attitude
 error [deg] (NaN after a divergence).
 
-Files in ``out_dir``:
-
-* ``study.json``: the scenario, seed, dtype, N, C and their fingerprint (written first);
-* ``chunks/chunk_NNNNNN.npz``: each finished chunk; a rerun with the same directory and study
-  loads them instead of simulating again, and refuses a directory of another study;
-* ``samples.npz`` (every column and series) and ``samples.csv`` (the same without the series);
-* ``summary.json`` (``summarize``): statistics of every metric over the non-diverged samples, the
-  failure rate with its Wilson 95 % interval, the diverged and the worst samples' indices;
-* ``envelopes.png``, ``worst.png``, ``metrics.png`` (``plotting.save_study_figures``).
+A ``ChunkStore`` (``load``/``save`` of a chunk's columns) lets a caller keep finished chunks: a
+chunk the store holds is loaded instead of simulated, so a resumed study is bitwise equal to an
+uninterrupted one (``jaxquad.app.study_dir`` keeps them in a directory). The compiled chunk rollout
+is cached by jit on its static arguments, the controller and the ``SimConfig``: studies of one
+Setup with other distributions, seeds or sizes reuse it.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import functools
-import hashlib
-import json
-import math
-import sys
 import time
-from pathlib import Path
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -43,200 +33,135 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxquad import __version__
-from jaxquad.app import io
-from jaxquad.config import scenario as scenario_lib
 from jaxquad.sim.metrics import Metrics
-from jaxquad.sim.rollout import Simulator
-from jaxquad.studies import sampling
+from jaxquad.sim.rollout import SimConfig, rollout
+from jaxquad.sim.setup import Setup
+from jaxquad.studies import sampling, statistics
 
 __all__ = [
     "SERIES",
-    "STATISTICS",
+    "ChunkDone",
+    "ChunkStore",
     "Study",
     "StudyError",
+    "chunk_size_for",
     "montecarlo",
-    "read_study",
+    "record_steps",
     "sample_setup",
-    "summarize",
-    "wilson_interval",
 ]
 
 SERIES = ("pos_err_series", "att_err_deg_series")
-STATISTICS = ("mean", "median", "p5", "p95", "p99", "max")
-Z95 = 1.959963984540054  # standard normal quantile of 0.975
 
 
 class StudyError(ValueError):
-    """A study directory does not match the requested study; the message is one line."""
+    """An argument of a study that is not accepted; the message is one line naming it."""
 
 
 class Study(NamedTuple):
-    """Result of ``montecarlo``: ``columns`` {name: (N, ...) array} (``index``, drawn parameters,
-    metrics, series), ``t`` (R,) the series' times [s] and ``summary`` (the summary.json dict)."""
+    """Result of ``montecarlo``.
+
+    Attributes:
+        columns: ``{name: (N, ...) array}``: ``index``, the drawn parameters, every metric and the series.
+        t: (R,) the series' times [s].
+        summary: ``statistics.summarize`` of the columns with ``dtype``, ``seed``, ``chunk_size`` and
+            ``parameters`` (the dispersions' names).
+    """
 
     columns: dict
     t: np.ndarray
     summary: dict
 
 
-def wilson_interval(failures: int, n: int, z: float = Z95) -> tuple:
-    """Wilson score interval of a binomial proportion ``k/n``:
+class ChunkDone(NamedTuple):
+    """Progress after one chunk: ``chunk`` (0-based) of ``chunks``, samples ``done`` of ``samples``,
+    ``loaded`` from the store or simulated in ``seconds`` [s] (the first simulated one includes compilation)."""
 
-        (p̂ + z²/2n ± z √(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n),   p̂ = k/n
-
-    (z = 1.96 gives 95 %). Returns ``(low, high)``; ``(0, 1)`` when n = 0.
-    """
-    if n == 0:
-        return 0.0, 1.0
-    p = failures / n
-    denominator = 1.0 + z * z / n
-    center = (p + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4 * n * n)) / denominator
-    return max(0.0, center - half), min(1.0, center + half)
+    chunk: int
+    chunks: int
+    done: int
+    samples: int
+    loaded: bool
+    seconds: float
 
 
-def _statistics(values: np.ndarray) -> dict:
-    """Mean, median, 5/95/99th percentiles and max over axis 0 of (M,) or (M, 3) values."""
-    if len(values) == 0:
-        return dict.fromkeys(STATISTICS)
-    percentiles = np.percentile(values, [50, 5, 95, 99], axis=0)
-    return dict(zip(STATISTICS, (np.mean(values, axis=0), *percentiles, np.max(values, axis=0))))
+class ChunkStore(Protocol):
+    """Where a study keeps its finished chunks."""
+
+    def load(self, chunk: int) -> dict | None:
+        """The columns of chunk ``chunk`` if stored, else None."""
+
+    def save(self, chunk: int, columns: dict) -> None:
+        """Keep the columns of chunk ``chunk``."""
 
 
-def summarize(columns: dict, rank_by: str = "pos_rms_window", worst: int = 5) -> dict:
-    """Statistics of a study's columns (those of ``Study``).
-
-    Every metric of ``metrics.Metrics`` except ``diverged`` and ``diverge_time`` gets ``STATISTICS``
-    over the non-diverged samples (per component for vector metrics); ``diverged`` gives the count,
-    the rate with its Wilson 95 % interval and the indices (sorted); ``worst`` the ``worst``
-    non-diverged samples with the largest ``rank_by``.
-    """
-    diverged = np.asarray(columns["diverged"], bool)
-    index = np.asarray(columns["index"])
-    n, failures = len(diverged), int(np.sum(diverged))
-    ok = ~diverged
-    metrics = {
-        name: _statistics(np.asarray(columns[name])[ok])
-        for name in Metrics._fields
-        if name not in ("diverged", "diverge_time")
-    }
-    ranked = np.argsort(-np.asarray(columns[rank_by])[ok], kind="stable")[:worst]
-    return {
-        "samples": n,
-        "diverged": {
-            "count": failures,
-            "rate": failures / n if n else None,
-            "wilson95": list(wilson_interval(failures, n)),
-            "indices": index[diverged],
-            "times_s": np.asarray(columns["diverge_time"])[diverged],
-        },
-        "metrics": metrics,
-        "worst": {"by": rank_by, "indices": index[ok][ranked], "values": np.asarray(columns[rank_by])[ok][ranked]},
-    }
+def _integer(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise StudyError(f"{name} = {value!r}: expected an integer >= {low}")
+    return int(value)
 
 
-# ------------------------------------------------------------------------------------------------
-# The study's configuration.
-# ------------------------------------------------------------------------------------------------
+def chunk_size_for(samples: int, chunk_size: int) -> int:
+    """The chunk size C of a study: ``chunk_size``, at most N rounded up to the device count;
+    StudyError unless ``chunk_size`` is a positive multiple of the device count."""
+    devices = jax.device_count()
+    if _integer("chunk_size", chunk_size, 1) % devices:
+        raise StudyError(f"chunk_size = {chunk_size!r}: expected a multiple of the {devices} devices")
+    return min(chunk_size, -(-_integer("samples", samples, 1) // devices) * devices)
 
 
-def _resolve(doc: dict, n_samples, seed, chunk_size) -> dict:
-    """``doc`` with the explicit arguments put into its ``[montecarlo]`` section, validated."""
-    doc = copy.deepcopy(doc)
-    section = doc.setdefault("montecarlo", {})
-    for name, value in (("samples", n_samples), ("seed", seed), ("chunk_size", chunk_size)):
-        if value is not None:
-            section[name] = value
-    scenario_lib.validate(doc)
-    return doc
-
-
-def _setting(doc: dict, name: str):
-    return doc["montecarlo"].get(name, scenario_lib.SECTIONS["montecarlo"][name].default)
-
-
-def _fingerprint(doc: dict, dtype_name: str) -> str:
-    """SHA-256 of everything that determines the results: the scenario (less output locations) and dtype."""
-    relevant = {k: v for k, v in doc.items() if k != "output"}
-    relevant["montecarlo"] = {k: v for k, v in doc["montecarlo"].items() if k != "dir"}
-    text = json.dumps({"config": relevant, "dtype": dtype_name}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _record_steps(doc: dict, config) -> int:
-    """Steps between two records of the series; ScenarioError unless record_every fits the run."""
-    record_every = _setting(doc, "record_every")
+def record_steps(config: SimConfig, record_every: float) -> int:
+    """Steps between two records of the series; StudyError unless ``record_every`` [s] is a multiple
+    of the step that divides the duration."""
     steps = record_every / config.step
     if abs(steps - round(steps)) > 1e-6 or round(steps) < 1 or config.n_steps % round(steps):
-        raise scenario_lib.ScenarioError(
-            f"montecarlo.record_every = {record_every!r}: expected a multiple of the step {config.step:g} s that "
-            f"divides integration.duration = {config.duration:g} s"
+        raise StudyError(
+            f"record_every = {record_every!r}: expected a multiple of the step {config.step:g} s that "
+            f"divides the duration {config.duration:g} s"
         )
     return int(round(steps))
 
 
-def read_study(study_dir) -> dict:
-    """The ``study.json`` of a study directory; StudyError when there is none."""
-    path = Path(study_dir) / "study.json"
-    if not path.is_file():
-        raise StudyError(f"--study = {str(study_dir)!r}: no study.json there (not a Monte Carlo study directory)")
-    return json.loads(path.read_text())
+def _check(dispersions: tuple, seed: int, rank_by: str, worst: int) -> None:
+    """StudyError for a seed, ranking or dispersion list that is not accepted."""
+    _integer("seed", seed, 0)
+    _integer("worst", worst, 1)
+    ranked = [name for name in Metrics._fields if name not in ("diverged", "diverge_time")]
+    if rank_by not in ranked:
+        raise StudyError(f"rank_by = {rank_by!r}: expected one of {', '.join(ranked)}")
+    names = [d.name for d in dispersions]
+    if not all(isinstance(d, sampling.Dispersion) for d in dispersions) or len(set(names)) != len(names):
+        raise StudyError(f"dispersions = {names!r}: expected sampling.Dispersion objects with distinct names")
 
 
-def sample_setup(study: dict, setup: scenario_lib.Setup, index: int) -> scenario_lib.Setup:
-    """``setup`` (the study's scenario, built) with the gains, plant and x0 of sample ``index``."""
-    doc = study["config"]
+def sample_setup(setup: Setup, dispersions: tuple, seed: int, index: int) -> Setup:
+    """``setup`` with the gains, plant and x0 of sample ``index`` of the study (``seed``, ``dispersions``)."""
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-    batch, _ = sampling.draw(
-        jax.random.key(_setting(doc, "seed")),
-        sampling.dispersions(doc),
-        nominal,
-        np.asarray([index]),
-        setup.config.duration,
-    )
+    batch, _ = sampling.draw(jax.random.key(seed), dispersions, nominal, np.asarray([index]), setup.config.duration)
     one = jax.tree.map(lambda leaf: leaf[0], batch)
     return setup._replace(gains=one.gains, plant=one.plant, x0=one.x0)
 
 
-# ------------------------------------------------------------------------------------------------
-# Running.
-# ------------------------------------------------------------------------------------------------
+def _simulate(controller, config: SimConfig, gains, plant, reference, x0):
+    """A batch's metrics and its two series (module docstring); gains, plant and x0 with a leading axis."""
+    one = lambda g, p, x: rollout(controller, config, g, p, reference, x)
+    result = jax.vmap(one)(gains, plant, x0)
+    traj = result.trajectory
+    return result.metrics, (jnp.linalg.norm(traj.pos - traj.pos_des, axis=-1), jnp.rad2deg(traj.att_err))
 
 
-@functools.lru_cache(maxsize=8)
-def _chunk_rollout(scenario_json: str, dtype_name: str, record_steps: int):
-    """The jitted rollout of a chunk: metrics and the two series (module docstring) of a batch.
-
-    Cached on the scenario (less its ``[montecarlo]`` and ``[output]`` sections, which do not change
-    the rollout), so studies of one scenario with other distributions reuse the compiled code.
-    """
-    setup = scenario_lib.build(json.loads(scenario_json), jnp.dtype(dtype_name))
-    config = dataclasses.replace(setup.config, log_every=record_steps)
-    simulator = Simulator(setup.controller, config, batch_axes=("gains", "plant", "x0"))
-
-    def simulate(gains, plant, reference, x0):
-        result = simulator.run_batch(gains, plant, reference, x0)
-        traj = result.trajectory
-        return result.metrics, (jnp.linalg.norm(traj.pos - traj.pos_des, axis=-1), jnp.rad2deg(traj.att_err))
-
-    return jax.jit(simulate)
+_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1))
 
 
 class _Chunks:
     """Draws and simulates the chunks of a study, sharded over a 1-D mesh of all devices."""
 
-    def __init__(self, doc: dict, setup: scenario_lib.Setup, chunk_size: int, record_steps: int):
-        self.size = chunk_size
-        self.reference = setup.reference
+    def __init__(self, setup: Setup, dispersions: tuple, seed: int, size: int, steps: int):
+        self.size = size
+        self.setup = setup
+        self.config = dataclasses.replace(setup.config, log_every=steps)
         self.nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-        self.key = jax.random.key(_setting(doc, "seed"))
-        self.dispersions = sampling.dispersions(doc)
-        self.horizon = setup.config.duration
-        rollout_doc = {k: v for k, v in doc.items() if k not in ("montecarlo", "output", "name")}
-        self.simulate = _chunk_rollout(
-            json.dumps(rollout_doc, sort_keys=True), jnp.dtype(setup.x0.pos.x.dtype).name, record_steps
-        )
+        self.key = jax.random.key(seed)
+        self.dispersions = dispersions
         mesh = Mesh(np.asarray(jax.devices()), ("sample",))
         self.sharded = NamedSharding(mesh, PartitionSpec("sample"))
         self.replicated = NamedSharding(mesh, PartitionSpec())
@@ -250,10 +175,11 @@ class _Chunks:
     def run(self, chunk: int, n_samples: int) -> dict:
         """Columns of chunk ``chunk`` (padding dropped): index, drawn values, metrics, series."""
         indices = chunk * self.size + np.arange(self.size)
-        batch, drawn = sampling.draw_jit(self.key, self.dispersions, self.nominal, indices, self.horizon)
+        duration = self.setup.config.duration
+        batch, drawn = sampling.draw_jit(self.key, self.dispersions, self.nominal, indices, duration)
         batch = jax.tree.map(self._global, jax.device_get(batch))
-        reference = jax.device_put(self.reference, self.replicated)
-        out = self.simulate(batch.gains, batch.plant, reference, batch.x0)
+        reference = jax.device_put(self.setup.reference, self.replicated)
+        out = _simulate_jit(self.setup.controller, self.config, batch.gains, batch.plant, reference, batch.x0)
         metrics, (pos_err, att_err) = multihost_utils.process_allgather(out, tiled=True)
         keep = indices < n_samples
         columns = {"index": indices[keep]}
@@ -264,153 +190,62 @@ class _Chunks:
         return columns
 
 
-def _chunk_path(out_dir: Path, chunk: int) -> Path:
-    return out_dir / "chunks" / f"chunk_{chunk:06d}.npz"
-
-
-def _load_chunk(path: Path, fingerprint: str) -> dict:
-    with np.load(path, allow_pickle=False) as data:
-        columns = {name: data[name] for name in data.files}
-    if str(columns.pop("fingerprint")) != fingerprint:
-        raise StudyError(
-            f"{path}: this chunk belongs to another study (fingerprint differs); delete the directory "
-            "or choose another --out"
-        )
-    return columns
-
-
-def _prepare_directory(out_dir: Path, record: dict) -> None:
-    """Write study.json, or check that the one there describes the same study."""
-    path = out_dir / "study.json"
-    if path.is_file():
-        found = json.loads(path.read_text()).get("fingerprint")
-        if found != record["fingerprint"]:
-            raise StudyError(
-                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed or dtype "
-                f"(fingerprint {str(found)[:12]} != {record['fingerprint'][:12]}); choose another "
-                "directory or delete it"
-            )
-    else:
-        io.write_json(path, record)
-
-
-def _report(
-    chunk_no: int, n_chunks: int, done: int, n_samples: int, loaded: bool, rate: float | None, first: float | None
-) -> None:
-    """One progress line on stderr: chunk, samples, and samples/s with the ETA once a compiled chunk has run."""
-    text = f"  chunk {chunk_no}/{n_chunks}  {done}/{n_samples} samples"
-    if loaded:
-        text += "  (loaded from an earlier run)"
-    elif rate is not None:
-        text += f"  {rate:.1f} samples/s  ETA {(n_samples - done) / rate:.0f} s"
-    else:
-        text += f"  (compiled and ran in {first:.1f} s)"
-    print(text, file=sys.stderr, flush=True)
-
-
-def _write_outputs(out_dir: Path, columns: dict, t: np.ndarray, summary: dict, title: str, figures: bool) -> None:
-    from jaxquad.app import plotting
-
-    io.write_npz(out_dir / "samples.npz", {**columns, "t": t})
-    flat = {name: value for name, value in columns.items() if name not in SERIES}
-    io.write_csv(out_dir / "samples.csv", flat)
-    io.write_json(out_dir / "summary.json", summary)
-    if figures:
-        worst = np.searchsorted(columns["index"], np.asarray(summary["worst"]["indices"], columns["index"].dtype))
-        plotting.save_study_figures(columns, t, worst, out_dir, title)
-
-
 def montecarlo(
-    doc: dict,
-    n_samples: int | None = None,
-    seed: int | None = None,
-    out_dir=None,
-    chunk_size: int | None = None,
-    dtype=jnp.float64,
-    progress: bool = False,
-    figures: bool = True,
+    setup: Setup,
+    dispersions: tuple,
+    samples: int,
+    seed: int,
+    *,
+    chunk_size: int = 1024,
+    record_every: float = 0.5,
+    rank_by: str = "pos_rms_window",
+    worst: int = 5,
+    store: ChunkStore | None = None,
+    progress: Callable[[ChunkDone], None] | None = None,
 ) -> Study:
-    """Run a Monte Carlo study of a scenario (module docstring).
+    """Run a Monte Carlo study of ``setup`` (module docstring).
 
     Args:
-        doc: a scenario dict (``scenario.load``); its ``[montecarlo]`` section gives the
-            distributions and the defaults of the next three arguments.
-        n_samples: number of samples N (default ``montecarlo.samples``).
-        seed: PRNG seed (default ``montecarlo.seed``).
-        out_dir: directory for the files of the module docstring, and for resuming; None keeps
-            everything in memory.
-        chunk_size: samples per chunk (default ``montecarlo.chunk_size``, at most N rounded up to
-            the device count); a multiple of ``jax.device_count()``.
-        dtype: float dtype of the simulation.
-        progress: print chunks, samples/s and the ETA on stderr.
-        figures: write the figures (with ``out_dir``).
+        setup: the nominal closed loop; its ``config.log_every`` is replaced by the record interval.
+        dispersions: tuple of ``sampling.Dispersion`` (distinct names).
+        samples: number of samples N.
+        seed: PRNG seed; sample i is drawn from ``fold_in(key(seed), i)``.
+        chunk_size: samples per compiled batch, a multiple of ``jax.device_count()`` (``chunk_size_for``).
+        record_every: interval of the error series [s] (``record_steps``).
+        rank_by: the metric that ranks the ``worst`` samples of the summary (a vector one by its norm).
+        worst: number of worst samples in the summary.
+        store: keeps finished chunks and gives back those of an earlier run (``ChunkStore``).
+        progress: called with a ``ChunkDone`` after every chunk.
 
-    Raises ScenarioError (bad input) and StudyError (``out_dir`` holds another study) before
-    anything is compiled.
+    StudyError (naming the argument) before anything is compiled for an argument not accepted.
     """
-    doc = _resolve(doc, n_samples, seed, chunk_size)
-    n_samples = _setting(doc, "samples")
-    devices = jax.device_count()
-    size = _setting(doc, "chunk_size")
-    if size % devices:
-        raise scenario_lib.ScenarioError(
-            f"montecarlo.chunk_size = {size!r}: expected a multiple of the {devices} devices"
-        )
-    size = min(size, -(-n_samples // devices) * devices)
-    doc["montecarlo"]["chunk_size"] = size
-    setup = scenario_lib.build(doc, dtype)
-    record_steps = _record_steps(doc, setup.config)
-    dtype_name = jnp.dtype(dtype).name
-    fingerprint = _fingerprint(doc, dtype_name)
-    writer = out_dir is not None and jax.process_index() == 0
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        record = {
-            "fingerprint": fingerprint,
-            "samples": n_samples,
-            "seed": _setting(doc, "seed"),
-            "chunk_size": size,
-            "dtype": dtype_name,
-            "jaxquad_version": __version__,
-            "config": doc,
-        }
-        if writer:
-            _prepare_directory(out_dir, record)
-
-    n_chunks = -(-n_samples // size)
-    chunks = _Chunks(doc, setup, size, record_steps)
-    parts, done, simulated, seconds, first = [], 0, 0, 0.0, None
+    _check(dispersions, seed, rank_by, worst)
+    size = chunk_size_for(samples, chunk_size)
+    steps = record_steps(setup.config, record_every)
+    n_chunks = -(-samples // size)
+    chunks = _Chunks(setup, dispersions, seed, size, steps)
+    parts, done = [], 0
     for chunk in range(n_chunks):
-        path = None if out_dir is None else _chunk_path(out_dir, chunk)
-        loaded = path is not None and path.is_file()
-        if loaded:
-            columns = _load_chunk(path, fingerprint)
-        else:
+        columns, seconds = None if store is None else store.load(chunk), 0.0
+        loaded = columns is not None
+        if not loaded:
             tic = time.perf_counter()
-            columns = chunks.run(chunk, n_samples)
-            elapsed = time.perf_counter() - tic
-            if first is None:
-                first = elapsed  # includes compilation
-            else:
-                simulated, seconds = simulated + len(columns["index"]), seconds + elapsed
-            if writer:
-                io.write_npz(path, {**columns, "fingerprint": np.asarray(fingerprint)})
+            columns = chunks.run(chunk, samples)
+            seconds = time.perf_counter() - tic
+            if store is not None:
+                store.save(chunk, columns)
         parts.append(columns)
         done += len(columns["index"])
-        if progress:
-            _report(chunk + 1, n_chunks, done, n_samples, loaded, simulated / seconds if seconds else None, first)
+        if progress is not None:
+            progress(ChunkDone(chunk, n_chunks, done, samples, loaded, seconds))
 
     columns = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
-    t = np.arange(columns[SERIES[0]].shape[1]) * record_steps * setup.config.step
+    t = np.arange(columns[SERIES[0]].shape[1]) * steps * setup.config.step
     summary = {
-        "scenario": doc.get("name", "paper"),
-        "dtype": dtype_name,
-        "seed": _setting(doc, "seed"),
+        "dtype": jnp.dtype(setup.x0.pos.x.dtype).name,
+        "seed": seed,
         "chunk_size": size,
-        "fingerprint": fingerprint,
-        "parameters": [d.name for d in sampling.dispersions(doc)],
-        **summarize(columns, _setting(doc, "rank_by"), _setting(doc, "worst")),
+        "parameters": [d.name for d in dispersions],
+        **statistics.summarize(columns, rank_by, worst),
     }
-    if writer:
-        _write_outputs(out_dir, columns, t, summary, f"({doc.get('name', 'paper')}, N = {n_samples})", figures)
-    return Study(columns, t, io.to_jsonable(summary))
+    return Study(columns, t, summary)

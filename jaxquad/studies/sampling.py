@@ -1,21 +1,23 @@
-"""Monte Carlo samples: the scenario's ``[montecarlo.<group>.<parameter>]`` distributions, drawn
-from one PRNG key.
+"""Monte Carlo samples: distributions of named parameters and gains, drawn from one PRNG key.
 
 Sample ``i`` of a study with seed ``s`` uses the key ``k_i = fold_in(key(s), i)``, and its
-parameter ``p`` the key ``fold_in(k_i, crc32(p))``. A sample therefore depends on neither the chunk
-it is drawn in nor the other samples, and adding a distribution leaves every other parameter's
-draws unchanged. For a parameter of shape ``S`` (``()`` or ``(3,)``, components independent):
+parameter ``p`` the key ``fold_in(k_i, crc32(p))`` (``p`` the Dispersion's ``name``). A sample
+therefore depends on neither the chunk it is drawn in nor the other samples, and adding a
+distribution leaves every other parameter's draws unchanged. For a parameter of shape ``S`` (``()``
+or ``(3,)``, components independent):
 
-    uniform   x = low + (high − low) u,   u ~ U[0, 1)
-    normal    x = mean + std z,           z ~ N(0, 1) truncated to [(low − mean)/std, (high − mean)/std]
-    choice    x = values[j],              P(j) = weights[j] / Σ weights
+    Uniform   x = low + (high − low) u,   u ~ U[0, 1)
+    Normal    x = mean + std z,           z ~ N(0, 1) truncated to [(low − mean)/std, (high − mean)/std]
+    Choice    x = values[j],              P(j) = weights[j] / Σ weights
 
-The attitude dispersion rotates Q(0) by a drawn angle α about a uniformly random body axis:
-``n = g/‖g‖`` with ``g ~ N(0, I₃)``, ``Q(0) ← Q(0) ⊗ [cos α/2, sin α/2 n]``. A drawn random-walk
-intensity σ draws new coefficients ``z_k ~ N(0, 1)`` per sample over the run's duration
-(``signals.random_walk``). With measurement errors on, every sample draws its own from
-``fold_in(k_i, crc32("sensors"))``. Drawn truth and gain values replace the scenario's; drawn
-initial-state values are added to it (``schema.OFFSET_GROUPS``).
+A Dispersion addresses either a parameter of ``PARAMETERS`` by its name (``truth.mass.amplitude``,
+``initial.position``, ...) or a gain by its path in the law's gains pytree (``gain``, through
+``jaxquad.controllers.gains.parse``). The attitude dispersion rotates Q(0) by a drawn angle α about
+a uniformly random body axis: ``n = g/‖g‖`` with ``g ~ N(0, I₃)``, ``Q(0) ← Q(0) ⊗ [cos α/2, sin α/2 n]``.
+A drawn random-walk intensity σ draws new coefficients ``z_k ~ N(0, 1)`` per sample over the run's
+duration (``signals.random_walk``). With measurement errors on, every sample draws its own from
+``fold_in(k_i, crc32("sensors"))``. Drawn truth, disturbance and gain values replace the nominal
+ones; drawn ``initial.*`` values are added to the nominal initial state.
 """
 
 from __future__ import annotations
@@ -28,7 +30,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config.schema import DISPERSED
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
@@ -36,27 +37,80 @@ from jaxquad.plant import disturbances, signals, truth_model
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.sim.rollout import Plant
 
-__all__ = ["ATTITUDE_AXIS", "Dispersion", "Sample", "dispersions", "draw", "draw_jit"]
+__all__ = [
+    "ATTITUDE_AXIS",
+    "PARAMETERS",
+    "Choice",
+    "Dispersion",
+    "DispersionError",
+    "Normal",
+    "Sample",
+    "Uniform",
+    "draw",
+    "draw_jit",
+    "gain",
+    "parameter",
+]
 
 ATTITUDE_AXIS = "initial.attitude_axis"  # the column of the drawn rotation axes
-GUST_CORRELATION_TIME = 1.0  # [s], of the gusts drawn by montecarlo.disturbance.*.gust_sigma
+GUST_CORRELATION_TIME = 1.0  # [s], of the gusts drawn for disturbance.*.gust_sigma
+
+_SIGNAL_FIELDS = ("amplitude", "frequency", "phase", "step_time", "step_size", "walk_sigma")
+# Dispersible parameters other than gains: name -> shape. Truth and disturbance values replace the
+# nominal ones (per component for (3,)); initial.* are offsets [m, m/s, rad/s] and the angle [deg].
+PARAMETERS = {
+    **{f"truth.mass.{field}": () for field in _SIGNAL_FIELDS},
+    **{f"truth.inertia.{field}": (3,) for field in _SIGNAL_FIELDS},
+    "initial.position": (3,),
+    "initial.velocity": (3,),
+    "initial.omega": (3,),
+    "initial.attitude_deg": (),
+    **{f"disturbance.{part}.{field}": (3,) for part in ("force", "torque") for field in ("offset", "gust_sigma")},
+}
+
+
+class DispersionError(ValueError):
+    """A dispersion that is not accepted; the message is one line naming it."""
+
+
+class Uniform(NamedTuple):
+    """``x ~ U[low, high)``; each bound a float or a tuple of the parameter's shape."""
+
+    low: Any
+    high: Any
+
+
+class Normal(NamedTuple):
+    """``x ~ N(mean, std²)`` truncated to ``[low, high]``; each a float or a tuple of the parameter's shape."""
+
+    mean: Any
+    std: Any
+    low: Any = -math.inf
+    high: Any = math.inf
+
+
+class Choice(NamedTuple):
+    """``x = values[j]`` with ``P(j) = weights[j] / Σ weights`` (equal weights when None)."""
+
+    values: Any
+    weights: Any = None
 
 
 class Dispersion(NamedTuple):
-    """One dispersed parameter (static, hashable).
+    """One dispersed parameter (static, hashable): build it with ``parameter`` or ``gain``.
 
     Attributes:
-        name: ``"group.parameter"``, e.g. ``"truth.mass.amplitude"``.
-        kind: ``"uniform"``, ``"normal"`` or ``"choice"``.
+        name: the column of its drawn values and the salt of its key (module docstring).
+        distribution: Uniform, Normal or Choice, every entry a float or a tuple of floats.
         shape: ``()`` or ``(3,)``.
-        args: uniform ``(low, high)``; normal ``(mean, std, low, high)``; choice ``(values, weights)``;
-            each entry a float or a tuple of floats (of the shape, or the choice's values).
+        gain: the gain's path in the gains pytree (``gains.GainPath``), or None for a parameter of
+            ``PARAMETERS`` (then ``name`` is its name).
     """
 
     name: str
-    kind: str
+    distribution: Uniform | Normal | Choice
     shape: tuple
-    args: tuple
+    gain: gain_paths.GainPath | None = None
 
 
 class Sample(NamedTuple):
@@ -68,36 +122,63 @@ class Sample(NamedTuple):
     x0: PlantState
 
 
-def _frozen(value, shape):
-    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
+def _frozen(name: str, field: str, value, shape):
+    """A float, or a tuple of floats of ``shape``; DispersionError unless ``value`` broadcasts to it."""
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
+    except (TypeError, ValueError):
+        raise DispersionError(f"{name}.{field} = {value!r}: expected a number or {shape[0]} numbers") from None
     return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
 
 
-def dispersions(doc: dict) -> tuple:
-    """The dispersed parameters of a validated scenario, in the order of ``schema.DISPERSED``."""
-    out = []
-    for group, parameters in DISPERSED.items():
-        node = doc.get("montecarlo", {})
-        for part in group.split("."):
-            node = node.get(part, {})
-        for name, base in parameters.items():
-            spec = node.get(name, {})
-            kind = spec.get("kind", "fixed")
-            shape = (3,) if base.type == "vec3" else ()
-            if kind == "uniform":
-                args = (_frozen(spec["low"], shape), _frozen(spec["high"], shape))
-            elif kind == "normal":
-                low = spec.get("low", -math.inf if base.low is None else base.low)
-                high = spec.get("high", math.inf if base.high is None else base.high)
-                args = tuple(_frozen(v, shape) for v in (spec["mean"], spec["std"], low, high))
-            elif kind == "choice":
-                values = spec["values"]
-                weights = spec.get("weights", [1.0] * len(values))
-                args = (_frozen(values, (len(values),)), _frozen(weights, (len(values),)))
-            else:
-                continue
-            out.append(Dispersion(f"{group}.{name}", kind, shape, args))
-    return tuple(out)
+def _checked(name: str, distribution, shape: tuple):
+    """``distribution`` with every entry frozen (``_frozen``) and its relations checked."""
+    if isinstance(distribution, Uniform):
+        low, high = (_frozen(name, f, v, shape) for f, v in zip(Uniform._fields, distribution))
+        if np.any(np.asarray(high) < np.asarray(low)):
+            raise DispersionError(f"{name}.high = {high!r}: expected >= {name}.low = {low!r} in every component")
+        return Uniform(low, high)
+    if isinstance(distribution, Normal):
+        mean, std, low, high = (_frozen(name, f, v, shape) for f, v in zip(Normal._fields, distribution))
+        if np.any(np.asarray(std) <= 0.0) or np.any(np.asarray(high) <= np.asarray(low)):
+            raise DispersionError(f"{name} = {distribution!r}: expected std > 0 and high > low in every component")
+        return Normal(mean, std, low, high)
+    if isinstance(distribution, Choice):
+        count = len(np.atleast_1d(distribution.values))
+        weights = [1.0] * count if distribution.weights is None else distribution.weights
+        values, weights = (
+            _frozen(name, f, v, (count,)) for f, v in zip(Choice._fields, (distribution.values, weights))
+        )
+        if count == 0 or min(weights) < 0.0 or sum(weights) <= 0.0:
+            raise DispersionError(
+                f"{name}.weights = {weights!r}: expected {count} numbers >= 0, one per value, not all zero"
+            )
+        return Choice(values, weights)
+    raise DispersionError(f"{name} = {distribution!r}: expected a Uniform, Normal or Choice distribution")
+
+
+def parameter(name: str, distribution) -> Dispersion:
+    """The dispersion of the parameter ``name`` of ``PARAMETERS``; DispersionError naming the
+    accepted names for another."""
+    if name not in PARAMETERS:
+        raise DispersionError(f"parameter {name!r}: expected one of {', '.join(PARAMETERS)} (or a gain)")
+    return Dispersion(name, _checked(name, distribution, PARAMETERS[name]), PARAMETERS[name])
+
+
+def gain(gains, name: str, distribution, column: str | None = None) -> Dispersion:
+    """The dispersion of the gain ``name`` of the gains pytree ``gains`` (``controllers.gains.parse``:
+    ``attitude.mu1``, ``mu1``, ``lambda``, ...), of shape (3,) for a Vector3 gain, else ().
+
+    ``column`` names its column and key (default ``gains.<path>``)."""
+    try:
+        path = gain_paths.parse(gains, name)
+    except gain_paths.GainPathError as err:
+        raise DispersionError(f"gain {err}") from None
+    shape = (3,) if isinstance(gain_paths.get(gains, path), Vector3) else ()
+    column = column or "gains." + ".".join(path)
+    if column in PARAMETERS or column == ATTITUDE_AXIS:
+        raise DispersionError(f"gain {name!r}: column = {column!r} is a parameter's name; expected another")
+    return Dispersion(column, _checked(column, distribution, shape), shape, path)
 
 
 def _key_of(key, name: str):
@@ -106,15 +187,15 @@ def _key_of(key, name: str):
 
 def _draw_value(key, dispersion: Dispersion, dtype):
     """One parameter's value, shape ``dispersion.shape``, from its own key (module docstring)."""
-    arr = lambda v: jnp.asarray(v, dtype)
+    distribution = [jnp.asarray(v, dtype) for v in dispersion.distribution]
     shape = dispersion.shape
-    if dispersion.kind == "uniform":
-        low, high = map(arr, dispersion.args)
+    if isinstance(dispersion.distribution, Uniform):
+        low, high = distribution
         return jax.random.uniform(key, shape, dtype, low, high)
-    if dispersion.kind == "normal":
-        mean, std, low, high = map(arr, dispersion.args)
+    if isinstance(dispersion.distribution, Normal):
+        mean, std, low, high = distribution
         return mean + std * jax.random.truncated_normal(key, (low - mean) / std, (high - mean) / std, shape, dtype)
-    values, weights = map(arr, dispersion.args)
+    values, weights = distribution
     return values[jax.random.choice(key, values.shape[0], shape, p=weights / jnp.sum(weights))]
 
 
@@ -155,8 +236,9 @@ def _disturbance(nominal, values: dict, sample_key, dtype):
     return disturbances.Disturbance(column(groups[0], nominal.force), column(groups[1], nominal.torque))
 
 
-def _assemble(nominal: Sample, values: dict, sample_key, horizon: float) -> Sample:
-    """One sample's core pytrees: ``nominal`` with the drawn ``values`` ({name: array}) put in.
+def _assemble(nominal: Sample, dispersions: tuple, values: dict, sample_key, horizon: float) -> Sample:
+    """One sample's core pytrees: ``nominal`` with the drawn ``values`` ({name: array}) of
+    ``dispersions`` put in.
 
     The only place in the Monte Carlo code that builds Signals, TruthModel, Disturbance, Plant,
     PlantState or gains.
@@ -214,9 +296,9 @@ def _assemble(nominal: Sample, values: dict, sample_key, horizon: float) -> Samp
     )
 
     gains = nominal.gains
-    for name, value in values.items():
-        if name.startswith("controller."):  # a gain of the scenario's law (scenario.validate checks it)
-            gains = gain_paths.replace(gains, gain_paths.parse(gains, name.rsplit(".", 1)[1]), value)
+    for dispersion in dispersions:
+        if dispersion.gain is not None:
+            gains = gain_paths.replace(gains, dispersion.gain, values[dispersion.name])
     return Sample(gains, plant, x0)
 
 
@@ -225,8 +307,8 @@ def draw(key, dispersions: tuple, nominal: Sample, indices, horizon: float):
 
     Args:
         key: the study's PRNG key, ``jax.random.key(seed)``.
-        dispersions: tuple of Dispersion (``dispersions(doc)``).
-        nominal: the scenario's Sample (unbatched).
+        dispersions: tuple of Dispersion (``parameter``, ``gain``), with distinct names.
+        nominal: the nominal Sample (unbatched).
         indices: (B,) integer sample indices.
         horizon: run duration [s], the span of a drawn random walk.
 
@@ -242,7 +324,7 @@ def draw(key, dispersions: tuple, nominal: Sample, indices, horizon: float):
         if "initial.attitude_deg" in values:
             direction = jax.random.normal(_key_of(sample_key, ATTITUDE_AXIS), (3,), dtype)
             values[ATTITUDE_AXIS] = direction / jnp.linalg.norm(direction)
-        return _assemble(nominal, values, sample_key, horizon), values
+        return _assemble(nominal, dispersions, values, sample_key, horizon), values
 
     return jax.vmap(one)(jnp.asarray(indices, jnp.uint32))
 

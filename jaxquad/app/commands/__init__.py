@@ -1,0 +1,23 @@
+"""The commands of ``jaxquad`` (``jaxquad.app.cli``): one module per command, each with ``add_parser``
+(its arguments) and its handler. Handlers import JAX only after the input is checked."""
+
+from __future__ import annotations
+
+import sys
+
+__all__ = ["CONFIG_HELP", "add_set", "error"]
+
+CONFIG_HELP = "scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier ones)"
+
+
+def error(command: str, err) -> int:
+    """Print ``jaxquad COMMAND: error: ERR`` on stderr; returns the exit code 2."""
+    print(f"jaxquad {command}: error: {err}", file=sys.stderr)
+    return 2
+
+
+def add_set(parser, example: str) -> None:
+    """The repeatable ``--set KEY=VALUE`` option of the scenario commands."""
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help=f"override one key, e.g. {example} (repeatable)"
+    )

@@ -1,0 +1,94 @@
+"""``jaxquad montecarlo``: a Monte Carlo study of a scenario in a directory (``jaxquad.app.study_dir``)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+from jaxquad.app.commands import CONFIG_HELP, add_set, error
+
+__all__ = ["add_parser", "montecarlo"]
+
+TABLE_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_window_deg", "att_max_deg", "thrust_peak")
+
+
+def add_parser(sub) -> None:
+    mc = sub.add_parser("montecarlo", help="run a Monte Carlo study and write its results")
+    mc.add_argument("--samples", type=int, default=None, help="number of samples (default: montecarlo.samples)")
+    mc.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP)
+    add_set(mc, "--set montecarlo.truth.mass.amplitude.kind=uniform")
+    mc.add_argument("--seed", type=int, default=None, help="PRNG seed (default: montecarlo.seed)")
+    mc.add_argument(
+        "--out", type=Path, default=None, help="study directory (default: montecarlo.dir); rerunning into it resumes"
+    )
+    mc.add_argument(
+        "--chunk-size", type=int, default=None, help="samples per compiled batch (default: montecarlo.chunk_size)"
+    )
+    mc.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
+    mc.add_argument("--devices", type=int, default=None, help="split the CPU into this many XLA devices")
+    mc.set_defaults(handler=montecarlo)
+
+
+def _study_table(summary: dict) -> str:
+    """Failure rate and, for the main metrics, median / p95 / max over the non-diverged samples."""
+    failed = summary["diverged"]
+    low, high = failed["wilson95"]
+    lines = [
+        f"  samples {summary['samples']}, diverged {failed['count']} "
+        f"({100 * (failed['rate'] or 0):.2f} %, Wilson 95 % interval {100 * low:.2f}-{100 * high:.2f} %)",
+        f"  {'metric'.ljust(22)}  {'median':>10}  {'p95':>10}  {'max':>10}",
+    ]
+    for name in TABLE_METRICS:
+        stats = summary["metrics"][name]
+        cells = ["-" if stats[k] is None else f"{stats[k]:.4g}" for k in ("median", "p95", "max")]
+        lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells))
+    worst = summary["worst"]
+    lines.append(f"  worst by {worst['by']}: samples {', '.join(str(i) for i in worst['indices'])}")
+    return "\n".join(lines)
+
+
+def montecarlo(args) -> int:
+    """Run ``jaxquad montecarlo`` (``jaxquad.app.cli``); returns the exit code."""
+    if args.devices is not None:
+        if args.devices < 1:
+            return error("montecarlo", f"--devices = {args.devices}: expected an integer >= 1")
+        flags = os.environ.get("XLA_FLAGS", "")
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={args.devices}".strip()
+    from jaxquad.config import scenario as scenario_lib
+
+    settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
+    overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
+    try:
+        doc = scenario_lib.load(args.config, overrides)
+    except scenario_lib.ScenarioError as err:
+        return error("montecarlo", err)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", bool(args.x64))
+    import jax.numpy as jnp
+
+    from jaxquad.app import study_dir
+
+    dtype = jnp.float64 if args.x64 else jnp.float32
+    out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
+    print(
+        f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
+        f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
+        f"{jax.process_count()}, into {out_dir}",
+        file=sys.stderr,
+    )
+    tic = time.perf_counter()
+    try:
+        study = study_dir.run(doc, out_dir, dtype, progress=True)
+    except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
+        return error("montecarlo", err)
+    print(_study_table(study.summary))
+    print(
+        f"  done in {time.perf_counter() - tic:.1f} s; wrote {out_dir}/summary.json, samples.npz, samples.csv, "
+        "envelopes.png, worst.png, metrics.png",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,174 @@
+"""``jaxquad simulate``: one scenario, or one sample of a Monte Carlo study, with its metrics and figures."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from jaxquad.app.commands import CONFIG_HELP, add_set, error
+
+__all__ = ["add_parser", "simulate"]
+
+
+def add_parser(sub) -> None:
+    sim = sub.add_parser("simulate", help="simulate one scenario and write its results")
+    sim.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP)
+    add_set(sim, "--set controller.attitude.mu1=5")
+    sim.add_argument(
+        "--gains", type=Path, default=None, help="a gains file (jaxquad tune's gains.toml) laid over the scenario"
+    )
+    sim.add_argument("--out", type=Path, default=None, help="output directory (default: output.dir)")
+    sim.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
+    sim.add_argument(
+        "--study",
+        type=Path,
+        default=None,
+        help="a Monte Carlo study directory: simulate one of its samples (with --sample)",
+    )
+    sim.add_argument("--sample", type=int, default=None, help="index of the study's sample to simulate")
+    sim.set_defaults(handler=simulate)
+
+
+def _progress_printer(total_steps: int, step_seconds: float, stream=sys.stderr):
+    """A ``progress(step)`` callback printing percent, simulated time, elapsed time and ETA; its
+    clock starts at the first call (step 0), after compilation."""
+    start = None
+
+    def report(step):
+        nonlocal start
+        step = int(step)
+        start = time.perf_counter() if start is None else start
+        elapsed = time.perf_counter() - start
+        fraction = step / total_steps
+        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float("nan")
+        stream.write(
+            f"\r  simulating {100 * fraction:5.1f} %  t = {step * step_seconds:7.2f} s   "
+            f"elapsed {elapsed:6.1f} s   ETA {eta:6.1f} s "
+        )
+        stream.flush()
+
+    return report
+
+
+def _metrics_table(metrics: dict) -> str:
+    def fmt(value):
+        if isinstance(value, list):
+            return "(" + ", ".join(fmt(v) for v in value) + ")"
+        if isinstance(value, bool) or value is None:
+            return str(value)
+        return f"{value:.4g}"
+
+    width = max(len(k) for k in metrics)
+    return "\n".join(f"  {k.ljust(width)}  {fmt(v)}" for k, v in metrics.items())
+
+
+def _scenario_and_precision(args):
+    """(doc, x64, study) of ``jaxquad simulate``: from --config/--set, or from --study/--sample."""
+    from jaxquad.app import study_dir
+    from jaxquad.config import scenario as scenario_lib
+
+    if args.study is None:
+        if args.sample is not None:
+            raise scenario_lib.ScenarioError(f"--sample = {args.sample}: expected --study DIR with it")
+        return scenario_lib.load(args.config, args.set, args.gains), bool(args.x64), None
+    if args.config is not None or args.set or args.gains is not None:
+        raise scenario_lib.ScenarioError(
+            "--study: expected no --config, --gains or --set with it (the study fixes the scenario)"
+        )
+    study = study_dir.read_study(args.study)
+    if args.sample is None or not 0 <= args.sample < study["samples"]:
+        raise scenario_lib.ScenarioError(
+            f"--sample = {args.sample}: expected an integer in [0, {study['samples']}) (the study's samples)"
+        )
+    return study["config"], study["dtype"] == "float64", study
+
+
+def _run(setup, progress):
+    """The compiled rollout of ``setup`` and its result: ``(result, compile_seconds, run_seconds)``."""
+    import jax
+
+    from jaxquad.sim.rollout import rollout
+
+    config = setup.config
+    run = jax.jit(lambda g, p, r, x: rollout(setup.controller, config, g, p, r, x, progress=progress))
+    arguments = (setup.gains, setup.plant, setup.reference, setup.x0)
+    print("  compiling ...", file=sys.stderr)
+    tic = time.perf_counter()
+    compiled = run.lower(*arguments).compile()
+    compile_seconds = time.perf_counter() - tic
+    tic = time.perf_counter()
+    result = jax.block_until_ready(compiled(*arguments))
+    run_seconds = time.perf_counter() - tic
+    progress(config.n_steps)
+    print(f"\n  compiled in {compile_seconds:.1f} s, simulated in {run_seconds:.2f} s", file=sys.stderr)
+    return result, compile_seconds, run_seconds
+
+
+def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
+    """summary.json, trajectory.npz (``output.trajectory``) and the figures (``output.figures``); the paths."""
+    import numpy as np
+
+    from jaxquad.app import io, plotting
+
+    io.write_json(out_dir / "summary.json", summary)
+    written = [out_dir / "summary.json"]
+    if result.trajectory is not None:
+        traj = {k: np.asarray(v) for k, v in result.trajectory._asdict().items()}
+        if doc.get("output", {}).get("trajectory", True):
+            io.write_npz(out_dir / "trajectory.npz", traj)
+            written.append(out_dir / "trajectory.npz")
+        if doc.get("output", {}).get("figures", True):
+            written += plotting.save_simulation_figures(traj, out_dir, f"({name})")
+    return written
+
+
+def simulate(args) -> int:
+    """Run ``jaxquad simulate`` (``jaxquad.app.cli``); returns the exit code."""
+    from jaxquad.app import study_dir
+    from jaxquad.config import scenario as scenario_lib
+
+    try:
+        doc, x64, study = _scenario_and_precision(args)
+    except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
+        return error("simulate", err)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", x64)
+    import jax.numpy as jnp
+
+    from jaxquad.app import io
+
+    dtype = jnp.float64 if x64 else jnp.float32
+    name = doc.get("name", "paper")
+    if study is None:
+        setup, default_dir = scenario_lib.build(doc, dtype), scenario_lib.values(doc, "output")["dir"]
+    else:
+        setup, default_dir = study_dir.sample_setup(study, args.sample, dtype), args.study / f"sample_{args.sample}"
+        name = f"{name}, sample {args.sample}"
+    out_dir = Path(args.out or default_dir)
+    config = setup.config
+    print(
+        f"jaxquad simulate: scenario {name!r}, {config.duration:g} s, "
+        f"{config.n_steps} steps of {config.step:g} s ({config.integrator}, {config.mode}), "
+        f"{jnp.dtype(dtype).name}",
+        file=sys.stderr,
+    )
+    result, compile_seconds, run_seconds = _run(setup, _progress_printer(config.n_steps, config.step))
+    metrics = io.to_jsonable(result.metrics._asdict())
+    summary = {
+        "scenario": name,
+        "dtype": jnp.dtype(dtype).name,
+        "metrics": metrics,
+        "timing_s": {"compile": compile_seconds, "run": run_seconds},
+        "config": doc,
+    }
+    if study is not None:
+        summary["study"] = {"dir": str(args.study), "sample": args.sample, "seed": study["seed"]}
+    written = _write(result, doc, out_dir, name, summary)
+    print(_metrics_table(metrics))
+    if metrics["diverged"]:
+        print(f"  DIVERGED at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
+    print("  wrote " + ", ".join(str(p) for p in written), file=sys.stderr)
+    return 0

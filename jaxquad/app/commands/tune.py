@@ -1,0 +1,115 @@
+"""``jaxquad tune``: a gain-tuning study of a scenario (``jaxquad.app.tune_study``)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from jaxquad.app.commands import CONFIG_HELP, add_set, error
+
+__all__ = ["add_parser", "tune"]
+
+
+def add_parser(sub) -> None:
+    tn = sub.add_parser("tune", help="tune gains by gradient descent over the scenario's uncertainty")
+    tn.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP + "; with [tune] sections")
+    add_set(tn, "--set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
+    tn.add_argument("--out", type=Path, default=None, help="output directory (default: tune.dir)")
+    tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
+    tn.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
+    tn.add_argument(
+        "--no-evaluate", action="store_true", help="skip the final before/after validation studies and figures"
+    )
+    tn.set_defaults(handler=tune)
+
+
+def _tune_printer(iterations: int, stream=sys.stderr):
+    """A ``progress(record)`` callback of ``tune.tune``: iteration, loss, gradient norm, validation
+    and ETA, one line per iteration."""
+    first = {}
+
+    def report(record):
+        first.setdefault("start", (record["iteration"] - 1, record["seconds"]))
+        done, seconds = record["iteration"] - first["start"][0], record["seconds"] - first["start"][1]
+        # The first iteration of a run also compiles; later ones give the rate.
+        rate = seconds / (done - 1) if done > 1 else float("nan")
+        eta = rate * (iterations - record["iteration"])
+        line = (
+            f"  iteration {record['iteration']:4d}/{iterations}  loss {record['loss']:.5g}  "
+            f"|grad| {record['grad_norm']:.3g}  {record['seconds']:7.1f} s  ETA {eta:6.0f} s"
+        )
+        if "validation" in record:
+            val = record["validation"]
+            line += (
+                f"\n    validation: loss {val['loss']:.5g}  position RMS (window) {val['pos_rms_window']:.4g} m  "
+                f"diverged {val['diverged']}"
+            )
+        print(line, file=stream, flush=True)
+
+    return report
+
+
+def _report_table(report: dict) -> str:
+    """The before/after validation table of ``jaxquad tune``'s report."""
+    rows = report["validation"]
+    names = list(rows)
+    metrics = [m for m in rows[names[0]] if m != "samples"]
+    lines = ["  " + "metric".ljust(20) + "".join(n.rjust(16) for n in names) + "tuned/default".rjust(15)]
+    for metric in metrics:
+        ratio = report["ratios_flown"].get(metric)
+        lines.append(
+            "  "
+            + metric.ljust(20)
+            + "".join(f"{rows[n][metric]:16.5g}" for n in names)
+            + (f"{ratio:15.3f}" if ratio is not None else "".rjust(15))
+        )
+    return "\n".join(lines)
+
+
+def tune(args) -> int:
+    """Run ``jaxquad tune`` (``jaxquad.app.cli``); returns the exit code."""
+    from jaxquad.config import scenario as scenario_lib
+
+    try:
+        doc = scenario_lib.load(args.config, args.set)
+    except scenario_lib.ScenarioError as err:
+        return error("tune", err)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", bool(args.x64))
+    import jax.numpy as jnp
+
+    from jaxquad.app import tune_study
+    from jaxquad.studies import tuning as tune
+
+    dtype = jnp.float64 if args.x64 else jnp.float32
+    try:
+        tune_study.check(doc)
+    except (scenario_lib.ScenarioError, tune.TuneError) as err:
+        return error("tune", err)
+    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
+    iterations = scenario_lib.values(doc, "tune")["iterations"]
+    print(
+        f"jaxquad tune: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, into {out_dir}"
+        + (" (resuming)" if args.resume else ""),
+        file=sys.stderr,
+    )
+    print("  compiling the gradient (the first iteration includes it) ...", file=sys.stderr)
+    tic = time.perf_counter()
+    try:
+        report = tune_study.run(
+            doc, out_dir, dtype, resume=args.resume, progress=_tune_printer(iterations), evaluate=not args.no_evaluate
+        )
+    except (scenario_lib.ScenarioError, tune.TuneError) as err:
+        return error("tune", err)
+    if "validation" in report:
+        print(_report_table(report))
+    print(
+        f"  done in {time.perf_counter() - tic:.1f} s; best validated iteration {report['best_iteration']}; wrote "
+        f"{out_dir}/gains.toml, history.json, report.json"
+        + (", " + ", ".join(report["figures"]) if "figures" in report else ""),
+        file=sys.stderr,
+    )
+    return 0

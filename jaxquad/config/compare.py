@@ -1,0 +1,91 @@
+"""The ``[compare]`` settings of ``jaxquad compare``, checked, and the scenario of each table row.
+
+Keys (``DEFAULTS``): ``controllers`` (``controller.kind`` values), ``scenarios`` (library names or
+scenario files), ``samples`` (Monte Carlo samples per row), ``gains`` (``{kind: gains file}``: that
+law gets a second, tuned row), ``log_every`` (steps between logged points of the own runs) and
+``dir`` (the output directory).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import NamedTuple
+
+from jaxquad.config import laws
+from jaxquad.config import scenario as scenario_lib
+
+__all__ = ["DEFAULTS", "CompareError", "RowDocument", "documents", "settings"]
+
+DEFAULTS = {
+    "controllers": list(laws.LAWS),
+    "scenarios": ["paper", "inverted", "pitched_over", "loop", "figure8_fast"],
+    "samples": 256,
+    "gains": {},
+    "log_every": 10,
+    "dir": "runs/compare",
+}
+
+
+class CompareError(ValueError):
+    """A comparison setting that is not accepted; the message is one line naming it."""
+
+
+class RowDocument(NamedTuple):
+    """One table row: ``scenario`` (name or file), ``controller`` (kind), ``gains`` (``"default"`` or
+    ``"tuned"``) and ``doc``, its validated scenario with ``montecarlo.samples`` set to the comparison's."""
+
+    scenario: str
+    controller: str
+    gains: str
+    doc: dict
+
+
+def _check_lists(out: dict) -> None:
+    kinds = out["controllers"]
+    if not isinstance(kinds, list) or not kinds or any(k not in laws.LAWS for k in kinds):
+        raise CompareError(
+            f"compare.controllers = {kinds!r}: expected a non-empty list of {', '.join(repr(k) for k in laws.LAWS)}"
+        )
+    names = out["scenarios"]
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise CompareError(
+            f"compare.scenarios = {names!r}: expected a non-empty list of library names "
+            f"({', '.join(scenario_lib.builtin_names())}) or scenario files"
+        )
+    if not isinstance(out["gains"], dict) or any(k not in kinds for k in out["gains"]):
+        raise CompareError(
+            f'compare.gains = {out["gains"]!r}: expected a table {{kind = "gains.toml"}} whose '
+            f"kinds are among compare.controllers = {kinds!r}"
+        )
+
+
+def settings(given: dict | None = None) -> dict:
+    """The comparison settings: ``DEFAULTS`` overlaid with ``given`` (a ``[compare]`` table),
+    checked (CompareError or ScenarioError naming the key, before anything is compiled)."""
+    out = {**copy.deepcopy(DEFAULTS), **(given or {})}
+    unknown = sorted(set(out) - set(DEFAULTS))
+    if unknown:
+        raise CompareError(
+            f"compare.{unknown[0]} = {out[unknown[0]]!r}: unknown key; accepted keys: {', '.join(DEFAULTS)}"
+        )
+    _check_lists(out)
+    for key in ("samples", "log_every"):
+        if isinstance(out[key], bool) or not isinstance(out[key], int) or out[key] < 1:
+            raise CompareError(f"compare.{key} = {out[key]!r}: expected an integer >= 1")
+    if not isinstance(out["dir"], str):
+        raise CompareError(f"compare.dir = {out['dir']!r}: expected a string")
+    documents(out)  # every scenario file, gains file and override must load
+    return out
+
+
+def documents(config: dict) -> list:
+    """The RowDocument of every table row of checked settings, in table order (scenario by scenario,
+    each law with its default gains, then its tuned ones where ``gains`` names it)."""
+    rows = []
+    for name in config["scenarios"]:
+        for kind in config["controllers"]:
+            for label in ("default", "tuned") if kind in config["gains"] else ("default",):
+                gains = config["gains"][kind] if label == "tuned" else None
+                overrides = [f"controller.kind='{kind}'", f"montecarlo.samples={config['samples']}"]
+                rows.append(RowDocument(name, kind, label, scenario_lib.load([name], overrides, gains=gains)))
+    return rows
