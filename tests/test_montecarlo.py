@@ -39,8 +39,8 @@ def _study(n=N, seed=SEED, chunk=CHUNK):
     return [f"montecarlo.samples={n}", f"montecarlo.seed={seed}", f"montecarlo.chunk_size={chunk}"]
 
 
-def _doc(overrides=(), breaking=True):
-    return scenario.load(overrides=SHORT + DISTRIBUTIONS + BREAKING * breaking + _study() + list(overrides))
+def _doc(overrides=()):
+    return scenario.load(overrides=SHORT + DISTRIBUTIONS + BREAKING + _study() + list(overrides))
 
 
 def _same_columns(a: dict, b: dict, rtol=0.0):
@@ -51,6 +51,19 @@ def _same_columns(a: dict, b: dict, rtol=0.0):
             np.testing.assert_allclose(a[name], b[name], rtol=rtol, atol=rtol, err_msg=name)
         else:
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    """The scenario's Setup, shared by the typed studies (which then reuse one compiled chunk)."""
+    return scenario.build(_doc(), jnp.float64)
+
+
+def _typed(setup, **kwargs):
+    """The typed study of ``_doc()``'s setup and dispersions, with ``kwargs`` over its settings."""
+    dispersions = dispersion.dispersions(_doc(), setup.gains)
+    arguments = {"samples": N, "seed": SEED, "chunk_size": CHUNK, "record_every": 0.25, **kwargs}
+    return montecarlo.montecarlo(setup, dispersions, arguments.pop("samples"), arguments.pop("seed"), **arguments)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +107,7 @@ def test_study_writes_columns_summary_and_figures(study):
     assert not list(out.rglob(".*"))  # no temporary files left behind
 
 
-def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study):
+def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study, setup):
     _, result = study
     columns, summary = result.columns, result.summary
     breaking = columns["controller.attitude.mu1"] == 2.0
@@ -110,18 +123,19 @@ def test_diverged_samples_are_counted_excluded_and_change_no_other_sample(study)
     assert summary["metrics"]["thrust_peak"]["max"] == np.max(columns["thrust_peak"][~diverged])
     assert set(summary["worst"]["indices"]).isdisjoint(np.flatnonzero(diverged))
     # The same study without the breaking gains: every other sample is bitwise the same.
-    clean = study_dir.run(_doc(breaking=False))
+    kept = tuple(d for d in dispersion.dispersions(_doc(), setup.gains) if d.gain is None)
+    clean = montecarlo.montecarlo(setup, kept, N, SEED, chunk_size=CHUNK, record_every=0.25)
     assert not clean.columns["diverged"].any()
     for name in Metrics._fields + montecarlo.SERIES:
         np.testing.assert_array_equal(columns[name][~breaking], clean.columns[name][~breaking], err_msg=name)
 
 
-def test_same_seed_gives_a_bitwise_identical_summary(study, tmp_path):
-    out, _ = study
+def test_same_seed_gives_a_bitwise_identical_summary(study, setup, tmp_path):
+    out, result = study
     study_dir.run(_doc(), tmp_path)
     assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
-    other = study_dir.run(_doc(_study(seed=SEED + 1)))
-    assert other.summary["metrics"] != json.loads((out / "summary.json").read_text())["metrics"]
+    other = _typed(setup, seed=SEED + 1)
+    assert not np.array_equal(other.columns["pos_rms"], result.columns["pos_rms"])
 
 
 def test_chunked_equals_unchunked(study):
@@ -219,8 +233,7 @@ def test_record_interval_must_fit_the_run():
         (dict(dispersions=(DOUBLE, DOUBLE)), "dispersions = ['initial.position', 'initial.position']: expected "),
     ],
 )
-def test_bad_arguments_of_the_typed_study_are_errors_naming_them(kwargs, message):
-    setup = scenario.build(_doc(), jnp.float64)
+def test_bad_arguments_of_the_typed_study_are_errors_naming_them(kwargs, message, setup):
     arguments = {"dispersions": (), "samples": N, "seed": SEED, "record_every": 0.25, **kwargs}
     positional = [arguments.pop(name) for name in ("dispersions", "samples", "seed")]
     with pytest.raises(montecarlo.StudyError) as info:
@@ -241,21 +254,14 @@ class _MemoryStore:
         self.saved[chunk] = columns
 
 
-def test_the_typed_study_equals_the_study_of_its_scenario_file(study):
+def test_the_typed_study_equals_the_study_of_its_scenario_file(study, setup):
     """The scenario's setup and dispersions passed in Python give the study's columns bitwise; the
     store is given every simulated chunk, and a rerun loads them all."""
     _, result = study
-    doc = _doc()
-    setup = scenario.build(doc, jnp.float64)
-    dispersions = dispersion.dispersions(doc, setup.gains)
     store, done = _MemoryStore(), []
-    typed = montecarlo.montecarlo(setup, dispersions, N, SEED, chunk_size=CHUNK, record_every=0.25, store=store)
-    _same_columns(typed.columns, result.columns)
+    _same_columns(_typed(setup, store=store).columns, result.columns)
     assert sorted(store.saved) == [0, 1, 2]
-    again = montecarlo.montecarlo(
-        setup, dispersions, N, SEED, chunk_size=CHUNK, record_every=0.25, store=store, progress=done.append
-    )
-    _same_columns(again.columns, result.columns)
+    _same_columns(_typed(setup, store=store, progress=done.append).columns, result.columns)
     assert [(d.chunk, d.done, d.loaded) for d in done] == [(0, 4, True), (1, 8, True), (2, 10, True)]
 
 

@@ -119,8 +119,8 @@ class _ProgressPrinter:
     """A ``montecarlo`` progress callback: one line per chunk on stderr with the samples done, and
     samples/s with the ETA once a compiled chunk has run."""
 
-    def __init__(self, stream=sys.stderr):
-        self.stream, self.first, self.done, self.simulated, self.seconds = stream, None, 0, 0, 0.0
+    def __init__(self):
+        self.first, self.done, self.simulated, self.seconds = None, 0, 0, 0.0
 
     def __call__(self, done: montecarlo.ChunkDone) -> None:
         count, self.done = done.done - self.done, done.done
@@ -134,7 +134,7 @@ class _ProgressPrinter:
             self.simulated, self.seconds = self.simulated + count, self.seconds + done.seconds
             rate = self.simulated / self.seconds
             text += f"  {rate:.1f} samples/s  ETA {(done.samples - done.done) / rate:.0f} s"
-        print(text, file=self.stream, flush=True)
+        print(text, file=sys.stderr, flush=True)
 
 
 def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: bool) -> None:
