@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import os
 import platform
@@ -64,7 +65,7 @@ def worker(precision: str, mode: str) -> dict:
     jax.config.update("jax_enable_x64", precision == "float64")
     import jax.numpy as jnp
 
-    from jaxquad.config import scenario
+    from jaxquad.config import dispersion, scenario
     from jaxquad.studies import montecarlo
 
     plan = MODES[mode]
@@ -89,13 +90,10 @@ def worker(precision: str, mode: str) -> dict:
             + DISPERSION
         )
         size = -(-batch // jax.device_count()) * jax.device_count()
-        call = lambda: montecarlo.montecarlo(
-            doc,
-            size,
-            0,
-            chunk_size=size,
-            dtype=jnp.dtype(precision),  # noqa: B023
-            figures=False,
+        setup = scenario.build(doc, jnp.dtype(precision))
+        dispersions = dispersion.dispersions(doc, setup.gains)
+        call = functools.partial(
+            montecarlo.montecarlo, setup, dispersions, size, 0, chunk_size=size, record_every=horizon
         )
         tic = time.perf_counter()
         call()

@@ -7,8 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from jaxquad.config import laws, scenario
-from jaxquad.studies import compare
+from jaxquad.config import compare, laws, scenario
 
 SHORT = """
 name = "short"
