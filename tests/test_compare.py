@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 
 from jaxquad.config import compare, laws, scenario
+from jaxquad.sim.metrics import Metrics
+from jaxquad.studies import compare as compare_study
+from jaxquad.studies import statistics
 
 SHORT = """
 name = "short"
@@ -89,3 +92,35 @@ def test_compare_writes_one_row_per_law_on_the_same_samples(tmp_path):
     assert not np.array_equal(studies[0]["pos_rms"], studies[1]["pos_rms"])
     assert len((out / "comparison.md").read_text().strip().splitlines()) == 2 + len(rows)
     assert (out / "fig7_short.png").stat().st_size > 10_000 and (out / "errors_short.png").exists()
+
+
+def _metrics(diverged, **given):
+    """A batched Metrics of ``len(diverged)`` samples: zeros, with ``given`` columns."""
+    n = len(diverged)
+    fields = {name: np.zeros(n) for name in Metrics._fields}
+    return Metrics(**{**fields, "diverged": np.asarray(diverged), **given})
+
+
+def test_the_means_are_over_the_non_diverged_samples_and_vectors_count_by_their_norm():
+    metrics = _metrics(
+        [False, True, False],
+        pos_rms=np.array([1.0, 100.0, 3.0]),
+        torque_rms=np.array([[3.0, 4.0, 0.0], [9.0, 9.0, 9.0], [0.0, 0.0, 1.0]]),
+    )
+    assert statistics.nondiverged_means(metrics, ("pos_rms", "torque_rms")) == {
+        "diverged": 1,
+        "pos_rms": 2.0,
+        "torque_rms": 3.0,
+    }
+    every = statistics.nondiverged_means(_metrics([True, True]), ("pos_rms",))
+    assert every["diverged"] == 2 and np.isnan(every["pos_rms"])
+
+
+def test_a_rows_numbers_are_its_studys_means_and_percentile():
+    columns = _metrics(
+        [False, False, True, False, False], pos_rms_window=np.array([1.0, 2.0, 50.0, 3.0, 4.0])
+    )._asdict()
+    row = compare_study.row_metrics(columns)
+    assert row["samples"] == 5 and row["diverged"] == 1 and row["pos_rms_window"] == 2.5
+    assert row["pos_rms_window_p95"] == np.percentile([1.0, 2.0, 3.0, 4.0], 95)
+    assert set(compare_study.ROW_MEANS) < set(row)
