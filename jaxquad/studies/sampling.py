@@ -127,7 +127,8 @@ def _frozen(name: str, field: str, value, shape):
     try:
         arr = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
     except (TypeError, ValueError):
-        raise DispersionError(f"{name}.{field} = {value!r}: expected a number or {shape[0]} numbers") from None
+        accepted = "a number" + (f" or {shape[0]} numbers" if shape else "")
+        raise DispersionError(f"{name}.{field} = {value!r}: expected {accepted}") from None
     return float(arr) if arr.ndim == 0 else tuple(float(v) for v in arr)
 
 
