@@ -7,14 +7,10 @@ range of the parameter it draws. ``rank_by`` accepts the scalar scores of ``sim.
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
-
 from jaxquad.config.keys import Key, nonnegative, positive
 from jaxquad.config.kinds import KINDED
 from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
-from jaxquad.math.vector import Vector3
 from jaxquad.sim import metrics
 
 __all__ = [
@@ -27,29 +23,8 @@ __all__ = [
     "distribution_keys",
 ]
 
-# The outcome of a run, not a score: the ranking only counts samples that did not diverge.
-_OUTCOME = ("diverged", "diverge_time")
-
-
-def _scalar_metrics() -> tuple:
-    """The fields of ``metrics.Metrics`` that hold one number per run (shape ()), less the outcome."""
-    scalar = jax.ShapeDtypeStruct((), jnp.float32)
-    estimate = Vector3(scalar, scalar, scalar)
-    window = metrics.MetricsWindow(n_steps=2, window_start=1, settle_start=0, step=1.0)
-    shapes = jax.eval_shape(
-        lambda psi_hat, Lambda_hat, diverged, time: metrics.finalize(
-            metrics.init_accumulator(jnp.float32), window, psi_hat, Lambda_hat, diverged, time
-        ),
-        estimate,
-        estimate,
-        jax.ShapeDtypeStruct((), jnp.bool_),
-        scalar,
-    )
-    return tuple(name for name, shape in shapes._asdict().items() if shape.shape == () and name not in _OUTCOME)
-
-
 # Scalar metrics that can rank the worst samples.
-RANKING_METRICS = _scalar_metrics()
+RANKING_METRICS = metrics.scalar_fields()
 
 _SETTINGS = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),

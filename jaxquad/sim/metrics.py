@@ -44,6 +44,7 @@ __all__ = [
     "finalize",
     "init_accumulator",
     "named_arrays",
+    "scalar_fields",
     "stacked",
 ]
 
@@ -206,6 +207,22 @@ def stacked(tree):
     """``tree`` with every Vector3 and Quaternion as one array, its components on a last axis."""
     is_vector = lambda v: isinstance(v, (Vector3, Quaternion))
     return jax.tree.map(lambda v: v.stack() if is_vector(v) else v, tree, is_leaf=is_vector)
+
+
+def scalar_fields() -> tuple:
+    """The fields of ``Metrics`` that hold one number per run (shape ``()``) and score it: every
+    field but the nested ``estimates_final`` and the outcome (``diverged``, ``diverge_time``)."""
+    scalar = jax.ShapeDtypeStruct((), jnp.float32)
+    window = MetricsWindow(n_steps=2, window_start=1, settle_start=0, step=1.0)
+    shapes = jax.eval_shape(
+        lambda diverged, time: finalize(init_accumulator(jnp.float32), window, (), diverged, time),
+        jax.ShapeDtypeStruct((), jnp.bool_),
+        scalar,
+    )
+    outcome = ("diverged", "diverge_time")
+    return tuple(
+        name for name, shape in shapes._asdict().items() if getattr(shape, "shape", None) == () and name not in outcome
+    )
 
 
 def named_arrays(record, prefix: str = "") -> dict:
