@@ -48,19 +48,18 @@ def worker(case: str, quick: bool) -> dict:
     import jax.numpy as jnp
 
     jax.config.update("jax_compilation_cache_dir", None)
-    from jaxquad.app import tune_study
     from jaxquad.config import scenario
+    from jaxquad.config import tuning as tune_config
     from jaxquad.studies import tuning as tune
 
     mode, horizon, repeats = CASES[case]
     horizon = horizon / 10 if quick else horizon
     doc = scenario.load(CONFIG, [f"tune.train.duration={horizon}"])
-    task = tune_study.problem(doc, jnp.float32)
-    setup = task.train_setup
-    loss = tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective, setup.reference)
-    params = tune.to_unconstrained(setup.gains, task.bounds)
+    problem = tune_config.problem(doc, jnp.float32)
+    loss = tune.make_loss(problem.controller, problem.config, problem.bounds, problem.objective, problem.reference)
+    params = tune.to_unconstrained(problem.gains, problem.bounds)
     fn = loss if mode is None else tune.make_gradient(loss, params, mode)
-    args = (params, setup.gains, task.train.plants, task.train.x0s)
+    args = (params, problem.gains, problem.train.plants, problem.train.x0s)
     tic = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - tic
@@ -70,12 +69,12 @@ def worker(case: str, quick: bool) -> dict:
         tic = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         times.append(time.perf_counter() - tic)
-    n_samples = task.train.x0s.pos.x.shape[0]
+    n_samples = problem.train.x0s.pos.x.shape[0]
     return {
         "case": case,
         "mode": mode,
         "horizon_s": horizon,
-        "dt_s": setup.config.dt,
+        "dt_s": problem.config.dt,
         "samples": n_samples,
         "tuned_components": int(sum(leaf.size for leaf in jax.tree.leaves(params))),
         "compile_s": compile_s,

@@ -11,6 +11,7 @@ import pytest
 from components import arrays
 from jax.flatten_util import ravel_pytree
 
+from jaxquad.app.tune_study import NpzCheckpoints
 from jaxquad.config import scenario
 from jaxquad.math.vector import Vector3
 from jaxquad.studies import tuning as tune
@@ -43,7 +44,7 @@ def test_parametrisation_round_trips_and_stays_in_bounds(problem):
     np.testing.assert_allclose(float(back.attitude.mu1), 10.0, rtol=1e-14)
     np.testing.assert_allclose(arrays(back.position.theta), [0.8, 0.5, 0.4], rtol=1e-14)
     for u in (-40.0, 40.0):
-        extreme = jax.tree.map(lambda leaf: jnp.full_like(leaf, u), params)
+        extreme = jax.tree.map(lambda leaf, u=u: jnp.full_like(leaf, u), params)
         gains = tune.to_gains(extreme, setup.gains, bounds)
         assert 1.0 <= float(gains.attitude.mu1) <= 50.0
         assert np.all(arrays(gains.position.theta) >= 0.05)
@@ -76,7 +77,7 @@ def test_bad_settings_fail_before_compiling(problem, change, message):
         bounds = (tune.Bound(*change.pop("bounds")),)
     settings = dataclasses.replace(tune.Settings(iterations=1), **change)
     with pytest.raises(tune.TuneError, match=message):
-        tune.tune(setup.controller, config, setup.gains, bounds, settings, setup.reference, batch)
+        tune.tune(tune.Problem(setup.controller, config, setup.gains, bounds, setup.reference, batch), settings)
 
 
 def test_cvar_is_the_mean_of_the_worst_tail():
@@ -128,11 +129,11 @@ def test_phi_is_annealed_geometrically_to_the_flown_value():
 
 
 def test_safeguard_takes_back_a_step_that_makes_a_sample_diverge():
-    start = ({"u": jnp.asarray(0.5)}, (), {"u": jnp.asarray(1.0)}, jnp.asarray(2.0), jnp.asarray(1))
-    worse = ({"u": jnp.asarray(0.9)}, (), {"u": jnp.asarray(3.0)}, jnp.asarray(9.0), jnp.asarray(2))
+    start = tune.StepPoint({"u": jnp.asarray(0.5)}, (), {"u": jnp.asarray(1.0)}, jnp.asarray(2.0), jnp.asarray(1))
+    worse = tune.StepPoint({"u": jnp.asarray(0.9)}, (), {"u": jnp.asarray(3.0)}, jnp.asarray(9.0), jnp.asarray(2))
     point, scale, rejected = tune.safeguard(start, worse, jnp.asarray(0.5))
     assert rejected and point is start and float(scale) == 0.25
-    fine = worse[:4] + (jnp.asarray(1),)  # a higher loss alone is not a rejection
+    fine = worse._replace(diverged=jnp.asarray(1))  # a higher loss alone is not a rejection
     point, scale, rejected = tune.safeguard(start, fine, jnp.asarray(0.5))
     assert not rejected and point is fine and float(scale) == 0.5
     point, scale, rejected = tune.safeguard(start, worse, jnp.asarray(0.5), enabled=False)
@@ -162,23 +163,23 @@ def test_forward_and_reverse_gradients_agree_with_finite_differences(problem):
 def test_resumed_run_ends_with_the_same_gains(problem, tmp_path):
     setup, config, batch, bounds = problem
     settings = tune.Settings(iterations=4, learning_rate=0.1, checkpoint_every=2, validate_every=2)
-    args = (setup.controller, config, setup.gains, bounds)
-    whole = tune.tune(*args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "whole")
+    task = tune.Problem(setup.controller, config, setup.gains, bounds, setup.reference, batch, validation=batch)
+    whole = tune.tune(task, settings, checkpoints=NpzCheckpoints(tmp_path / "whole.npz"))
 
     def interrupt(record):
         if record["iteration"] == 3:  # killed during iteration 3: the last checkpoint is iteration 2's
             raise KeyboardInterrupt
 
+    part = NpzCheckpoints(tmp_path / "part.npz")
     with pytest.raises(KeyboardInterrupt):
-        tune.tune(
-            *args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part", progress=interrupt
-        )
-    resumed = tune.tune(
-        *args, settings, setup.reference, batch, validation=batch, out_dir=tmp_path / "part", resume=True
-    )
-    for a, b in zip(jax.tree.leaves(whole["params"]), jax.tree.leaves(resumed["params"])):
+        tune.tune(task, settings, checkpoints=part, progress=interrupt)
+    iterations = []
+    record_iteration = lambda record: iterations.append(record["iteration"])
+    resumed = tune.tune(task, settings, checkpoints=part, resume=True, progress=record_iteration)
+    assert iterations == [3, 4]  # it continued from the checkpoint of iteration 2
+    for a, b in zip(jax.tree.leaves(whole.final.params), jax.tree.leaves(resumed.final.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    assert [r["loss"] for r in whole["history"]] == [r["loss"] for r in resumed["history"]]
-    assert whole["history"][-1]["loss"] < whole["history"][0]["loss"]  # it descends
-    assert "validation" in whole["history"][1] and (tmp_path / "whole" / "history.json").exists()
-    assert isinstance(whole["gains"].position.theta, Vector3)
+    assert [r["loss"] for r in whole.history] == [r["loss"] for r in resumed.history]
+    assert whole.history[-1]["loss"] < whole.history[0]["loss"]  # it descends
+    assert "validation" in whole.history[1] and "validation" not in whole.history[0]
+    assert isinstance(whole.final.gains.position.theta, Vector3)

@@ -12,6 +12,7 @@ import pytest
 
 from jaxquad.app import io, tune_study
 from jaxquad.config import laws, scenario
+from jaxquad.config import tuning as tune_config
 from jaxquad.config.schema import TUNABLE
 from jaxquad.studies import tuning as tune
 
@@ -53,7 +54,8 @@ def _doc(*overrides):
         (
             ["tune.train.dt=0.007"],
             scenario.ScenarioError,
-            r"^\[tune.train\] gives a run that is not accepted: integration.dt = 0.007: must divide integration.duration",
+            r"^\[tune.train\] gives a run that is not accepted: "
+            r"integration.dt = 0.007: must divide integration.duration",
         ),
         (["tune.gradient='central'"], scenario.ScenarioError, r"^tune.gradient = 'central': expected one of 'auto', "),
     ],
@@ -77,7 +79,31 @@ def test_a_study_without_tuned_gains_is_refused():
 def test_only_the_bounds_of_the_scenario_law_are_tuned():
     doc = _doc("tune.bounds.kp=[1.0, 20.0]", "controller.kind='pid'")
     gains = scenario.build(doc, jnp.float64).gains
-    assert [b.path for b in tune_study.bounds_of(doc, gains)] == [("kp",)]
+    assert [b.path for b in tune_config.bounds_of(doc, gains)] == [("kp",)]
+
+
+def test_a_scenario_without_tune_keys_gives_the_default_settings_and_objective():
+    doc = scenario.load()
+    assert tune_config.settings_of(doc) == tune.Settings()
+    assert tune_config.objective_of(doc) == tune.Objective()
+
+
+def test_checkpoint_file_gives_back_the_loop_state_bit_for_bit(tmp_path):
+    optimizer = tune.make_optimizer(tune.Settings())
+    params = {"attitude.mu1": jnp.asarray(0.3, jnp.float32), "position.theta": jnp.asarray([1e-7, -2.5, 3.0])}
+    start = tune.StepPoint(params, optimizer.init(params), params, jnp.asarray(np.inf), jnp.asarray(7, jnp.int32))
+    state = tune.LoopState(params, start.opt_state, params, start, jnp.asarray(0.25))
+    store = tune_study.NpzCheckpoints(tmp_path / "checkpoint.npz")
+    assert store.load(state) is None
+    history = [{"iteration": 1, "loss": 0.1 + 0.2, "gains": {"attitude.mu1": [1.0, 2.0]}}]
+    store.save(tune.Checkpoint(3, state, history))
+    like = jax.tree.map(jnp.zeros_like, state)
+    iteration, restored, restored_history = store.load(like)
+    assert iteration == 3 and restored_history == history
+    assert jax.tree.structure(restored) == jax.tree.structure(state)
+    for a, b in zip(jax.tree.leaves(restored), jax.tree.leaves(state)):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 @pytest.mark.parametrize("kind", list(laws.LAWS))
@@ -96,7 +122,7 @@ def test_gains_file_is_a_scenario_that_rebuilds_the_gains(tmp_path, paper_setup)
         attitude=gains.attitude._replace(mu1=jnp.asarray(23.5), power=jnp.asarray(0.55)),
     )
     path = tmp_path / "gains.toml"
-    io.write_toml(path, tune_study.gains_tables(changed, scenario.load()), "tuned\ngains")
+    io.write_toml(path, tune_config.gains_tables(changed, scenario.load()), "tuned\ngains")
     assert path.read_text().startswith("# tuned\n# gains\n\n[controller.position]\ntheta = [")
     rebuilt = scenario.build(scenario.load(None, (), path), jnp.float64).gains
     for a, b in zip(jax.tree.leaves(rebuilt), jax.tree.leaves(changed)):

@@ -34,8 +34,9 @@ from jax.flatten_util import ravel_pytree
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from jaxquad.app import io, tune_study
+from jaxquad.app import io
 from jaxquad.config import scenario
+from jaxquad.config import tuning as tune_config
 from jaxquad.studies import tuning as tune
 
 METHODS = ("gradient", "cmaes", "random")
@@ -62,17 +63,15 @@ class Trace:
         return time.perf_counter() - self.start
 
 
-def population_cost(task, unravel):
+def population_cost(problem, unravel):
     """``cost(U (P, n)) -> (P,)``: the objective of P candidates over every training sample at once."""
-    setup = task.train_setup
-    loss = tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective, setup.reference)
-    one = lambda u: loss(unravel(u), setup.gains, task.train.plants, task.train.x0s)[0]
+    loss = tune.make_loss(problem.controller, problem.config, problem.bounds, problem.objective, problem.reference)
+    one = lambda u: loss(unravel(u), problem.gains, problem.train.plants, problem.train.x0s)[0]
     return jax.jit(jax.vmap(one))
 
 
-def run_gradient(task, budget, u0, unravel, log):
+def run_gradient(problem, settings, budget, log):
     trace = Trace()
-    setup = task.train_setup
 
     def progress(record):
         trace.times.append(record["seconds"])
@@ -80,26 +79,17 @@ def run_gradient(task, budget, u0, unravel, log):
         trace.evaluations += 1  # one objective value with its gradient
         log(f"gradient  iteration {record['iteration']:3d}  loss {record['loss']:.5g}  {record['seconds']:6.0f} s")
 
-    result = tune.tune(
-        setup.controller,
-        setup.config,
-        setup.gains,
-        task.bounds,
-        task.settings,
-        setup.reference,
-        task.train,
-        progress=progress,
-        time_limit=budget,
-    )
-    flat = ravel_pytree(result["params"])[0]
+    training = problem._replace(validation=None)  # its last iterate, as the other methods' best
+    result = tune.tune(training, settings, progress=progress, time_limit=budget)
+    flat = ravel_pytree(result.final.params)[0]
     trace.best = (trace.costs[-1], np.asarray(flat))
-    return trace, {"iterations": len(result["history"])}
+    return trace, {"iterations": len(result.history)}
 
 
-def run_cmaes(task, budget, u0, unravel, log, sigma, seed):
+def run_cmaes(problem, budget, u0, unravel, log, sigma, seed):
     import cma
 
-    cost = population_cost(task, unravel)
+    cost = population_cost(problem, unravel)
     trace = Trace()
     strategy = cma.CMAEvolutionStrategy(np.asarray(u0, np.float64), sigma, {"seed": seed + 1, "verbose": -9})
     generations = 0
@@ -113,8 +103,8 @@ def run_cmaes(task, budget, u0, unravel, log, sigma, seed):
     return trace, {"generations": generations, "population": int(strategy.popsize)}
 
 
-def run_random(task, budget, u0, unravel, log, seed, population):
-    cost = population_cost(task, unravel)
+def run_random(problem, budget, u0, unravel, log, seed, population):
+    cost = population_cost(problem, unravel)
     trace = Trace()
     rng = np.random.default_rng(seed)
     # Gains uniform within finite bounds (u = logit of a uniform fraction); a gain with no upper
@@ -123,10 +113,8 @@ def run_random(task, budget, u0, unravel, log, seed, population):
     finite = np.asarray(
         ravel_pytree(
             {
-                ".".join(b.path): jax.tree.map(
-                    lambda x, b=b: jnp.full_like(x, float(math.isfinite(b.high))), params[".".join(b.path)]
-                )
-                for b in task.bounds
+                b.name: jax.tree.map(lambda x, b=b: jnp.full_like(x, float(math.isfinite(b.high))), params[b.name])
+                for b in problem.bounds
             }
         )[0],
         bool,
@@ -147,16 +135,16 @@ def run_random(task, budget, u0, unravel, log, seed, population):
     return trace, {"rounds": rounds, "population": population}
 
 
-def validate(task, flats, unravel):
+def validate(problem, flats, unravel, dtype):
     """Validation loss and mean metrics (flown law) of each flat u."""
-    setup = task.flown_setup
-    evaluate = jax.jit(
-        tune.make_loss(setup.controller, setup.config, task.bounds, task.settings.objective, setup.reference)
+    loss = tune.make_loss(
+        problem.validation_controller, problem.validation_config, problem.bounds, problem.objective, problem.reference
     )
+    evaluate = jax.jit(loss)
     out = []
     for flat in flats:
         value, metrics = evaluate(
-            unravel(jnp.asarray(flat, setup.x0.pos.x.dtype)), setup.gains, task.validation.plants, task.validation.x0s
+            unravel(jnp.asarray(flat, dtype)), problem.gains, problem.validation.plants, problem.validation.x0s
         )
         out.append({"loss": float(value), **tune.mean_metrics(metrics)})
     return out
@@ -191,26 +179,27 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", args.x64)
     doc = scenario.load(args.config or [Path(__file__).parent / "paper" / "tune.toml"], args.set)
     try:
-        task = tune_study.problem(doc, jnp.float64 if args.x64 else jnp.float32)
+        problem = tune_config.problem(doc, jnp.float64 if args.x64 else jnp.float32)
+        settings = tune_config.settings_of(doc)
     except (scenario.ScenarioError, tune.TuneError) as err:
         print(f"compare_optimizers: error: {err}", file=sys.stderr)
         return 2
-    u0, unravel = ravel_pytree(tune.to_unconstrained(task.train_setup.gains, task.bounds))
+    u0, unravel = ravel_pytree(tune.to_unconstrained(problem.gains, problem.bounds))
     log = lambda line: print("  " + line, file=sys.stderr, flush=True)
 
     traces, details = {}, {}
     for method in methods:
         log(f"{method}: {args.budget:.0f} s")
         if method == "gradient":
-            traces[method], details[method] = run_gradient(task, args.budget, u0, unravel, log)
+            traces[method], details[method] = run_gradient(problem, settings, args.budget, log)
         elif method == "cmaes":
-            traces[method], details[method] = run_cmaes(task, args.budget, u0, unravel, log, args.sigma, args.seed)
+            traces[method], details[method] = run_cmaes(problem, args.budget, u0, unravel, log, args.sigma, args.seed)
         else:
             traces[method], details[method] = run_random(
-                task, args.budget, u0, unravel, log, args.seed, args.population
+                problem, args.budget, u0, unravel, log, args.seed, args.population
             )
     log("validating")
-    default, *scores = validate(task, [u0] + [traces[m].best[1] for m in methods], unravel)
+    default, *scores = validate(problem, [u0] + [traces[m].best[1] for m in methods], unravel, u0.dtype)
     rows = {"default gains": {"training": None, "validation": default, "evaluations": 0}}
     for method, score in zip(methods, scores):
         trace = traces[method]
@@ -220,8 +209,8 @@ def main(argv=None) -> int:
             "evaluations": trace.evaluations,
             "seconds": trace.times[-1],
             **details[method],
-            "gains": tune_study.gains_tables(
-                tune.to_gains(unravel(jnp.asarray(trace.best[1], u0.dtype)), task.train_setup.gains, task.bounds), doc
+            "gains": tune_config.gains_tables(
+                tune.to_gains(unravel(jnp.asarray(trace.best[1], u0.dtype)), problem.gains, problem.bounds), doc
             ),
         }
     table = _table(rows, args.budget)
