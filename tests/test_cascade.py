@@ -110,7 +110,7 @@ def test_desired_rates_match_finite_differences_along_a_trajectory(nominal_setup
     scale = np.max(np.abs(omega_des[skip:]))
     np.testing.assert_allclose(omega_fd[skip:], omega_des[1:-1][skip:], rtol=0, atol=1e-4 * scale)
     k = 1500
-    y = tuple(components(a[k]) for a in (traj.pos, traj.vel, traj.psi_hat, traj.quat, traj.omega))
+    y = tuple(components(a[k]) for a in (traj.pos, traj.vel, traj.estimates.psi_hat, traj.quat, traj.omega))
     des = cascade.desired_attitude(
         setup.plant.vehicle, cascade.CascadeOptions(), setup.gains, y, setup.reference, traj.t[k]
     )
