@@ -24,7 +24,16 @@ KEY_NUMBERS = {
     "paper_reproduction.ipynb": {
         "position RMS, final 10 s": (0.33741, 1e-4),
         "attitude RMS, final 10 s": (0.031997, 3e-3),
-    }
+    },
+    # 64 samples of the default scenario's dispersions in float32 (printed to 6 digits).
+    "monte_carlo.ipynb": {"pos_rms_window_mean": (0.323577, 1e-5), "diverged_count": (0, 0.0)},
+    # 4 Adam iterations on eta (4 samples x 5 s), then 8 held-out samples, float32.
+    "gain_tuning.ipynb": {
+        "final_training_loss": (0.959374, 1e-5),
+        "held_out_pos_rms_window_default": (1.05501, 1e-5),
+        "held_out_pos_rms_window_tuned": (1.00851, 1e-5),
+        "held_out_diverged": (0, 0.0),
+    },
 }
 
 
