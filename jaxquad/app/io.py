@@ -12,6 +12,7 @@ import os
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,8 @@ def write_json(path, data) -> None:
 def write_npz(path, arrays: dict) -> None:
     """Write a dict of arrays as an uncompressed .npz, atomically."""
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:
-        np.savez(handle, **{k: np.asarray(v) for k, v in arrays.items()})
+        named: dict[str, Any] = {k: np.asarray(v) for k, v in arrays.items()}
+        np.savez(handle, **named)
 
 
 def write_csv(path, columns: dict) -> None:

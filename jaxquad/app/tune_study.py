@@ -143,5 +143,5 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
 
 def _row(columns: dict) -> dict:
     """``tune.mean_metrics`` of a study's columns, and the number of samples."""
-    metrics = Metrics(**{name: columns.get(name) for name in Metrics._fields})  # estimates_final: dotted columns
+    metrics = Metrics(*(columns.get(name, ()) for name in Metrics._fields))  # estimates_final: dotted columns
     return {**tune.mean_metrics(metrics), "samples": int(np.size(columns["diverged"]))}

@@ -60,17 +60,17 @@ class MetricsWindow:
 
 
 class Sample(NamedTuple):
-    """Values logged at the start of step ``index``: p̃ (Vector3) [m], attitude error () [rad],
+    """Values logged at the start of step ``step`` (its index k): p̃ (Vector3) [m], attitude error () [rad],
     thrust () [N], torque (Vector3) [N m], the sliding variable ``surface`` (Vector3) [rad/s], guard
     flag (), speed ‖v‖ () [m/s], body rate ‖ω‖ () [rad/s] and saturation flag () (a thrust, torque or
     rotor-speed limit acted)."""
 
-    index: jnp.ndarray
-    pos_err: jnp.ndarray
+    step: jnp.ndarray
+    pos_err: Vector3
     att_err: jnp.ndarray
     thrust: jnp.ndarray
-    torque: jnp.ndarray
-    surface: jnp.ndarray
+    torque: Vector3
+    surface: Vector3
     guard: jnp.ndarray
     speed: jnp.ndarray
     rate: jnp.ndarray
@@ -83,8 +83,8 @@ class Accumulator(NamedTuple):
 
     count_all: jnp.ndarray
     count_window: jnp.ndarray
-    sq_pos_all: jnp.ndarray
-    sq_pos_window: jnp.ndarray
+    sq_pos_all: Vector3
+    sq_pos_window: Vector3
     max_pos_settled: jnp.ndarray
     sq_att_all: jnp.ndarray
     sq_att_window: jnp.ndarray
@@ -92,13 +92,13 @@ class Accumulator(NamedTuple):
     max_att_window: jnp.ndarray
     thrust_peak: jnp.ndarray
     sq_thrust: jnp.ndarray
-    torque_peak: jnp.ndarray
-    sq_torque: jnp.ndarray
-    torque_variation: jnp.ndarray
+    torque_peak: Vector3
+    sq_torque: Vector3
+    torque_variation: Vector3
     surface_flips: jnp.ndarray
     guard_count: jnp.ndarray
-    prev_torque: jnp.ndarray
-    prev_surface: jnp.ndarray
+    prev_torque: Vector3
+    prev_surface: Vector3
     speed_peak: jnp.ndarray
     rate_peak: jnp.ndarray
     saturation_count: jnp.ndarray
@@ -165,9 +165,9 @@ def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -
     """Add one step's sample; ``valid`` () bool is False after a divergence (nothing is added)."""
     dtype = acc.count_all.dtype
     use = valid.astype(dtype)
-    in_window = (sample.index >= window.window_start).astype(dtype) * use
-    pair = (sample.index > window.window_start).astype(dtype) * use  # both k−1 and k in the window
-    settled = jnp.logical_and(sample.index >= window.settle_start, valid)
+    in_window = (sample.step >= window.window_start).astype(dtype) * use
+    pair = (sample.step > window.window_start).astype(dtype) * use  # both k−1 and k in the window
+    settled = jnp.logical_and(sample.step >= window.settle_start, valid)
     sq_pos = sample.pos_err * sample.pos_err
     sq_att = sample.att_err * sample.att_err
     flips = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.surface, acc.prev_surface))

@@ -37,7 +37,7 @@ class Simulator:
     def compilations(self) -> int:
         """Programs compiled so far for ``run`` and ``run_batch`` together: one per input structure
         (shapes, dtypes, tree structure) seen, read from the jitted functions' caches."""
-        return self._single._cache_size() + self._batch._cache_size()
+        return self._single._cache_size() + self._batch._cache_size()  # type: ignore[attr-defined]
 
     def run(self, gains, plant, ref, x0) -> Result:
         """One sample."""

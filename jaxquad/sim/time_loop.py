@@ -20,7 +20,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad.math import quaternion as quat
-from jaxquad.math.vector import norm, where
+from jaxquad.math.quaternion import Quaternion
+from jaxquad.math.vector import Vector3, norm, where
 from jaxquad.plant import sensors
 from jaxquad.plant.dynamics import PlantState
 from jaxquad.sim import metrics as metrics_lib
@@ -44,21 +45,21 @@ class Trajectory(NamedTuple):
     """
 
     t: jnp.ndarray
-    pos: jnp.ndarray
-    vel: jnp.ndarray
-    quat: jnp.ndarray
-    omega: jnp.ndarray
-    pos_des: jnp.ndarray
-    quat_des: jnp.ndarray
-    omega_des: jnp.ndarray
+    pos: jnp.ndarray | Vector3
+    vel: jnp.ndarray | Vector3
+    quat: jnp.ndarray | Quaternion
+    omega: jnp.ndarray | Vector3
+    pos_des: jnp.ndarray | Vector3
+    quat_des: jnp.ndarray | Quaternion
+    omega_des: jnp.ndarray | Vector3
     thrust: jnp.ndarray
-    torque: jnp.ndarray
+    torque: jnp.ndarray | Vector3
     estimates: tuple
-    surface: jnp.ndarray
+    surface: jnp.ndarray | Vector3
     att_err: jnp.ndarray
     guard: jnp.ndarray
     saturated: jnp.ndarray
-    rotor_speed: jnp.ndarray
+    rotor_speed: jnp.ndarray | tuple
 
 
 class Result(NamedTuple):

@@ -118,7 +118,9 @@ def compare(
         stores: the chunk store of each row's study (``montecarlo.ChunkStore`` or None), or None for none.
         progress: ``progress(i, n, row)`` is called before row i of n.
     """
-    records, studies, trajectories = [], [], {}
+    records: list[dict] = []
+    studies: list = []
+    trajectories: dict = {}
     for i, row in enumerate(rows):
         if progress is not None:
             progress(i, len(rows), row)

@@ -146,6 +146,7 @@ def _simulate(controller, config: SimConfig, gains, plant, reference, x0):
     one = lambda g, p, x: rollout(controller, config, g, p, reference, x)
     result = jax.vmap(one)(gains, plant, x0)
     traj = result.trajectory
+    assert traj is not None  # config.log_every > 0: the records of the series
     return result.metrics, (jnp.linalg.norm(traj.pos - traj.pos_des, axis=-1), jnp.rad2deg(traj.att_err))
 
 
@@ -224,16 +225,19 @@ def montecarlo(
     steps = record_steps(setup.config, record_every)
     n_chunks = -(-samples // size)
     chunks = _Chunks(setup, dispersions, seed, size, steps)
-    parts, done = [], 0
+    parts: list[dict] = []
+    done = 0
     for chunk in range(n_chunks):
-        columns, seconds = None if store is None else store.load(chunk), 0.0
-        loaded = columns is not None
-        if not loaded:
+        stored = None if store is None else store.load(chunk)
+        loaded, seconds = stored is not None, 0.0
+        if stored is None:
             tic = time.perf_counter()
             columns = chunks.run(chunk, samples)
             seconds = time.perf_counter() - tic
             if store is not None:
                 store.save(chunk, columns)
+        else:
+            columns = stored
         parts.append(columns)
         done += len(columns["index"])
         if progress is not None:

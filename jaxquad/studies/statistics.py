@@ -27,7 +27,7 @@ def nondiverged_means(metrics: Metrics, names: tuple[str, ...]) -> dict:
     ``metrics`` holds (N,) or (N, 3) arrays (a batched ``Metrics``).
     """
     ok = ~np.asarray(metrics.diverged, bool)
-    out = {"diverged": int(np.sum(~ok))}
+    out: dict[str, float] = {"diverged": int(np.sum(~ok))}
     for name in names:
         values = np.asarray(getattr(metrics, name))
         values = np.linalg.norm(values, axis=-1) if values.ndim > 1 else values

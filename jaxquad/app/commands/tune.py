@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
 def _tune_printer(iterations: int, stream=sys.stderr):
     """A ``progress(record)`` callback of ``tune.tune``: iteration, loss, gradient norm, validation
     and ETA, one line per iteration."""
-    first = {}
+    first: dict = {}
 
     def report(record):
         first.setdefault("start", (record["iteration"] - 1, record["seconds"]))

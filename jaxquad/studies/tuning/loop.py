@@ -138,7 +138,9 @@ def _train_step(problem: Problem, settings: Settings, compiled: _Compiled, state
 
 def _validate(problem: Problem, compiled: _Compiled, state: LoopState, history: list):
     """``(best params, validation record)`` after scoring ``state.params`` on the validation samples."""
-    value, metrics = compiled.evaluate(state.params, problem.gains, problem.validation.plants, problem.validation.x0s)
+    assert compiled.evaluate is not None and problem.validation is not None  # called only with validation
+    validation = problem.validation
+    value, metrics = compiled.evaluate(state.params, problem.gains, validation.plants, validation.x0s)
     value = float(value)
     losses = [r["validation"]["loss"] for r in history if "validation" in r]
     best = state.params if value < min(losses, default=math.inf) else state.best
