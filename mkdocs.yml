@@ -5,7 +5,6 @@ site_dir: site
 strict: true
 exclude_docs: |
   hooks.py
-  requirements.txt
 
 theme:
   name: material
