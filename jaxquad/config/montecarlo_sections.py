@@ -7,11 +7,14 @@ range of the parameter it draws. ``rank_by`` accepts the scalar scores of ``sim.
 
 from __future__ import annotations
 
+import inspect
+
 from jaxquad.config.keys import Key, nonnegative, positive
 from jaxquad.config.kinds import KINDED
 from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
 from jaxquad.sim import metrics
+from jaxquad.studies import montecarlo
 
 __all__ = [
     "DISPERSED",
@@ -26,17 +29,33 @@ __all__ = [
 # Scalar metrics that can rank the worst samples.
 RANKING_METRICS = metrics.scalar_fields()
 
+# The study function's keyword defaults are the section's defaults (written once, there).
+_STUDY = {
+    name: parameter.default
+    for name, parameter in inspect.signature(montecarlo.montecarlo).parameters.items()
+    if parameter.default is not inspect.Parameter.empty
+}
+
 _SETTINGS = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
     "seed": nonnegative("int", 0, "-", "PRNG seed; sample i is drawn from fold_in(key(seed), i)"),
     "chunk_size": Key(
-        "int", 1024, "samples", "samples per compiled batch; a multiple of the device count", low=1, open_low=False
+        "int",
+        _STUDY["chunk_size"],
+        "samples",
+        "samples per compiled batch; a multiple of the device count",
+        low=1,
+        open_low=False,
     ),
     "record_every": positive(
-        0.5, "s", "interval of the per-sample error series; a multiple of the step that divides integration.duration"
+        _STUDY["record_every"],
+        "s",
+        "interval of the per-sample error series; a multiple of the step that divides integration.duration",
     ),
-    "worst": Key("int", 5, "-", "number of worst samples listed in summary.json and plotted", low=1, open_low=False),
-    "rank_by": Key("choice", "pos_rms_window", "-", "metric that ranks the worst samples", choices=RANKING_METRICS),
+    "worst": Key(
+        "int", _STUDY["worst"], "-", "number of worst samples listed in summary.json and plotted", low=1, open_low=False
+    ),
+    "rank_by": Key("choice", _STUDY["rank_by"], "-", "metric that ranks the worst samples", choices=RANKING_METRICS),
     "dir": Key("str", "runs/montecarlo", "-", "output directory of `jaxquad montecarlo`"),
 }
 
