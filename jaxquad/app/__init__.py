@@ -1,1 +1,3 @@
-"""app"""
+"""The command line and what it writes: commands, result directories and resuming, comparisons, tuning
+studies, files and figures.
+"""

@@ -1,1 +1,3 @@
-"""math"""
+"""Component-form 3-vectors and unit quaternions, Euler angles, and the smooth surrogates (square root,
+fractional power, switching) the laws use.
+"""
