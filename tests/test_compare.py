@@ -63,26 +63,25 @@ def test_the_default_comparison_flies_every_law_on_each_default_scenario():
     scenario (same loop, truth, reference and initial state as the scenario under its own law) flown
     by that law (the law's gains pytree)."""
     config = compare.settings()
-    rows = compare._rows(config)
+    rows = compare.documents(config)
     assert sorted(config["controllers"]) == sorted(laws.LAWS)
     assert len(set(config["scenarios"])) == len(config["scenarios"])
     assert set(config["scenarios"]) <= set(scenario.builtin_names())
-    assert [(r["scenario"], r["controller"]) for r in rows] == list(
+    assert [(r.scenario, r.controller) for r in rows] == list(
         itertools.product(config["scenarios"], config["controllers"])
     )
-    assert {r["gains"] for r in rows} == {"default"}
+    assert {r.gains for r in rows} == {"default"}
     own = {name: scenario.build(scenario.load([name]), F64) for name in config["scenarios"]}
     paper = {kind: scenario.build(scenario.load(overrides=[f"controller.kind='{kind}'"]), F64) for kind in laws.LAWS}
     for row in rows:
-        doc = compare._document(row, config)
-        assert doc["controller"]["kind"] == row["controller"]
-        setup, flown = scenario.build(doc, F64), own[row["scenario"]]
+        assert row.doc["controller"]["kind"] == row.controller
+        setup, flown = scenario.build(row.doc, F64), own[row.scenario]
         assert setup.config == flown.config
         for part in ("plant", "reference", "x0"):
             assert jax.tree.structure(getattr(setup, part)) == jax.tree.structure(getattr(flown, part))
             for a, b in zip(jax.tree.leaves(getattr(setup, part)), jax.tree.leaves(getattr(flown, part))):
-                np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f"{row}: {part}")
-        assert jax.tree.structure(setup.gains) == jax.tree.structure(paper[row["controller"]].gains)
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f"{row[:3]}: {part}")
+        assert jax.tree.structure(setup.gains) == jax.tree.structure(paper[row.controller].gains)
 
 
 def test_library_scenarios_load_under_every_law():
