@@ -23,6 +23,7 @@ from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant import rotors, truth_model
 from jaxquad.plant.dynamics import Command, PlantState
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Plant, Simulator
 
 F64 = jnp.float64
@@ -105,10 +106,7 @@ def flights(presets):
     for name, (doc, setup) in presets.items():
         for case, (ref, x0) in _cases(doc, setup).items():
             result = sim.run((setup.plant.vehicle, setup.gains), setup.plant, ref, x0)
-            out[name, case] = (
-                _row(result.trajectory._asdict(), slice(None)),
-                {k: np.asarray(v) for k, v in result.metrics._asdict().items()},
-            )
+            out[name, case] = (named_arrays(result.trajectory), named_arrays(result.metrics))
     assert sim.compilations == 1
     return out
 
