@@ -18,7 +18,7 @@ The package is layered, each layer importing only those below it:
 This module gathers what a notebook needs to run and study a closed loop in Python.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from jaxquad.controllers import gains
 from jaxquad.sim.rollout import Plant, Result, SimConfig, Simulator, Trajectory, rollout

@@ -61,8 +61,17 @@ def test_printed_numbers_are_parsed():
     assert printed_numbers(cell) == {"a, b": "0.5", "flag": "True", "c": "2e-3"}
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs_and_prints_its_key_numbers(path, monkeypatch):
+def test_every_notebook_is_run_and_checked():
+    assert (
+        {p.name for p in NOTEBOOKS}
+        == set(KEY_NUMBERS)
+        == {c.notebook for c in (TestPaperReproduction, TestMonteCarlo, TestGainTuning)}
+    )
+
+
+def run_and_check(name: str, monkeypatch):
+    """Execute notebooks/``name``, store the executed copy for the site and check its key numbers."""
+    path = ROOT / "notebooks" / name
     notebook = nbformat.read(path, as_version=4)
     monkeypatch.setenv("PYTHONPATH", str(ROOT))  # the kernel imports this checkout's jaxquad
     NotebookClient(
@@ -76,3 +85,25 @@ def test_notebook_runs_and_prints_its_key_numbers(path, monkeypatch):
     for name, (expected, rtol) in KEY_NUMBERS[path.name].items():
         assert name in printed, f"{path.name}: the {KEY_TAG!r} cell prints no {name!r} = ... (it prints {printed})"
         assert float(printed[name]) == pytest.approx(expected, rel=rtol), f"{path.name}: {name}"
+
+
+# One class per notebook: pytest-xdist's loadscope distribution runs them on different workers.
+class TestPaperReproduction:
+    notebook = "paper_reproduction.ipynb"
+
+    def test_runs_and_prints_its_key_numbers(self, monkeypatch):
+        run_and_check(self.notebook, monkeypatch)
+
+
+class TestMonteCarlo:
+    notebook = "monte_carlo.ipynb"
+
+    def test_runs_and_prints_its_key_numbers(self, monkeypatch):
+        run_and_check(self.notebook, monkeypatch)
+
+
+class TestGainTuning:
+    notebook = "gain_tuning.ipynb"
+
+    def test_runs_and_prints_its_key_numbers(self, monkeypatch):
+        run_and_check(self.notebook, monkeypatch)

@@ -148,6 +148,7 @@ def test_cli_rejects_bad_tuning_input_in_one_line_before_compiling(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
     """Two iterations on two 1-s samples: the files, the progress lines, the before/after report
     (a run of the validation studies agrees with the validation inside the loop), and the gains
