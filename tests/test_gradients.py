@@ -33,7 +33,7 @@ def _loss_of(setup):
     return loss, params
 
 
-@pytest.mark.parametrize("switching", ["boundary_layer", "tanh"])
+@pytest.mark.parametrize("switching", [pytest.param("boundary_layer", marks=pytest.mark.slow), "tanh"])
 def test_reverse_and_forward_gradients_match_central_differences(switching):
     setup = scenario.build(scenario.load(overrides=[f"controller.attitude.switching='{switching}'"]), jnp.float64)
     loss, params = _loss_of(setup)

@@ -103,6 +103,7 @@ def test_streamed_metrics_equal_numpy_on_the_trajectory(short):
     np.testing.assert_allclose(m.estimates_final.Lambda_hat, traj["estimates.Lambda_hat"][-1], rtol=1e-3)
 
 
+@pytest.mark.slow  # about 5 minutes on the 2-core CI machine
 def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
     """A loop broken by μ1 = 2 diverges: flagged with a time, no NaN before it, metrics finite,
     and a batch holding it leaves the other sample's result unchanged."""
