@@ -30,7 +30,7 @@ import numpy as np
 from jaxquad.app import io, plotting, study_dir
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
-from jaxquad.sim.metrics import Metrics
+from jaxquad.studies import statistics
 from jaxquad.studies import tuning as tune
 
 __all__ = ["REPORTED", "NpzCheckpoints", "check", "run"]
@@ -143,5 +143,5 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
 
 def _row(columns: dict) -> dict:
     """``tune.mean_metrics`` of a study's columns, and the number of samples."""
-    metrics = Metrics(*(columns.get(name, ()) for name in Metrics._fields))  # estimates_final: dotted columns
+    metrics = statistics.batched_metrics(columns)
     return {**tune.mean_metrics(metrics), "samples": int(np.size(columns["diverged"]))}

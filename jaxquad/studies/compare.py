@@ -22,7 +22,6 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxquad.sim import metrics as metrics_lib
-from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Simulator
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo, statistics
@@ -93,9 +92,7 @@ def own_run(setup: Setup, log_every: int) -> tuple:
 def row_metrics(columns: dict) -> dict:
     """A row's study numbers: ``statistics.nondiverged_means`` of ``ROW_MEANS``, the samples and the
     95th percentile of the final-window position RMS over the non-diverged samples."""
-    means = statistics.nondiverged_means(
-        Metrics(**{name: columns.get(name, ()) for name in Metrics._fields}), ROW_MEANS
-    )
+    means = statistics.nondiverged_means(statistics.batched_metrics(columns), ROW_MEANS)
     ok = ~np.asarray(columns["diverged"], bool)
     p95 = float(np.percentile(columns["pos_rms_window"][ok], 95)) if ok.any() else float("nan")
     return {"samples": int(ok.size), **means, "pos_rms_window_p95": p95}

@@ -13,10 +13,16 @@ import numpy as np
 
 from jaxquad.sim.metrics import Metrics
 
-__all__ = ["STATISTICS", "Z95", "nondiverged_means", "summarize", "wilson_interval"]
+__all__ = ["STATISTICS", "Z95", "batched_metrics", "nondiverged_means", "summarize", "wilson_interval"]
 
 STATISTICS = ("mean", "median", "p5", "p95", "p99", "max")
 Z95 = 1.959963984540054  # standard normal quantile of 0.975
+
+
+def batched_metrics(columns: dict) -> Metrics:
+    """The batched ``Metrics`` of a study's flat columns (``metrics.named_arrays`` names); the nested
+    ``estimates_final``, whose columns carry dotted names, is left empty."""
+    return Metrics(*(columns.get(name, ()) for name in Metrics._fields))
 
 
 def nondiverged_means(metrics: Metrics, names: tuple[str, ...]) -> dict:
