@@ -30,6 +30,7 @@ import argparse
 import sys
 
 from jaxquad.app.commands import compare, montecarlo, simulate, tune
+from jaxquad.sim import xla_flags
 
 __all__ = ["build_parser", "main"]
 
@@ -45,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        xla_flags.configure()  # before the first computation: XLA reads its flags once
+    except xla_flags.BackendStartedError:
+        pass  # main() called in a process whose JAX runs already: it keeps that process's flags
     return args.handler(args)
 
 
