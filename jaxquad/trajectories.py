@@ -8,7 +8,10 @@ batch and differentiate like any other parameter):
 
 The named constructors (setpoint, circle, helix, figure-8, Lissajous and the paper's curve) only
 choose the coefficients. Derivatives ``p_d^(k)`` are nested ``jvp``s of ``p_d`` itself, in the
-vocabulary of RotorPy (``x, x_dot, x_ddot, ...``).
+vocabulary of RotorPy (``x, x_dot, x_ddot, ...``), or in closed form:
+
+    p_d^(k)(t) = A ∘ Ω^k ∘ sin(Ω t + Φ + kπ/2) + [k = 1] r,    k ≥ 1
+    ψ_d'(t) = ψ̇ + a_ψ ω_ψ cos(ω_ψ t + φ_ψ),   ψ_d''(t) = −a_ψ ω_ψ² sin(ω_ψ t + φ_ψ)
 """
 
 from __future__ import annotations
@@ -30,9 +33,11 @@ __all__ = [
     "lissajous",
     "paper_reference",
     "position",
+    "position_derivatives",
     "setpoint",
     "time_derivatives",
     "yaw",
+    "yaw_derivatives",
 ]
 
 REFERENCE_KINDS = ("setpoint", "circle", "helix", "figure8", "lissajous", "paper")
@@ -81,6 +86,27 @@ def yaw(ref: Reference, t):
     """``ψ_d(t)``; t: () [s] -> () [rad]."""
     c = ref.yaw
     return c.initial + c.rate * t + c.amplitude * jnp.sin(c.frequency * t + c.phase)
+
+
+def position_derivatives(ref: Reference, t, order: int) -> list[Vector3]:
+    """``[p_d(t), ṗ_d(t), …, p_d^(order)(t)]`` in closed form (module docstring); Vector3s in {I} [m/s^k]."""
+    phase = ref.frequency * t + ref.phase
+    sin, cos = phase.map(jnp.sin), phase.map(jnp.cos)
+    cycle = (sin, cos, -sin, -cos)  # sin(θ + kπ/2)
+    scale, derivatives = ref.amplitude, [position(ref, t)]
+    for k in range(1, order + 1):
+        scale = scale * ref.frequency
+        term = scale * cycle[k % 4]
+        derivatives.append(term + ref.velocity if k == 1 else term)
+    return derivatives
+
+
+def yaw_derivatives(ref: Reference, t) -> tuple:
+    """``(ψ_d(t), ψ_d'(t), ψ_d''(t))`` in closed form (module docstring) [rad/s^k]."""
+    c = ref.yaw
+    phase = c.frequency * t + c.phase
+    swing = c.amplitude * c.frequency
+    return yaw(ref, t), c.rate + swing * jnp.cos(phase), -swing * c.frequency * jnp.sin(phase)
 
 
 def time_derivatives(fn, t, order):

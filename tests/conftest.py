@@ -3,6 +3,9 @@
 import jax
 import pytest
 
+from jaxquad.sim import xla_flags
+
+xla_flags.configure()  # before the first computation, as the CLI does; notebook kernels inherit it
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 

@@ -82,9 +82,10 @@ def test_sliding_variable_obeys_its_reaching_law(nominal_setup):
 
 
 def test_desired_rate_derivative_ignores_the_omega_dot_entry(paper_setup):
-    """ω̇_d needs Ṙ = R[ω]× but never ω̇: changing the ω̇ entry of the field changes it by 0."""
+    """ω̇_d needs Ṙ = R[ω]× but never ω̇: changing the ω̇ entry of the oracle's field changes it by 0."""
     setup = paper_setup
-    desired = lambda *args, **kw: cascade.desired_attitude(setup.plant.vehicle, cascade.CascadeOptions(), *args, **kw)
+    oracle = cascade.CascadeOptions(position=qabc.PositionOptions(feedforward="nested_jvp"))
+    desired = lambda *args, **kw: cascade.desired_attitude(setup.plant.vehicle, oracle, *args, **kw)
     rng = np.random.default_rng(2)
     for t, x, psi_hat, _ in _random_states(setup, 10, seed=3):
         y = (x.pos, x.vel, psi_hat, x.quat, x.omega)

@@ -27,6 +27,7 @@ Each command is a module of ``jaxquad.app.commands``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from jaxquad.app.commands import compare, montecarlo, simulate, tune
@@ -46,10 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        xla_flags.configure()  # before the first computation: XLA reads its flags once
-    except xla_flags.BackendStartedError:
-        pass  # main() called in a process whose JAX runs already: it keeps that process's flags
+    # before the first computation (XLA reads its flags once); main() called in a process whose JAX
+    # runs already keeps that process's flags
+    with contextlib.suppress(xla_flags.BackendStartedError):
+        xla_flags.configure()
     return args.handler(args)
 
 

@@ -66,7 +66,9 @@ def _position(values, dtype):
     gains = qabc.PositionGains(
         theta=_vec(pos["theta"], dtype), eta=_vec(pos["eta"], dtype), psi_hat0=_vec(pos["psi_hat0"], dtype)
     )
-    options = qabc.PositionOptions(law=pos["law"], attitude_command=pos["attitude_command"], **_guard(pos))
+    options = qabc.PositionOptions(
+        law=pos["law"], attitude_command=pos["attitude_command"], feedforward=pos["feedforward"], **_guard(pos)
+    )
     return gains, options
 
 

@@ -13,7 +13,7 @@ import math
 
 from jaxquad.config.keys import INF, Key, dataclass_defaults, nonnegative, positive
 from jaxquad.config.laws import LAWS
-from jaxquad.controllers import euler_fts, qabc, qasmc
+from jaxquad.controllers import euler_fts, feedforward, qabc, qasmc
 from jaxquad.math import smooth
 from jaxquad.sim.integrators import INTEGRATORS
 from jaxquad.sim.rollout import MODES, SimConfig
@@ -91,6 +91,13 @@ _POSITION_LOOP = {
         "-",
         "thrust/attitude map: corrected or eq23/24 as printed",
         choices=qabc.ATTITUDE_COMMANDS,
+    ),
+    "feedforward": Key(
+        "choice",
+        _POSITION["feedforward"],
+        "-",
+        "derivatives of the attitude command: stage by stage, or nested jvps (the oracle)",
+        choices=feedforward.METHODS,
     ),
     **_guard_keys(_POSITION),
 }

@@ -9,7 +9,8 @@ Desired roll and pitch from b = (g e3 − F)/‖g e3 − F‖ = R(η_d) e3 and t
     b' = Rz(−ψ_d) b = (cφ sθ, −sφ, cφ cθ),   φ_d = asin(−b'_y) = atan2(−b'_y, √(b'_x² + b'_z²)),
     θ_d = atan2(b'_x, b'_z)
 
-η_d, η̇_d, η̈_d are exact (``feedforward.along``, the nominal field of ``cascade``). The guard keeps
+η_d, η̇_d, η̈_d are exact, along the nominal field of ``cascade`` by the method of
+``PositionOptions.feedforward`` (``cascade.staged_position_loop`` or ``feedforward.along``). The guard keeps
 b'_z > 0, so |θ_d| < π/2: the desired pitch never reaches the singularity, the measured one can.
 
 Attitude loop, element-wise, with η = from_quaternion(Q), sig(e)^γ and its derivative ϱ'(e) from
@@ -42,7 +43,8 @@ import jax.numpy as jnp
 
 from jaxquad.controllers import feedforward, qabc
 from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.controllers.thrust_vector import thrust_vector
+from jaxquad.controllers.cascade import staged_position_loop
+from jaxquad.controllers.thrust_vector import limited_command, thrust_vector
 from jaxquad.math import euler
 from jaxquad.math.smooth import fractional_power, safe_sqrt, switch
 from jaxquad.math.vector import Vector3, cross
@@ -105,18 +107,28 @@ class EulerFTSOptions:
     switching: str = "boundary_layer"
 
 
+def _angles(vehicle, accel, yaw) -> Vector3:
+    """η_d (Vector3) [rad] of F after the guard (Vector3, {I}) [m/s²] and ψ_d () [rad] (module docstring)."""
+    up = Vector3(-accel.x, -accel.y, vehicle.gravity - accel.z)  # g e3 − F = (ℑ/m0) b
+    cy, sy = jnp.cos(yaw), jnp.sin(yaw)
+    bx, by = cy * up.x + sy * up.y, cy * up.y - sy * up.x  # Rz(−ψ_d)(g e3 − F); b'_z = g − F_z ≥ δ
+    return Vector3(jnp.arctan2(-by, safe_sqrt(bx * bx + up.z * up.z)), jnp.arctan2(bx, up.z), yaw)
+
+
 def _desired_angles(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, ref, t):
     """η_d at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux (module docstring)."""
     pos, vel, psi_hat, _, _ = y
     opts = options.position
     law = lambda r: qabc.virtual_control(gains.position, psi_hat, pos - r.pos, vel, r.vel, r.acc, opts.law)
     target, vel_err = thrust_vector(vehicle, opts, law, ref, t)  # ℑ = m0 ‖g e3 − F‖; Q_d unused
-    accel, yaw = target.accel, target.yaw
-    up = Vector3(-accel.x, -accel.y, vehicle.gravity - accel.z)  # g e3 − F = (ℑ/m0) b
-    cy, sy = jnp.cos(yaw), jnp.sin(yaw)
-    bx, by = cy * up.x + sy * up.y, cy * up.y - sy * up.x  # Rz(−ψ_d)(g e3 − F); b'_z = g − F_z ≥ δ
-    eta_des = Vector3(jnp.arctan2(-by, safe_sqrt(bx * bx + up.z * up.z)), jnp.arctan2(bx, up.z), yaw)
+    eta_des = _angles(vehicle, target.accel, target.yaw)
     return eta_des, (target.thrust, vel_err, target.pos_des, target.guard)
+
+
+def _angle_command(vehicle, options: qabc.PositionOptions, accel, yaw):
+    """``(η_d, (ℑ, F after the guard, guard))`` of F before the guard and ψ_d (``limited_command``)."""
+    _, (thrust, accel, guard) = limited_command(vehicle, options, accel, yaw)  # Q_d unused
+    return _angles(vehicle, accel, yaw), (thrust, accel, guard)
 
 
 def desired_euler(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, ref, t):
@@ -133,8 +145,13 @@ def desired_euler(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, re
     Returns:
         Vector3s η_d [rad], η̇_d [rad/s], η̈_d [rad/s²]; thrust () [N], ṽ [m/s], p_d [m], guard () flag.
     """
-    outer = lambda y, t: _desired_angles(vehicle, options, gains, y, ref, t)
-    return feedforward.along(outer, qabc.nominal_field(outer, vehicle, gains.position), y, t)
+    opts = options.position
+    if opts.feedforward == "nested_jvp":
+        outer = lambda y, t: _desired_angles(vehicle, options, gains, y, ref, t)
+        return feedforward.along(outer, qabc.nominal_field(outer, vehicle, gains.position), y, t)
+    command = lambda accel, yaw: _angle_command(vehicle, opts, accel, yaw)
+    eta, eta_dot, eta_ddot, *aux = staged_position_loop(vehicle, opts, gains.position, command, y, ref, t)
+    return eta, eta_dot, eta_ddot, tuple(aux)
 
 
 def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, omega, eta_des, eta_des_dot, eta_des_ddot):

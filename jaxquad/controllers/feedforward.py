@@ -12,6 +12,19 @@ No command filter and no finite differences. For a desired attitude Q_d (a Quate
     ω_d = 2 vec(Q_d* ⊗ Q̇_d),   ω̇_d = 2 vec(Q_d* ⊗ Q̈_d)
 
 (the term Q̇_d* ⊗ Q̇_d = ‖Q̇_d‖² has no vector part).
+
+``staged`` gives the same derivatives at a fraction of the work for a command built in stages,
+``c = command(F, ψ_d)`` of a law's virtual acceleration ``F = law(y, r)``, with the reference ``r``
+(p_d, ṗ_d, p̈_d) and the yaw ψ_d known in closed form with their derivatives, and a field that
+needs only what the stages computed, ``ẏ = field(y, command aux, law aux)``:
+
+    Ḟ = D law [ẏ, ṙ]                       first order, through the law only
+    ÿ = D field [ẏ, (command aux)˙, (law aux)˙]
+    F̈ = D² law [(ẏ, ṙ), (ẏ, ṙ)] + D law [ÿ, r̈]
+    ċ, c̈ likewise of ``command`` along (F, ψ_d), (Ḟ, ψ̇_d), (F̈, ψ̈_d)
+
+Each second derivative is ``along_path``: two nested jvps in one scalar over a small map, never
+through the field; ``along`` stays the oracle (tests hold the two to 1e-12 in float64).
 """
 
 from __future__ import annotations
@@ -21,7 +34,9 @@ import jax.numpy as jnp
 
 from jaxquad.math import quaternion as quat
 
-__all__ = ["along", "body_rates"]
+__all__ = ["METHODS", "along", "along_path", "body_rates", "staged"]
+
+METHODS = ("staged", "nested_jvp")
 
 
 def along(command, field, y, t):
@@ -41,6 +56,50 @@ def along(command, field, y, t):
 
     c_dot, c_ddot, (c, aux) = jax.jvp(first, (y, t), (field(y, t), one), has_aux=True)
     return c, c_dot, c_ddot, aux
+
+
+def along_path(fn, x, x_dot, x_ddot):
+    """``(f, ḟ, f̈, aux)`` of ``fn(x) -> (f, aux)`` along a curve through ``x`` with velocity ``x_dot`` and
+    acceleration ``x_ddot`` (pytrees shaped like ``x``): ``ḟ = Df[ẋ]``, ``f̈ = D²f[ẋ, ẋ] + Df[ẍ]``, as the
+    derivatives at s = 0 of ``fn(x + s ẋ + s²/2 ẍ)``."""
+    zero = jnp.zeros((), jax.tree.leaves(x)[0].dtype)
+    one = jnp.ones_like(zero)
+
+    def on_path(s):
+        return fn(jax.tree.map(lambda a, da, dda: a + s * da + (0.5 * s * s) * dda, x, x_dot, x_ddot))
+
+    def first(s):
+        (f, aux), (f_dot, _) = jax.jvp(on_path, (s,), (one,))
+        return f_dot, (f, aux)
+
+    f_dot, f_ddot, (f, aux) = jax.jvp(first, (zero,), (one,), has_aux=True)
+    return f, f_dot, f_ddot, aux
+
+
+def staged(law, command, field, y, reference, yaw):
+    """``(c, ċ, c̈, (command aux, law aux))`` of ``c = command(law(y, r), ψ_d)`` along the nominal field
+    (module docstring).
+
+    Args:
+        law: ``law(y, r) -> (F, law aux)``, F a pytree (the virtual acceleration before any guard).
+        command: ``command(F, ψ_d) -> (c, command aux)``.
+        field: ``field(y, command aux, law aux) -> ẏ``, a pytree shaped like ``y``.
+        y: the pytree of states.
+        reference: ``(r, ṙ, r̈)``, the law's reference input and its two time derivatives (pytrees).
+        yaw: ``(ψ_d, ψ̇_d, ψ̈_d)`` () arrays.
+    """
+    r, r_dot, r_ddot = reference
+    accel, law_aux = law(y, r)
+    _, command_aux = command(accel, yaw[0])
+    y_dot = field(y, command_aux, law_aux)
+    (_, law_aux), (accel_dot, law_aux_dot) = jax.jvp(law, (y, r), (y_dot, r_dot))
+    _, (_, command_aux_dot) = jax.jvp(command, (accel, yaw[0]), (accel_dot, yaw[1]))
+    _, y_ddot = jax.jvp(field, (y, command_aux, law_aux), (y_dot, command_aux_dot, law_aux_dot))
+    _, _, accel_ddot, _ = along_path(lambda args: law(*args), (y, r), (y_dot, r_dot), (y_ddot, r_ddot))
+    c, c_dot, c_ddot, command_aux = along_path(
+        lambda args: command(*args), (accel, yaw[0]), (accel_dot, yaw[1]), (accel_ddot, yaw[2])
+    )
+    return c, c_dot, c_ddot, (command_aux, law_aux)
 
 
 def body_rates(q_des, q_des_dot, q_des_ddot):

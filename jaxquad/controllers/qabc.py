@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from jaxquad.controllers import feedforward as feedforward_methods
 from jaxquad.math import quaternion as quat
 from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.smooth import safe_sqrt
@@ -37,6 +38,7 @@ __all__ = [
     "attitude_command",
     "limit_virtual_control",
     "nominal_field",
+    "nominal_rates",
     "psi_hat_rate",
     "virtual_control",
 ]
@@ -77,12 +79,20 @@ class PositionOptions:
         attitude_command: ``"corrected"`` (D10, D11) or ``"paper"`` (eq23/24 as printed).
         max_tilt: largest commanded tilt of −z_B from −e3 [rad].
         vertical_margin: δ, F_z is kept below g − δ [m/s²].
+        feedforward: how the cascade takes the derivatives of its command, one of
+            ``feedforward.METHODS``: ``"staged"`` (stage by stage) or ``"nested_jvp"`` (the oracle).
     """
 
     law: str = "backstepping"
     attitude_command: str = "corrected"
     max_tilt: float = 1.3962634015954636  # 80 deg
     vertical_margin: float = 0.5
+    feedforward: str = "staged"
+
+    def __post_init__(self):
+        if self.feedforward not in feedforward_methods.METHODS:
+            accepted = ", ".join(feedforward_methods.METHODS)
+            raise ValueError(f"feedforward = {self.feedforward!r}: accepted values are {accepted}")
 
 
 def virtual_control(gains: PositionGains, psi_hat, pos_err, vel, ref_vel, ref_acc, law):
@@ -156,13 +166,19 @@ def nominal_field(outer, vehicle, gains: PositionGains, omega_dot=None):
     """
 
     def field(y, t):
-        _, vel, _, q, omega = y
         _, (thrust, vel_err, *_) = outer(y, t)
-        accel = translational_acceleration(q, thrust, vehicle.mass, vehicle.gravity)  # the plant's, with m0
-        rate = omega.map(jnp.zeros_like) if omega_dot is None else omega_dot
-        return (vel, accel, psi_hat_rate(gains, vel_err), quat.kinematics(q, omega), rate)
+        return nominal_rates(vehicle, gains, y, thrust, vel_err, omega_dot)
 
     return field
+
+
+def nominal_rates(vehicle, gains: PositionGains, y, thrust, vel_err, omega_dot=None):
+    """``ẏ`` of ``nominal_field`` at ``y = (p, v, ψ̂, Q, ω)`` for the thrust ℑ () [N] and velocity error ṽ
+    (Vector3, {I}) [m/s] that the position loop made there."""
+    _, vel, _, q, omega = y
+    accel = translational_acceleration(q, thrust, vehicle.mass, vehicle.gravity)  # the plant's, with m0
+    rate = omega.map(jnp.zeros_like) if omega_dot is None else omega_dot
+    return (vel, accel, psi_hat_rate(gains, vel_err), quat.kinematics(q, omega), rate)
 
 
 def psi_hat_rate(gains: PositionGains, vel_err):

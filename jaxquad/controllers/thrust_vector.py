@@ -23,7 +23,7 @@ from jaxquad.controllers import qabc
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 
-__all__ = ["ReferenceMotion", "ThrustVector", "thrust_vector"]
+__all__ = ["ReferenceMotion", "ThrustVector", "limited_command", "reference_motions", "thrust_vector"]
 
 
 class ReferenceMotion(NamedTuple):
@@ -54,6 +54,22 @@ class ThrustVector(NamedTuple):
     guard: jnp.ndarray
 
 
+def reference_motions(ref, t) -> tuple[ReferenceMotion, ReferenceMotion, ReferenceMotion]:
+    """The ReferenceMotion at ``t`` [s] and its first two time derivatives, in closed form
+    (``trajectories.position_derivatives``: p_d … p_d⁽⁴⁾)."""
+    p = trajectories.position_derivatives(ref, t, 4)
+    return ReferenceMotion(*p[0:3]), ReferenceMotion(*p[1:4]), ReferenceMotion(*p[2:5])
+
+
+def limited_command(vehicle, options, accel, yaw, attitude_command="corrected"):
+    """``(Q_d, (ℑ, F after the guard, guard flag))`` of F before the guard (Vector3, {I}) [m/s²] and the
+    yaw ψ_d () [rad]: the guard, thrust and attitude of the module docstring (arguments as
+    ``thrust_vector``)."""
+    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options.max_tilt, options.vertical_margin)
+    thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, attitude_command)
+    return quat.multiply(q_tilt, quat.about_z(yaw)), (thrust, accel, guard)
+
+
 def thrust_vector(vehicle, options, virtual_control: Callable, ref, t, attitude_command="corrected"):
     """``(ThrustVector, aux)`` of a position law at time ``t`` [s] (module docstring).
 
@@ -69,8 +85,6 @@ def thrust_vector(vehicle, options, virtual_control: Callable, ref, t, attitude_
     """
     motion = ReferenceMotion(*trajectories.time_derivatives(lambda s: trajectories.position(ref, s), t, 2))
     accel, aux = virtual_control(motion)
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options.max_tilt, options.vertical_margin)
-    thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, attitude_command)
     yaw = trajectories.yaw(ref, t)
-    q_des = quat.multiply(q_tilt, quat.about_z(yaw))
+    q_des, (thrust, accel, guard) = limited_command(vehicle, options, accel, yaw, attitude_command)
     return ThrustVector(accel, thrust, q_des, yaw, motion.pos, guard), aux

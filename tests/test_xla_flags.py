@@ -1,0 +1,76 @@
+"""``sim.xla_flags``: the small-while-loop option merged into XLA_FLAGS without losing the user's flags,
+in force in this test process (as in the CLI's), checked in the compiled program, and refused once JAX
+has started."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from jaxquad.sim import xla_flags
+
+OPTION = "xla_cpu_small_while_loop_byte_threshold"
+# Whether XLA:CPU compiles a time loop with an 800 kB carry (10⁵ samples' states) as one small call.
+PROBE = """
+import jax, jax.numpy as jnp
+scan = lambda x: jax.lax.scan(lambda c, _: (jnp.sin(c) + 1.0, None), x, None, length=9)[0]
+hoisted = 'xla_cpu_small_call="true"' in jax.jit(scan).lower(jnp.ones(10**5)).compile().as_text()
+"""
+
+
+def _python(code: str, flags: str | None) -> list[str]:
+    """The words printed by ``code`` run in a fresh interpreter with XLA_FLAGS = ``flags`` (None: unset)."""
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env.update({} if flags is None else {"XLA_FLAGS": flags})
+    return subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+
+
+def test_merge_keeps_the_users_flags_and_options():
+    merged = xla_flags.with_options("--xla_force_host_platform_device_count=2 --xla_backend_extra_options=a=1,b=2")
+    assert merged.split() == [
+        "--xla_force_host_platform_device_count=2",
+        f"--xla_backend_extra_options={OPTION}={2**30},a=1,b=2",
+    ]
+
+
+def test_a_value_the_user_set_wins():
+    env = {"XLA_FLAGS": f"--xla_backend_extra_options={OPTION}=4096"}
+    xla_flags.configure(env)
+    assert env == {"XLA_FLAGS": f"--xla_backend_extra_options={OPTION}=4096"}
+
+
+def test_configure_sets_an_empty_environment():
+    env: dict[str, str] = {}
+    xla_flags.configure(env)
+    assert env == {"XLA_FLAGS": f"--xla_backend_extra_options={OPTION}={2**30}"}
+
+
+def test_in_force_in_this_process():
+    namespace: dict = {}
+    exec(PROBE, namespace)
+    assert xla_flags.in_force() and namespace["hoisted"]
+
+
+@pytest.mark.parametrize("flags", [None, "--xla_cpu_enable_fast_math=false"])
+def test_configured_in_a_fresh_process(flags):
+    code = "from jaxquad.sim import xla_flags; xla_flags.configure()" + PROBE + "print(xla_flags.in_force(), hoisted)"
+    assert _python(code, flags) == ["True", "True"]
+
+
+def test_without_it_the_loop_is_not_hoisted():
+    """The probe can fail: with the option off, XLA:CPU runs the same loop as separate kernels."""
+    assert _python(PROBE + "print(hoisted)", f"--xla_backend_extra_options={OPTION}=0") == ["False"]
+
+
+def test_refused_after_jax_started():
+    code = (
+        "import jax.numpy as jnp; from jaxquad.sim import xla_flags; jnp.ones(1).block_until_ready()\n"
+        "try:\n    xla_flags.configure()\nexcept xla_flags.BackendStartedError as e:\n    print('refused:', e)\n"
+        "print(xla_flags.in_force())"
+    )
+    words = _python(code, None)
+    assert " ".join(words[:6]) == "refused: jaxquad.sim.xla_flags.configure(): JAX has started already"
+    assert words[-1] == "False"
