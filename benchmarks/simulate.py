@@ -14,14 +14,19 @@ Measures, for each precision:
   time (trace + compile + one run), best run time after compilation, and throughput
   ``batch * steps / seconds`` [sample-steps/s].
 
-``jax_enable_x64`` is a process-wide switch, so each precision runs in its own subprocess (this
-script re-invoked with ``--worker --precision P``; it prints one JSON object on stdout). The
-parent prints a table (rows: measurements, columns: float32 / float64) and writes the JSON
-atomically with ``jaxquad.app.io.write_json``. JAX's persistent compilation cache is switched off in
-the workers so that compile times are true cold-compile times.
+Each precision runs in two variants, side by side in the same run (``VARIANTS``): ``fast``, the
+loop as shipped (XLA:CPU flags of ``jaxquad.sim.xla_flags``, staged feed-forward), and ``plain``,
+the same loop under XLA's default settings with the feed-forward by nested jvps (the loop of
+jaxquad 0.2.0); the table gives the ratio plain / fast of each time.
 
-Target: the default 100 s run in under 1 s after compilation on the 2-core CPU; the JSON records
-the float32 run time divided by that 1 s target.
+``jax_enable_x64`` and ``XLA_FLAGS`` are process-wide, so each (precision, variant) runs in its own
+subprocess (this script re-invoked with ``--worker --precision P --variant V``; it prints one JSON
+object on stdout). The parent prints a table (rows: measurements, columns: precision/variant) and
+writes the JSON atomically with ``jaxquad.app.io.write_json``. JAX's persistent compilation cache is
+switched off in the workers so that compile times are true cold-compile times.
+
+Target: the default 100 s run in under 0.5 s after compilation, compile under 10 s, on the 2-core
+CPU; the JSON records the float32 fast run time divided by that 0.5 s target.
 """
 
 from __future__ import annotations
@@ -39,8 +44,10 @@ import time
 from pathlib import Path
 
 PRECISIONS = ("float32", "float64")
-TARGET_SECONDS = 1.0
-TARGET = "default 100 s run in under 1 s after compilation on the 2-core CPU"
+# variant: (XLA:CPU flags of jaxquad.sim.xla_flags, controller.position.feedforward)
+VARIANTS = {"fast": (True, "staged"), "plain": (False, "nested_jvp")}
+TARGET_SECONDS = 0.5
+TARGET = "default 100 s run in under 0.5 s after compilation (compile under 10 s) on the 2-core CPU"
 RESULTS = Path(__file__).resolve().parent / "results"
 SEED = 0
 
@@ -173,7 +180,7 @@ def _best_of(fn, repeats: int):
     return min(times), times, out
 
 
-def worker(precision: str, mode: str) -> dict:
+def worker(precision: str, mode: str, variant: str) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", precision == "float64")
@@ -189,6 +196,8 @@ def worker(precision: str, mode: str) -> dict:
     dtype = jnp.dtype(precision)
     out: dict = {
         "precision": precision,
+        "variant": variant,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "devices": [str(d) for d in jax.devices()],
         "jaxquad_source_sha256": _source_fingerprint(),
         "load_average_1_5_15min": {"start": _loadavg()},
@@ -196,7 +205,10 @@ def worker(precision: str, mode: str) -> dict:
 
     # --- Default scenario, metrics only -------------------------------------------------------
     duration = plan["default_duration"]
-    doc = scenario.load(overrides=[f"integration.duration={duration!r}"])
+    feedforward = VARIANTS[variant][1]
+    doc = scenario.load(
+        overrides=[f"integration.duration={duration!r}", f"controller.position.feedforward={feedforward!r}"]
+    )
     setup = scenario.build(doc, dtype)
     config = dataclasses.replace(setup.config, log_every=0)
     assert setup.x0.pos.x.dtype == dtype, (setup.x0.pos.x.dtype, dtype)
@@ -286,26 +298,44 @@ def worker(precision: str, mode: str) -> dict:
 # ----------------------------------------------------------------------------------------------
 
 
-def _run_worker(precision: str, mode: str) -> dict:
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--precision", precision]
+def _worker_environment(variant: str) -> dict:
+    """The environment of a worker: this one's, with the XLA:CPU flags of ``xla_flags`` merged in
+    (``fast``) or removed (``plain``)."""
+    from jaxquad.sim import xla_flags
+
+    env = dict(os.environ)
+    if VARIANTS[variant][0]:
+        xla_flags.configure(env)
+    else:
+        extra = "--xla_backend_extra_options="
+        kept = [f for f in env.get("XLA_FLAGS", "").split() if not f.startswith(extra)]
+        env["XLA_FLAGS"] = " ".join(kept)
+    return env
+
+
+def _run_worker(precision: str, mode: str, variant: str) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--precision", precision, "--variant", variant]
     if mode == "quick":
         cmd.append("--quick")
     tic = time.perf_counter()
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)  # stderr passes through (progress)
+    # stderr passes through (progress)
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=_worker_environment(variant))
     wall = time.perf_counter() - tic
     if proc.returncode != 0:
-        return {"precision": precision, "error": f"worker exited with status {proc.returncode}", "worker_wall_s": wall}
+        failed = f"worker exited with status {proc.returncode}"
+        return {"precision": precision, "variant": variant, "error": failed, "worker_wall_s": wall}
     lines = [line for line in proc.stdout.splitlines() if line.strip()]
     try:
         data = json.loads(lines[-1])
     except (IndexError, json.JSONDecodeError) as err:
-        return {"precision": precision, "error": f"worker printed no JSON ({err})", "worker_wall_s": wall}
+        failed = f"worker printed no JSON ({err})"
+        return {"precision": precision, "variant": variant, "error": failed, "worker_wall_s": wall}
     data["worker_wall_s"] = wall
     return data
 
 
 def _table(results: dict, plan: dict) -> str:
-    cols = [p for p in PRECISIONS if p in results]
+    cols = list(results)
     rows: list[tuple[str, list[str]]] = []
 
     def get(precision, fn):
@@ -339,7 +369,7 @@ def _table(results: dict, plan: dict) -> str:
     rows.append(("default run: steps/s", [get(p, d("steps_per_s", "{:,.0f}")) for p in cols]))
     rows.append(
         (
-            "default run: 100 s run / 1 s target",
+            f"default run: 100 s run / {TARGET_SECONDS:g} s target",
             [
                 get(p, lambda data: f"{data['default_run']['run_s_extrapolated_to_100s'] / TARGET_SECONDS:.2f}x")
                 for p in cols
@@ -373,6 +403,23 @@ def _table(results: dict, plan: dict) -> str:
     return "\n".join(lines)
 
 
+def _speedups(results: dict, precisions) -> dict:
+    """Per precision, the plain variant's compile and run times (default run, largest batch) over the
+    fast variant's."""
+    speedups = {}
+    for precision in precisions:
+        fast, plain = results[f"{precision}/fast"], results[f"{precision}/plain"]
+        if "error" in fast or "error" in plain:
+            continue
+        largest = f"batch {fast['batch'][-1]['batch']} run"
+        speedups[precision] = {
+            "default run compile": plain["default_run"]["compile_s"] / fast["default_run"]["compile_s"],
+            "default run": plain["default_run"]["run_best_s"] / fast["default_run"]["run_best_s"],
+            largest: plain["batch"][-1]["run_best_s"] / fast["batch"][-1]["run_best_s"],
+        }
+    return speedups
+
+
 def parent(args) -> int:
     import jax
 
@@ -387,10 +434,12 @@ def parent(args) -> int:
     tic = time.perf_counter()
     results = {}
     for precision in precisions:
-        _log(f"== {precision} ({mode}) ==")
-        results[precision] = _run_worker(precision, mode)
+        for variant in VARIANTS:
+            _log(f"== {precision}, {variant} ({mode}) ==")
+            results[f"{precision}/{variant}"] = _run_worker(precision, mode, variant)
+    speedups = _speedups(results, precisions)
 
-    f32 = results.get("float32", {}).get("default_run")
+    f32 = results.get("float32/fast", {}).get("default_run")
     ratio = None if f32 is None else f32["run_s_extrapolated_to_100s"] / TARGET_SECONDS
     data = {
         **_environment("simulate", mode, started, load_before),
@@ -402,6 +451,7 @@ def parent(args) -> int:
         "float32_default_run_s_per_100s": None if f32 is None else f32["run_s_extrapolated_to_100s"],
         "float32_default_run_over_target": ratio,
         "float32_default_run_measured_duration_s": None if f32 is None else f32["duration_s"],
+        "plain_over_fast": speedups,
         "results": results,
         "total_wall_s": time.perf_counter() - tic,
     }
@@ -413,6 +463,8 @@ def parent(args) -> int:
         f"{os.cpu_count()} CPUs, load average {load_before} at start, {data['load_average_1_5_15min']['end']} at end"
     )
     print(_table(results, plan))
+    for precision, ratios in speedups.items():
+        print(f"{precision}: plain / fast = " + ", ".join(f"{name} {value:.2f}x" for name, value in ratios.items()))
     if ratio is not None:
         extrapolated = "" if f32["duration_s"] == 100.0 else f" (extrapolated from {f32['duration_s']:g} s)"
         print(
@@ -445,14 +497,15 @@ def main(argv=None) -> int:
         "--precision",
         choices=PRECISIONS,
         default=None,
-        help="only this precision (default: both, each in its own subprocess)",
+        help="only this precision (default: both; each precision and variant in its own subprocess)",
     )
+    parser.add_argument("--variant", choices=tuple(VARIANTS), default="fast", help=argparse.SUPPRESS)
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
         if args.precision is None:
             parser.error("--worker needs --precision")
-        result = worker(args.precision, "quick" if args.quick else "full")
+        result = worker(args.precision, "quick" if args.quick else "full", args.variant)
         sys.stdout.write(json.dumps(result) + "\n")
         return 0
     return parent(args)
