@@ -11,9 +11,10 @@ each precision (float32, float64) and each number of devices:
 * ``--gpu``: every local accelerator, batches up to 10^6 samples.
 
 Each (precision, devices) pair runs in its own subprocess (this script with ``--worker``), since
-both are process-wide. A measurement is the second of two identical calls (the first compiles);
-it includes drawing the samples, the sharded rollout and gathering the metrics. The horizon is
-chosen per batch so a call does a comparable amount of work.
+both are process-wide, with jaxquad's XLA flags (``jaxquad.sim.xla_flags``). A measurement is the
+second of two identical calls (the first compiles); it includes drawing the samples, the sharded
+rollout and gathering the metrics. The horizon is chosen per batch so a call does a comparable
+amount of work.
 
 In the same run, ``benchmarks/numpy_loop.py`` (the same loop as a NumPy user would write it, with
 finite-difference ω_d) is timed as a one-sample loop and vectorised over batches, float64. The
@@ -59,101 +60,125 @@ def _steps(batch: int, plan: dict) -> int:
     return int(min(high, max(low, plan["work"] // batch)))
 
 
-def worker(precision: str, mode: str) -> dict:
+def measure_study(precision: str, batch: int, steps: int, overrides=()) -> dict:
+    """Time one Monte Carlo study of the default scenario with ``DISPERSION`` and ``overrides``: ``batch``
+    samples rounded up to the device count, in one chunk, over ``steps`` steps; the second of two
+    identical calls (the first compiles)."""
     import jax
-
-    jax.config.update("jax_enable_x64", precision == "float64")
     import jax.numpy as jnp
+    import numpy as np
 
     from jaxquad.config import dispersion, scenario
     from jaxquad.studies import montecarlo
 
+    step = scenario.build(scenario.load(overrides=list(overrides)), jnp.dtype(precision)).config.step
+    horizon = round(steps * step, 6)
+    doc = scenario.load(
+        overrides=[
+            *overrides,
+            f"integration.duration={horizon!r}",
+            f"metrics.window={horizon!r}",
+            "metrics.settle_time=0",
+            f"montecarlo.record_every={horizon!r}",
+            *DISPERSION,
+        ]
+    )
+    size = -(-batch // jax.device_count()) * jax.device_count()
+    setup = scenario.build(doc, jnp.dtype(precision))
+    dispersions = dispersion.dispersions(doc, setup.gains)
+    call = functools.partial(montecarlo.montecarlo, setup, dispersions, size, 0, chunk_size=size, record_every=horizon)
+    tic = time.perf_counter()
+    call()
+    first = time.perf_counter() - tic
+    tic = time.perf_counter()
+    study = call()
+    seconds = time.perf_counter() - tic
+    rate = size * steps / seconds
+    _log(
+        f"[{precision}, {jax.device_count()} device(s)] batch {size:>7}: {steps} steps, first call {first:.1f} s, "
+        f"run {seconds:.3f} s, {rate:,.0f} sample-steps/s"
+    )
+    return {
+        "batch": size,
+        "steps": steps,
+        "first_call_s": first,
+        "run_s": seconds,
+        "sample_steps_per_s": rate,
+        "diverged": study.summary["diverged"]["count"],
+        "pos_rms_m": float(np.sqrt(np.nanmean(study.columns["pos_rms"] ** 2))),
+    }
+
+
+def worker(precision: str, mode: str) -> dict:
+    """Every batch size of ``mode`` in this process, at one precision."""
+    import jax
+
+    jax.config.update("jax_enable_x64", precision == "float64")
+
     plan = MODES[mode]
-    out = {
+    return {
         "precision": precision,
         "devices": jax.device_count(),
         "device_kind": jax.devices()[0].device_kind,
         "backend": jax.default_backend(),
         "jaxquad_source_sha256": _source_fingerprint(),
-        "batches": [],
+        "batches": [measure_study(precision, batch, _steps(batch, plan)) for batch in plan["batches"]],
     }
-    for batch in plan["batches"]:
-        steps = _steps(batch, plan)
-        horizon = round(steps * 1e-3, 6)
-        doc = scenario.load(
-            overrides=[
-                f"integration.duration={horizon!r}",
-                f"metrics.window={horizon!r}",
-                "metrics.settle_time=0",
-                f"montecarlo.record_every={horizon!r}",
-            ]
-            + DISPERSION
-        )
-        size = -(-batch // jax.device_count()) * jax.device_count()
-        setup = scenario.build(doc, jnp.dtype(precision))
-        dispersions = dispersion.dispersions(doc, setup.gains)
-        call = functools.partial(
-            montecarlo.montecarlo, setup, dispersions, size, 0, chunk_size=size, record_every=horizon
-        )
-        tic = time.perf_counter()
-        call()
-        first = time.perf_counter() - tic
-        tic = time.perf_counter()
-        study = call()
-        seconds = time.perf_counter() - tic
-        rate = size * steps / seconds
-        _log(
-            f"[{precision}, {jax.device_count()} device(s)] batch {size:>7}: {steps} steps, first call {first:.1f} s, "
-            f"run {seconds:.3f} s, {rate:,.0f} sample-steps/s"
-        )
-        out["batches"].append(
-            {
-                "batch": size,
-                "steps": steps,
-                "first_call_s": first,
-                "run_s": seconds,
-                "sample_steps_per_s": rate,
-                "diverged": study.summary["diverged"]["count"],
-            }
-        )
-    return out
+
+
+def numpy_rate(batch: tuple, steps: int) -> float:
+    """Sample-steps/s of benchmarks/numpy_loop.py over ``steps`` steps for a batch shape (``()``: one
+    sample), float64, with normal(0, 0.5 m) initial position offsets."""
+    import numpy as np
+    import numpy_loop
+
+    offsets = np.random.default_rng(0).normal(0.0, 0.5, tuple(batch) + (3,))
+    state = numpy_loop.initial_state(batch, offsets)
+    tic = time.perf_counter()
+    numpy_loop.simulate(state, 1e-3, steps)
+    return int(np.prod(batch)) * steps / (time.perf_counter() - tic)
 
 
 def _numpy_rates(mode: str) -> dict:
     """Sample-steps/s of benchmarks/numpy_loop.py: one sample, then vectorised over batches (float64)."""
-    import numpy as np
-    import numpy_loop
-
-    def rate(batch, steps):
-        offsets = np.random.default_rng(0).normal(0.0, 0.5, tuple(batch) + (3,))
-        state = numpy_loop.initial_state(batch, offsets)
-        tic = time.perf_counter()
-        numpy_loop.simulate(state, 1e-3, steps)
-        return int(np.prod(batch)) * steps / (time.perf_counter() - tic)
-
     plan = MODES[mode]
     steps = plan["steps"][0]
-    one = rate((), 4 * steps)
+    one = numpy_rate((), 4 * steps)
     _log(f"[numpy] one sample: {one:,.0f} sample-steps/s")
     vectorised = []
     sizes = (1024, 4096) if mode == "gpu" else [b for b in plan["batches"] if 64 <= b <= 4096]
     for batch in sizes:
-        value = rate((batch,), steps)
+        value = numpy_rate((batch,), steps)
         _log(f"[numpy] vectorised, batch {batch}: {value:,.0f} sample-steps/s")
         vectorised.append({"batch": batch, "steps": steps, "sample_steps_per_s": value})
     return {"precision": "float64", "one_sample_sample_steps_per_s": one, "vectorised": vectorised}
 
 
-def _run_worker(precision: str, devices, mode: str) -> dict:
+def worker_env(devices: int | None) -> dict:
+    """The environment of a worker process: this one's, with ``devices`` host devices (None: the
+    platform's own) and jaxquad's XLA flags (``jaxquad.sim.xla_flags``)."""
+    from jaxquad.sim import xla_flags
+
     env = dict(os.environ)
     if devices is not None:
         env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}".strip()
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--precision", precision, "--mode", mode]
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=env)  # stderr passes through
+    xla_flags.configure(env)
+    return env
+
+
+def run_json(cmd: list, devices: int | None, label: dict, cwd: Path | None = None) -> dict:
+    """Run ``cmd`` (in ``cwd``) with ``worker_env(devices)``; the JSON object on the last line of its
+    stdout, or ``label`` with an ``error`` if it failed. Its stderr (progress) passes through."""
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=worker_env(devices), cwd=cwd)
     lines = [line for line in proc.stdout.splitlines() if line.strip()]
     if proc.returncode != 0 or not lines:
-        return {"precision": precision, "devices": devices, "error": f"worker exited with status {proc.returncode}"}
+        return {**label, "error": f"worker exited with status {proc.returncode}"}
     return json.loads(lines[-1])
+
+
+def _run_worker(precision: str, devices, mode: str) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--precision", precision, "--mode", mode]
+    return run_json(cmd, devices, {"precision": precision, "devices": devices})
 
 
 def _table(runs: list, numpy: dict) -> str:
