@@ -112,12 +112,15 @@ def worker(entry: str, batch: int, steps: int) -> dict:
 
 
 def crazyflow_python() -> Path:
-    """The Python of crazyflow's virtual environment, made with ``CRAZYFLOW`` installed on first use."""
+    """The Python of crazyflow's virtual environment, made anew with ``CRAZYFLOW`` installed unless an
+    earlier run completed that install (its requirement is then in ``requirement.txt`` there)."""
     python = CRAZYFLOW_VENV / "bin" / "python"
-    if not python.exists():
-        _log(f"[crazyflow] making {CRAZYFLOW_VENV} with {CRAZYFLOW} (once) ...")
+    done = CRAZYFLOW_VENV / "requirement.txt"
+    if not done.exists() or done.read_text() != CRAZYFLOW:
+        _log(f"[crazyflow] making {CRAZYFLOW_VENV} with {CRAZYFLOW} ...")
         subprocess.run([sys.executable, "-m", "venv", "--clear", str(CRAZYFLOW_VENV)], check=True)
         subprocess.run([str(python), "-m", "pip", "install", "--quiet", CRAZYFLOW], check=True)
+        done.write_text(CRAZYFLOW)
     return python
 
 
@@ -187,10 +190,16 @@ def parent(args) -> int:
         for batch in plan["batches"]
         for entry in ENTRIES
     ]
-    crazyflow = next((r["crazyflow_version"] for r in results if "crazyflow_version" in r), None)
+    peer = next((r for r in results if "crazyflow_version" in r), {})
+    versions = {
+        "jaxquad": importlib.metadata.version("jaxquad"),
+        "jax": importlib.metadata.version("jax"),
+        "crazyflow": peer.get("crazyflow_version"),
+        "crazyflow_jax": peer.get("jax_version"),
+    }
     data = {
         **_environment("throughput", mode, started, load_before),
-        "versions": {"jaxquad": importlib.metadata.version("jaxquad"), "crazyflow": crazyflow},
+        "versions": versions,
         "work": f"figure-8, RK4, dt = {DT} s, float32, {DEVICES} host devices",
         "plan": {k: list(v) if isinstance(v, tuple) else v for k, v in plan.items()},
         "entries": {name: differs.format(**plan) for name, (_, differs) in ENTRIES.items()},
@@ -201,8 +210,9 @@ def parent(args) -> int:
     io.write_json(out_path, data)
     load = data["load_average_1_5_15min"]
     print(
-        f"\nthroughput ({mode}): jaxquad {data['versions']['jaxquad']}, crazyflow {crazyflow}; {data['work']}; "
-        f"load average {load['start'][0]} at the start, {load['end'][0]} at the end"
+        f"\nthroughput ({mode}): jaxquad {versions['jaxquad']} (jax {versions['jax']}), crazyflow "
+        f"{versions['crazyflow']} (jax {versions['crazyflow_jax']}); {data['work']}; "
+        f"load average (1, 5, 15 min) {load['start']} at the start, {load['end']} at the end"
     )
     print(table(results, plan))
     print(f"wrote {out_path}")
