@@ -159,7 +159,7 @@ def rk4_step(s: State, mass, t, dt, control_every_stage: bool) -> State:
     """One RK4 step of length ``dt`` from time ``t``; the controller at every stage or held."""
     held = controller(s, mass, t)
     field = lambda x, tau: derivative(x, controller(x, mass, tau) if control_every_stage else held, mass)
-    k1 = field(s, t)
+    k1 = derivative(s, held, mass)
     k2 = field(_axpy(s, k1, 0.5 * dt), t + 0.5 * dt)
     k3 = field(_axpy(s, k2, 0.5 * dt), t + 0.5 * dt)
     k4 = field(_axpy(s, k3, dt), t + dt)

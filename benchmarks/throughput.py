@@ -47,7 +47,7 @@ DEVICES = 2
 DT = 1e-3
 MODES = {
     "full": dict(batches=(4096, 16384), steps=1000, numpy_steps=20),
-    "quick": dict(batches=(4096,), steps=50, numpy_steps=3),
+    "quick": dict(batches=(4096,), steps=200, numpy_steps=3),
 }
 SAMPLED = ["integration.mode='sampled'", f"integration.control_dt={DT!r}"]
 # entry: (how it is run, what differs from the common work)
@@ -177,6 +177,7 @@ def table(results: list, plan: dict) -> str:
 
 def parent(args) -> int:
     """Run every entry at every batch size, print the table and write the JSON."""
+    import jaxquad
     from jaxquad.app import io
 
     mode = "quick" if args.quick else "full"
@@ -192,7 +193,7 @@ def parent(args) -> int:
     ]
     peer = next((r for r in results if "crazyflow_version" in r), {})
     versions = {
-        "jaxquad": importlib.metadata.version("jaxquad"),
+        "jaxquad": jaxquad.__version__,
         "jax": importlib.metadata.version("jax"),
         "crazyflow": peer.get("crazyflow_version"),
         "crazyflow_jax": peer.get("jax_version"),
@@ -221,7 +222,7 @@ def parent(args) -> int:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="smoke run: batch 4096 over 50 steps")
+    parser.add_argument("--quick", action="store_true", help="smoke run: batch 4096 over 200 steps")
     parser.add_argument(
         "--out", type=Path, default=None, help="JSON output (default: benchmarks/results/throughput[_quick].json)"
     )
