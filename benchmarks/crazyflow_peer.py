@@ -21,7 +21,6 @@ The measurement is the second of two identical calls (the first compiles), ended
 from __future__ import annotations
 
 import argparse
-import functools
 import importlib.metadata
 import json
 import sys
@@ -90,7 +89,7 @@ def flight(sim, n_steps: int):
         data = single_step(functional.state_control(data, command), n_steps=1)
         return (data, squared), None
 
-    @functools.partial(jax.jit)
+    @jax.jit
     def fly(data):
         squared = jnp.zeros(sim.n_worlds, data.states.pos.dtype)
         (data, squared), _ = jax.lax.scan(step, (data, squared), jnp.arange(n_steps))
