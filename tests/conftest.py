@@ -1,11 +1,20 @@
-"""Test configuration: float64 and strict dtype promotion everywhere, and shared fixtures."""
+"""Test configuration: the XLA:CPU flags of the CLI, a compilation cache shared by the test processes,
+float64 and strict dtype promotion everywhere, and shared fixtures."""
+
+import os
+from pathlib import Path
 
 import jax
 import pytest
 
 from jaxquad.sim import xla_flags
 
-xla_flags.configure()  # before the first computation, as the CLI does; notebook kernels inherit it
+# Before the first computation, as the CLI does; notebook kernels and CLI subprocesses inherit both.
+xla_flags.configure()
+# One persistent compilation cache for the xdist workers, the notebook kernels and the CLI subprocesses,
+# which compile many of the same programs (its key holds the program, the XLA flags and the versions).
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / "build" / "jax-cache"))
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 

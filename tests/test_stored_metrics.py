@@ -53,14 +53,15 @@ def run_case(case: str, feedforward: str) -> dict[str, list[float]]:
 
 @pytest.fixture(scope="module")
 def default_compiled():
-    """Every case by the oracle, in one fresh interpreter with XLA's default settings (no XLA_FLAGS)."""
+    """Every case by the oracle, in one fresh interpreter with XLA's default settings (no XLA_FLAGS) that
+    compiles every program itself (no compilation cache)."""
     code = (
         "import json, jax; jax.config.update('jax_enable_x64', True)\n"
         "jax.config.update('jax_numpy_dtype_promotion', 'strict')\n"
         "import test_stored_metrics as t\n"
         "print(json.dumps({case: t.run_case(case, t.ORACLE) for case in t.STORED['cases']}))"
     )
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")}
     env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parent), env.get("PYTHONPATH", "")])
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.splitlines()[-1])

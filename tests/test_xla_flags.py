@@ -20,8 +20,9 @@ hoisted = 'xla_cpu_small_call="true"' in jax.jit(scan).lower(jnp.ones(10**5)).co
 
 
 def _python(code: str, flags: str | None) -> list[str]:
-    """The words printed by ``code`` run in a fresh interpreter with XLA_FLAGS = ``flags`` (None: unset)."""
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    """The words printed by ``code`` run in a fresh interpreter with XLA_FLAGS = ``flags`` (None: unset)
+    that compiles every program itself (no compilation cache)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")}
     env.update({} if flags is None else {"XLA_FLAGS": flags})
     return subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
