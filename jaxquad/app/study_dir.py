@@ -100,8 +100,9 @@ class ChunkFiles:
             io.write_npz(self._path(chunk), {**columns, "fingerprint": np.asarray(self.fingerprint)})
 
 
-def _prepare_directory(out_dir: Path, record: dict) -> None:
-    """Write study.json, or check that the one there describes the same study."""
+def _prepare_directory(out_dir: Path, record: dict, writer: bool) -> None:
+    """Check that the study.json there, if any, describes the same study (on every process, so that
+    all of them stop together), or write it (the ``writer``)."""
     path = out_dir / "study.json"
     if path.is_file():
         found = json.loads(path.read_text()).get("fingerprint")
@@ -111,7 +112,7 @@ def _prepare_directory(out_dir: Path, record: dict) -> None:
                 f"(fingerprint {str(found)[:12]} != {record['fingerprint'][:12]}); choose another "
                 "directory or delete it"
             )
-    else:
+    elif writer:
         io.write_json(path, record)
 
 
@@ -180,8 +181,7 @@ def open_store(out_dir, doc: dict, dtype_name: str) -> ChunkFiles:
         "config": doc,
     }
     writer = jax.process_index() == 0
-    if writer:
-        _prepare_directory(out_dir, record)
+    _prepare_directory(out_dir, record, writer)
     return ChunkFiles(out_dir, record["fingerprint"], writer)
 
 
@@ -200,7 +200,7 @@ def run(doc: dict, out_dir=None, dtype=jnp.float64, progress: bool = False, figu
     """The Monte Carlo study of a scenario (its ``[montecarlo]`` section), kept in ``out_dir``
     (module docstring; None keeps everything in memory).
 
-    ``progress`` prints one line per chunk on stderr; ``figures`` writes the figures. Raises
+    ``progress`` prints one line per chunk on stderr (process 0); ``figures`` writes the figures. Raises
     ScenarioError (bad input) and StudyDirError (``out_dir`` holds another study) before anything
     is compiled. Returns the Study with its summary as JSON values (that of ``summary.json``).
     """
@@ -216,6 +216,6 @@ def run(doc: dict, out_dir=None, dtype=jnp.float64, progress: bool = False, figu
         rank_by=settings["rank_by"],
         worst=settings["worst"],
         store=store,
-        progress=_ProgressPrinter() if progress else None,
+        progress=_ProgressPrinter() if progress and jax.process_index() == 0 else None,
     )
     return finish(study, doc, store, figures)

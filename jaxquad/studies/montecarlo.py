@@ -133,6 +133,14 @@ def _check(dispersions: tuple, seed: int, rank_by: str, worst: int) -> None:
         raise StudyError(f"dispersions = {names!r}: expected sampling.Dispersion objects with distinct names")
 
 
+def _everywhere(held: bool) -> bool:
+    """True when ``held`` is true on every process (one host: ``held``), so that all processes load a
+    chunk or all simulate it, even when their views of the store differ."""
+    if jax.process_count() == 1:
+        return held
+    return bool(np.all(multihost_utils.process_allgather(np.asarray(held))))
+
+
 def sample_setup(setup: Setup, dispersions: tuple, seed: int, index: int) -> Setup:
     """``setup`` with the gains, plant and x0 of sample ``index`` of the study (``seed``, ``dispersions``)."""
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
@@ -229,6 +237,8 @@ def montecarlo(
     done = 0
     for chunk in range(n_chunks):
         stored = None if store is None else store.load(chunk)
+        if not _everywhere(stored is not None):
+            stored = None  # a process lacks it: every process simulates it
         loaded, seconds = stored is not None, 0.0
         if stored is None:
             tic = time.perf_counter()
