@@ -28,7 +28,47 @@ def add_parser(sub) -> None:
     )
     mc.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     mc.add_argument("--devices", type=int, default=None, help="split the CPU into this many XLA devices")
+    mc.add_argument(
+        "--coordinator",
+        default=None,
+        metavar="HOST:PORT",
+        help="address of process 0 of a study run by several processes",
+    )
+    mc.add_argument(
+        "--num-processes", type=int, default=None, help="number of processes of the study (with --coordinator)"
+    )
+    mc.add_argument("--process-id", type=int, default=None, help="this process's rank, 0 to N - 1 (with --coordinator)")
     mc.set_defaults(handler=montecarlo)
+
+
+def _processes_error(args) -> str | None:
+    """Why ``--coordinator``, ``--num-processes`` and ``--process-id`` are not accepted, or None."""
+    given = (args.coordinator, args.num_processes, args.process_id)
+    if all(value is None for value in given):
+        return None
+    if any(value is None for value in given):
+        return "--coordinator, --num-processes and --process-id: expected all three or none"
+    host, _, port = args.coordinator.rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        return f"--coordinator = {args.coordinator!r}: expected HOST:PORT with a port from 1 to 65535"
+    if args.num_processes < 1:
+        return f"--num-processes = {args.num_processes}: expected an integer >= 1"
+    if not 0 <= args.process_id < args.num_processes:
+        last = args.num_processes - 1
+        return f"--process-id = {args.process_id}: expected an integer from 0 to --num-processes - 1 = {last}"
+    return None
+
+
+def _join_processes(args) -> None:
+    """Connect to the other processes of the study (``jax.distributed``), when ``--coordinator`` is given;
+    before the first JAX computation. CPU devices exchange the results through gloo."""
+    if args.coordinator is None:
+        return
+    import jax
+
+    if jax.config.values.get("jax_cpu_collectives_implementation") is None:  # unset: no CPU collectives
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
 
 
 def _study_table(summary: dict) -> str:
@@ -56,6 +96,8 @@ def montecarlo(args) -> int:
             return error("montecarlo", f"--devices = {args.devices}: expected an integer >= 1")
         flags = os.environ.get("XLA_FLAGS", "")
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={args.devices}".strip()
+    if (message := _processes_error(args)) is not None:
+        return error("montecarlo", message)
     from jaxquad.config import scenario as scenario_lib
 
     settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
@@ -65,6 +107,7 @@ def montecarlo(args) -> int:
     except scenario_lib.ScenarioError as err:
         return error("montecarlo", err)
 
+    _join_processes(args)
     import jax
 
     jax.config.update("jax_enable_x64", bool(args.x64))
@@ -85,6 +128,8 @@ def montecarlo(args) -> int:
         study = study_dir.run(doc, out_dir, dtype, progress=True)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", err)
+    if jax.process_index() != 0:
+        return 0  # process 0 prints the results and writes the files
     print(_study_table(study.summary))
     print(
         f"  done in {time.perf_counter() - tic:.1f} s; wrote {out_dir}/summary.json, samples.npz, samples.csv, "

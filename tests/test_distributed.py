@@ -1,0 +1,140 @@
+"""A Monte Carlo study run by two processes (``jax.distributed``, CPU collectives) equals, bit for bit,
+the study of one process with as many devices; only process 0 prints the results and writes the files."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxquad.app import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT = 240  # [s] per process; a run takes about 20 s on the 2-core machine
+# A short, cheap closed loop: what is checked is how the chunks travel, not the control law.
+SETS = [
+    "controller.kind='pid'",
+    "integration.method='euler'",
+    "reference.kind='setpoint'",
+    "integration.duration=0.4",
+    "metrics.window=0.2",
+    "metrics.settle_time=0.2",
+    "montecarlo.record_every=0.1",
+    "montecarlo.truth.mass.amplitude={ kind = 'uniform', low = 0.1, high = 0.3 }",
+    "montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.5 }",
+    "montecarlo.initial.attitude_deg={ kind = 'uniform', low = 0.0, high = 30.0 }",
+]
+STUDY = ["--samples", "10", "--seed", "3", "--chunk-size", "4", "--x64"]  # three chunks, the last one padded
+
+
+def _free_port() -> int:
+    """A TCP port of 127.0.0.1 that nothing listens on now."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _start(out: Path, *args: str) -> subprocess.Popen:
+    """``jaxquad montecarlo`` of the study into ``out`` on the CPU, with this session's XLA flags."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+    sets = [item for override in SETS for item in ("--set", override)]
+    command = [sys.executable, "-m", "jaxquad.app.cli", "montecarlo", *STUDY, *sets, "--out", str(out), *args]
+    return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _finish(runs: dict) -> dict:
+    """``{name: (stdout, stderr)}`` of the started ``runs``; fails with every process's stderr unless
+    all of them exit with 0 within ``TIMEOUT`` of now."""
+    deadline = time.monotonic() + TIMEOUT
+    outputs, failed = {}, []
+    for name, proc in runs.items():
+        try:
+            outputs[name] = proc.communicate(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            outputs[name] = proc.communicate()
+            failed.append(f"{name}: no exit within {TIMEOUT} s")
+            continue
+        if proc.returncode != 0:
+            failed.append(f"{name}: exit status {proc.returncode}")
+    if failed:
+        report = "\n".join(f"--- {name}: stderr ---\n{err}" for name, (_, err) in outputs.items())
+        pytest.fail("; ".join(failed) + "\n" + report)
+    return outputs
+
+
+def _own_lines(text: str) -> list:
+    """The lines of ``text`` less those that gloo prints on stdout when the processes connect."""
+    return [line for line in text.splitlines() if not line.startswith("[Gloo]")]
+
+
+def _npz(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as data:
+        return {name: data[name] for name in data.files}
+
+
+def _same_arrays(a: dict, b: dict) -> None:
+    """Bitwise equal arrays (NaN equal to NaN) under the same names."""
+    assert sorted(a) == sorted(b)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_two_processes_give_the_study_of_one_process_with_two_devices(tmp_path):
+    port = _free_port()
+    pair = ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
+    runs = {
+        "one process, two devices": _start(tmp_path / "one", "--devices", "2"),
+        "process 0 of 2": _start(tmp_path / "two", *pair, "--process-id", "0"),
+        "process 1 of 2": _start(tmp_path / "two", *pair, "--process-id", "1"),
+    }
+    outputs = _finish(runs)
+
+    one, two = tmp_path / "one", tmp_path / "two"
+    _same_arrays(_npz(two / "samples.npz"), _npz(one / "samples.npz"))
+    for chunk in sorted(p.name for p in (one / "chunks").iterdir()):
+        _same_arrays(_npz(two / "chunks" / chunk), _npz(one / "chunks" / chunk))
+    assert sorted(p.name for p in (two / "chunks").iterdir()) == [f"chunk_00000{i}.npz" for i in range(3)]
+    for name in ("study.json", "summary.json", "samples.csv"):
+        assert (two / name).read_bytes() == (one / name).read_bytes(), name
+    assert json.loads((two / "summary.json").read_text())["samples"] == 10
+
+    out0, err0 = outputs["process 0 of 2"]
+    out1, err1 = outputs["process 1 of 2"]
+    assert "2 device(s) (cpu), process 0 of 2" in err0 and "chunk 3/3  10/10 samples" in err0
+    assert _own_lines(out0) == _own_lines(outputs["one process, two devices"][0])  # the same table
+    assert "2 device(s) (cpu), process 1 of 2" in err1 and "chunk" not in err1 and _own_lines(out1) == []
+
+
+@pytest.mark.parametrize(
+    "args, line",
+    [
+        (
+            ("--coordinator", "127.0.0.1:1234"),
+            "--coordinator, --num-processes and --process-id: expected all three or none",
+        ),
+        (
+            ("--coordinator", "127.0.0.1", "--num-processes", "2", "--process-id", "0"),
+            "--coordinator = '127.0.0.1': expected HOST:PORT with a port from 1 to 65535",
+        ),
+        (
+            ("--coordinator", "h:1234", "--num-processes", "0", "--process-id", "0"),
+            "--num-processes = 0: expected an integer >= 1",
+        ),
+        (
+            ("--coordinator", "h:1234", "--num-processes", "2", "--process-id", "2"),
+            "--process-id = 2: expected an integer from 0 to --num-processes - 1 = 1",
+        ),
+    ],
+)
+def test_bad_process_options_are_one_line_before_anything_starts(args, line, tmp_path, capsys):
+    assert cli.main(["montecarlo", "--out", str(tmp_path / "out"), *args]) == 2
+    assert [text for text in capsys.readouterr().err.splitlines() if text.strip()] == [
+        f"jaxquad montecarlo: error: {line}"
+    ]
+    assert not (tmp_path / "out").exists()
