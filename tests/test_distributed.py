@@ -15,7 +15,7 @@ import pytest
 from jaxquad.app import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMEOUT = 240  # [s] per process; a run takes about 20 s on the 2-core machine
+TIMEOUT = 240  # [s] for the three processes, which take about 55 s of CPU time together
 # A short, cheap closed loop: what is checked is how the chunks travel, not the control law.
 SETS = [
     "controller.kind='pid'",

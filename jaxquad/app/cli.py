@@ -10,6 +10,8 @@ does the same for sample K of a Monte Carlo study (its scenario, seed and dtype 
 [--chunk-size C] [--x64] [--devices D]`` runs a Monte Carlo study (``jaxquad.app.study_dir``) and prints
 its failure rate and metric statistics. ``--devices D`` splits the CPU into D XLA devices (it sets
 ``--xla_force_host_platform_device_count`` before JAX starts); the study is sharded over all devices.
+``--coordinator HOST:PORT --num-processes P --process-id I`` joins a study run by P processes
+(``jax.distributed``), e.g. one per host; process 0 prints the results and writes DIR.
 
 ``jaxquad tune [--config FILE] [--set key=value ...] [--out DIR] [--resume] [--x64] [--no-evaluate]``
 tunes the gains named in the scenario's ``[tune.bounds]`` (``jaxquad.app.tune_study``), printing one line
