@@ -85,17 +85,22 @@ def _same_arrays(a: dict, b: dict) -> None:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
-def test_two_processes_give_the_study_of_one_process_with_two_devices(tmp_path):
-    port = _free_port()
-    pair = ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
-    runs = {
-        "one process, two devices": _start(tmp_path / "one", "--devices", "2"),
-        "process 0 of 2": _start(tmp_path / "two", *pair, "--process-id", "0"),
-        "process 1 of 2": _start(tmp_path / "two", *pair, "--process-id", "1"),
-    }
-    outputs = _finish(runs)
+def _pair(out: Path) -> dict:
+    """``jaxquad montecarlo`` into ``out`` as processes 0 and 1 of 2, started side by side."""
+    pair = ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
+    return {f"process {i} of 2": _start(out, *pair, "--process-id", str(i)) for i in range(2)}
 
-    one, two = tmp_path / "one", tmp_path / "two"
+
+@pytest.fixture(scope="module")
+def studies(tmp_path_factory):
+    """``(one, two, outputs)``: the study run by one process with two devices into ``one`` and by two
+    processes into ``two``, all three at once, with each process's ``(stdout, stderr)``."""
+    one, two = tmp_path_factory.mktemp("one"), tmp_path_factory.mktemp("two")
+    return one, two, _finish({"one process, two devices": _start(one, "--devices", "2"), **_pair(two)})
+
+
+def test_two_processes_give_the_study_of_one_process_with_two_devices(studies):
+    one, two, outputs = studies
     _same_arrays(_npz(two / "samples.npz"), _npz(one / "samples.npz"))
     for chunk in sorted(p.name for p in (one / "chunks").iterdir()):
         _same_arrays(_npz(two / "chunks" / chunk), _npz(one / "chunks" / chunk))
@@ -109,6 +114,15 @@ def test_two_processes_give_the_study_of_one_process_with_two_devices(tmp_path):
     assert "2 device(s) (cpu), process 0 of 2" in err0 and "chunk 3/3  10/10 samples" in err0
     assert _own_lines(out0) == _own_lines(outputs["one process, two devices"][0])  # the same table
     assert "2 device(s) (cpu), process 1 of 2" in err1 and "chunk" not in err1 and _own_lines(out1) == []
+
+
+def test_two_processes_resume_from_the_chunks_they_wrote(studies):
+    _, two, _ = studies
+    before = _npz(two / "samples.npz")
+    outputs = _finish(_pair(two))
+    err0 = outputs["process 0 of 2"][1]
+    assert all(f"chunk {i}/3" in err0 for i in (1, 2, 3)) and err0.count("(loaded from an earlier run)") == 3
+    _same_arrays(_npz(two / "samples.npz"), before)
 
 
 @pytest.mark.parametrize(
