@@ -15,7 +15,7 @@ import pytest
 from jaxquad.app import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMEOUT = 240  # [s] for the three processes, which take about 55 s of CPU time together
+TIMEOUT = 240  # [s] for the processes started at once; the runs of this module take about 55 s of CPU time
 # A short, cheap closed loop: what is checked is how the chunks travel, not the control law.
 SETS = [
     "controller.kind='pid'",
@@ -40,7 +40,7 @@ def _free_port() -> int:
 
 
 def _start(out: Path, *args: str) -> subprocess.Popen:
-    """``jaxquad montecarlo`` of the study into ``out`` on the CPU, with this session's XLA flags."""
+    """``jaxquad montecarlo`` of the study into ``out`` on the CPU, with the XLA flags of the tests (conftest)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
     sets = [item for override in SETS for item in ("--set", override)]
     command = [sys.executable, "-m", "jaxquad.app.cli", "montecarlo", *STUDY, *sets, "--out", str(out), *args]
@@ -74,6 +74,7 @@ def _own_lines(text: str) -> list:
 
 
 def _npz(path: Path) -> dict:
+    """The arrays of an ``.npz`` file by name."""
     with np.load(path, allow_pickle=False) as data:
         return {name: data[name] for name in data.files}
 
