@@ -39,9 +39,10 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def _start(out: Path, *args: str) -> subprocess.Popen:
-    """``jaxquad montecarlo`` of the study into ``out`` on the CPU, with the XLA flags of the tests (conftest)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+def _start(out: Path, *args: str, env: dict | None = None) -> subprocess.Popen:
+    """``jaxquad montecarlo`` of the study into ``out`` on the CPU, with the XLA flags of the tests
+    (conftest) and the variables ``env``."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", **(env or {})}
     sets = [item for override in SETS for item in ("--set", override)]
     command = [sys.executable, "-m", "jaxquad.app.cli", "montecarlo", *STUDY, *sets, "--out", str(out), *args]
     return subprocess.Popen(command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -87,9 +88,12 @@ def _same_arrays(a: dict, b: dict) -> None:
 
 
 def _pair(out: Path) -> dict:
-    """``jaxquad montecarlo`` into ``out`` as processes 0 and 1 of 2, started side by side."""
-    pair = ["--coordinator", f"127.0.0.1:{_free_port()}", "--num-processes", "2"]
-    return {f"process {i} of 2": _start(out, *pair, "--process-id", str(i)) for i in range(2)}
+    """``jaxquad montecarlo`` into ``out`` as processes 0 and 1 of 2, started side by side; the
+    coordinator listens on 127.0.0.1 alone (JAX's default is every interface)."""
+    address = f"127.0.0.1:{_free_port()}"
+    pair = ["--coordinator", address, "--num-processes", "2"]
+    env = {"JAX_COORDINATOR_BIND_ADDRESS": address}
+    return {f"process {i} of 2": _start(out, *pair, "--process-id", str(i), env=env) for i in range(2)}
 
 
 @pytest.fixture(scope="module")
