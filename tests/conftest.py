@@ -19,6 +19,16 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 
 
+# The modules (or classes) that take minutes, started first so that the two workers of pytest-xdist's
+# loadscope distribution, which hands out scopes in collection order, finish together.
+FIRST = ("test_montecarlo.py", "test_stored_metrics.py", "test_notebooks.py", "test_gradients.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(FIRST)))
+
+
 @pytest.fixture(scope="session")
 def paper_setup():
     """The built-in paper scenario as float64 pytrees (scenario.Setup)."""
