@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -93,8 +94,13 @@ def worker(case: str, quick: bool) -> dict:
 
 
 def _run_worker(case: str, quick: bool) -> dict:
+    """Case ``case`` in its own process, with jaxquad's XLA flags (``jaxquad.sim.xla_flags``)."""
+    from jaxquad.sim import xla_flags
+
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", case] + (["--quick"] if quick else [])
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
+    env = dict(os.environ)
+    xla_flags.configure(env)
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=env)
     if proc.returncode != 0:
         return {"case": case, "error": f"worker exited with status {proc.returncode}"}
     return json.loads(proc.stdout.strip().splitlines()[-1])
