@@ -27,8 +27,10 @@ Each command is a module of ``jaxquad.app.commands``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
+from jaxquad.app import failures
 from jaxquad.app.commands import compare, montecarlo, simulate, tune
 from jaxquad.sim import xla_flags
 
@@ -45,12 +47,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run the command of ``argv`` (default ``sys.argv[1:]``); returns its exit code. An interrupt
+    and an exception no check foresaw end in one line (``jaxquad.app.failures``), never a traceback."""
     args = build_parser().parse_args(argv)
+    # Before the first computation: XLA reads its flags once. main() called in a process whose JAX
+    # runs already keeps that process's flags.
+    with contextlib.suppress(xla_flags.BackendStartedError):
+        xla_flags.configure()
     try:
-        xla_flags.configure()  # before the first computation: XLA reads its flags once
-    except xla_flags.BackendStartedError:
-        pass  # main() called in a process whose JAX runs already: it keeps that process's flags
-    return args.handler(args)
+        return args.handler(args)
+    except KeyboardInterrupt:
+        return failures.interrupted(args.command)
+    except Exception as err:  # the one handler of failures that no check foresaw
+        return failures.internal_error(args.command, err)
 
 
 if __name__ == "__main__":
