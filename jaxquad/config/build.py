@@ -16,6 +16,7 @@ import numpy as np
 from jaxquad import trajectories
 from jaxquad.config import laws
 from jaxquad.config.lookup import values
+from jaxquad.config.precision import check_representable
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant import disturbances, rotors, sensors, signals, truth_model
@@ -186,7 +187,9 @@ def _initial_state(given: dict, plant: Plant, reference: trajectories.Reference,
 
 
 def build(doc: dict, dtype=jnp.float64) -> Setup:
-    """The pytrees of a validated scenario, in ``dtype``."""
+    """The pytrees of a validated scenario, in ``dtype``; ScenarioError for a number that
+    ``dtype`` cannot hold (``precision.check_representable``)."""
+    check_representable(doc, dtype)
     vehicle = _vehicle(values(doc, "vehicle"), dtype)
     plant = _plant(doc, vehicle, dtype)
     reference = _reference(values(doc, "reference"), dtype)

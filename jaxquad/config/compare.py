@@ -40,16 +40,16 @@ class RowDocument(NamedTuple):
     doc: dict
 
 
-def _check_lists(out: dict) -> None:
+def _check_lists(out: dict, names: dict) -> None:
     kinds = out["controllers"]
     if not isinstance(kinds, list) or not kinds or any(k not in laws.LAWS for k in kinds):
         raise CompareError(
-            f"compare.controllers = {kinds!r}: expected a non-empty list of {', '.join(repr(k) for k in laws.LAWS)}"
+            f"{names['controllers']} = {kinds!r}: expected a non-empty list of {', '.join(repr(k) for k in laws.LAWS)}"
         )
-    names = out["scenarios"]
-    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+    scenarios = out["scenarios"]
+    if not isinstance(scenarios, list) or not scenarios or not all(isinstance(n, str) for n in scenarios):
         raise CompareError(
-            f"compare.scenarios = {names!r}: expected a non-empty list of library names "
+            f"{names['scenarios']} = {scenarios!r}: expected a non-empty list of library names "
             f"({', '.join(scenario_lib.builtin_names())}) or scenario files"
         )
     if not isinstance(out["gains"], dict) or any(k not in kinds for k in out["gains"]):
@@ -59,33 +59,41 @@ def _check_lists(out: dict) -> None:
         )
 
 
-def settings(given: dict | None = None) -> dict:
+def settings(given: dict | None = None, given_as: dict | None = None) -> dict:
     """The comparison settings: ``DEFAULTS`` overlaid with ``given`` (a ``[compare]`` table),
-    checked (CompareError or ScenarioError naming the key, before anything is compiled)."""
+    checked (CompareError or ScenarioError naming the key, before anything is compiled). A setting
+    is named as in ``given_as`` (``{"scenarios": "--scenarios"}``: given by that option), else as
+    ``compare.KEY``."""
+    names = {key: f"compare.{key}" for key in DEFAULTS} | (given_as or {})
     out = {**copy.deepcopy(DEFAULTS), **(given or {})}
     unknown = sorted(set(out) - set(DEFAULTS))
     if unknown:
         raise CompareError(
             f"compare.{unknown[0]} = {out[unknown[0]]!r}: unknown key; accepted keys: {', '.join(DEFAULTS)}"
         )
-    _check_lists(out)
+    _check_lists(out, names)
     for key in ("samples", "log_every"):
         if isinstance(out[key], bool) or not isinstance(out[key], int) or out[key] < 1:
-            raise CompareError(f"compare.{key} = {out[key]!r}: expected an integer >= 1")
+            raise CompareError(f"{names[key]} = {out[key]!r}: expected an integer >= 1")
     if not isinstance(out["dir"], str):
-        raise CompareError(f"compare.dir = {out['dir']!r}: expected a string")
-    documents(out)  # every scenario file, gains file and override must load
+        raise CompareError(f"{names['dir']} = {out['dir']!r}: expected a string")
+    documents(out, names["scenarios"])  # every scenario file, gains file and override must load
     return out
 
 
-def documents(config: dict) -> list:
+def documents(config: dict, scenarios_as: str = "compare.scenarios") -> list:
     """The RowDocument of every table row of checked settings, in table order (scenario by scenario,
-    each law with its default gains, then its tuned ones where ``gains`` names it)."""
+    each law with its default gains, then its tuned ones where ``gains`` names it); a scenario file
+    that cannot be read is reported under ``scenarios_as``."""
     rows = []
     for name in config["scenarios"]:
         for kind in config["controllers"]:
             for label in ("default", "tuned") if kind in config["gains"] else ("default",):
                 gains = config["gains"][kind] if label == "tuned" else None
                 overrides = [f"controller.kind='{kind}'", f"montecarlo.samples={config['samples']}"]
-                rows.append(RowDocument(name, kind, label, scenario_lib.load([name], overrides, gains=gains)))
+                rows.append(
+                    RowDocument(
+                        name, kind, label, scenario_lib.load([name], overrides, gains=gains, option=scenarios_as)
+                    )
+                )
     return rows

@@ -17,7 +17,7 @@ from jaxquad.config.lookup import section
 from jaxquad.config.schema import KINDED
 from jaxquad.config.validate import validate
 
-__all__ = ["apply_overrides", "builtin_names", "default_scenario", "load", "overlay"]
+__all__ = ["apply_overrides", "builtin_names", "default_scenario", "load", "overlay", "read"]
 
 
 def _library(name: str) -> str:
@@ -55,8 +55,10 @@ def overlay(base: dict, update: dict, path: str = "") -> dict:
     return out
 
 
-def _read(path, option: str) -> dict:
-    """A TOML file, or the library scenario of that name when no such file exists."""
+def read(path, option: str) -> dict:
+    """A TOML file, or the library scenario of that name when no such file exists; ScenarioError
+    naming ``option`` (the command-line option or key that gave ``path``) for anything else."""
+    shown = f"{option} = {str(path)!r}"
     try:
         if not Path(path).exists() and str(path) in builtin_names():
             return tomllib.loads(_library(str(path)))
@@ -64,10 +66,16 @@ def _read(path, option: str) -> dict:
             return tomllib.load(handle)
     except FileNotFoundError:
         raise ScenarioError(
-            f"{option} = {str(path)!r}: no such file, nor a library scenario (one of {', '.join(builtin_names())})"
+            f"{shown}: no such file, nor a library scenario (one of {', '.join(builtin_names())})"
         ) from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{shown}: is a directory; expected a TOML file") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{shown}: not UTF-8 text; expected a TOML file (UTF-8)") from None
+    except OSError as err:
+        raise ScenarioError(f"{shown}: cannot be read ({err.strerror}); expected a readable TOML file") from None
     except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{option} = {str(path)!r}: not valid TOML ({err})") from None
+        raise ScenarioError(f"{shown}: not valid TOML ({err})") from None
 
 
 def _parse_value(text: str):
@@ -83,6 +91,10 @@ def apply_overrides(doc: dict, overrides) -> dict:
         if "=" not in item:
             raise ScenarioError(f"--set {item!r}: expected section.key=value")
         dotted, text = item.split("=", 1)
+        if not all(part.strip() for part in dotted.split(".")):
+            raise ScenarioError(
+                f"--set {item!r}: the key {dotted.strip()!r} is empty or has an empty part; expected section.key=value"
+            )
         path, _, key = dotted.strip().rpartition(".")
         update: dict = {}
         section(update, path, create=True)[key] = _parse_value(text.strip())
@@ -90,16 +102,17 @@ def apply_overrides(doc: dict, overrides) -> dict:
     return doc
 
 
-def load(path=None, overrides=(), gains=None) -> dict:
+def load(path=None, overrides=(), gains=None, option: str = "--config") -> dict:
     """Read a scenario: the built-in default, overlaid with the TOML file at ``path`` (if any; a list
     of paths overlays each in turn, later ones over earlier ones), then with the gains file
     ``gains`` (a scenario fragment such as ``jaxquad tune``'s gains.toml) and with ``overrides``
-    (strings ``"section.key=value"``, the value in TOML syntax). Validated."""
+    (strings ``"section.key=value"``, the value in TOML syntax). Validated. A file that cannot be
+    read is reported under ``option``, the name the user gave it by."""
     doc = default_scenario()
     paths = [] if path is None else list(path) if isinstance(path, (list, tuple)) else [path]
-    for option, file in [("--config", p) for p in paths] + [("--gains", gains)]:
+    for given_as, file in [(option, p) for p in paths] + [("--gains", gains)]:
         if file is not None:
-            doc = overlay(doc, _read(file, option))
+            doc = overlay(doc, read(file, given_as))
     doc = apply_overrides(doc, overrides)
     validate(doc)
     return doc

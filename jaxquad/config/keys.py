@@ -12,9 +12,23 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["INF", "Key", "ScenarioError", "check", "dataclass_defaults", "fail", "nonnegative", "positive"]
+__all__ = [
+    "INF",
+    "SEED_MAX",
+    "Key",
+    "ScenarioError",
+    "check",
+    "dataclass_defaults",
+    "fail",
+    "nonnegative",
+    "positive",
+    "seed",
+]
 
 INF = math.inf
+# The largest PRNG seed: JAX keeps only the low 32 bits of a seed without x64, so a larger one would
+# give the same samples as another seed in a float32 run.
+SEED_MAX = 2**32 - 1
 
 _NUMBERS = {
     "float": "a finite number",
@@ -59,7 +73,7 @@ class Key:
         if self.low is not None:
             bounds.append(("> " if self.open_low else ">= ") + f"{self.low:g}")
         if self.high is not None:
-            bounds.append(f"<= {self.high:g}")
+            bounds.append(f"<= {self.high}" if self.type == "int" else f"<= {self.high:g}")
         text = _NUMBERS[self.type] + (" " + " and ".join(bounds) if bounds else "")
         return text + (" (inf allowed)" if self.allow_inf else "")
 
@@ -72,6 +86,11 @@ def positive(default, unit: str, doc: str, **kw) -> Key:
 def nonnegative(type_: str, default, unit: str, doc: str, **kw) -> Key:
     """A key of ``type_`` (float, int, vec3, ...) whose numbers are >= 0."""
     return Key(type_, default, unit, doc, low=0.0 if type_ != "int" else 0, open_low=False, **kw)
+
+
+def seed(default: int, doc: str) -> Key:
+    """A PRNG seed: an integer in [0, SEED_MAX]."""
+    return Key("int", default, "-", doc, low=0, open_low=False, high=SEED_MAX)
 
 
 def dataclass_defaults(cls) -> dict:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import inspect
 
-from jaxquad.config.keys import Key, nonnegative, positive
+from jaxquad.config.keys import Key, nonnegative, positive, seed
 from jaxquad.config.kinds import KINDED
 from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
@@ -38,7 +38,7 @@ _STUDY = {
 
 _SETTINGS = {
     "samples": Key("int", 100, "-", "number of samples N", low=1, open_low=False),
-    "seed": nonnegative("int", 0, "-", "PRNG seed; sample i is drawn from fold_in(key(seed), i)"),
+    "seed": seed(0, "PRNG seed; sample i is drawn from fold_in(key(seed), i)"),
     "chunk_size": Key(
         "int",
         _STUDY["chunk_size"],

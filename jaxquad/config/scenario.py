@@ -12,7 +12,7 @@ This module gathers them in one place.
 from __future__ import annotations
 
 from jaxquad.config.build import build, own_run
-from jaxquad.config.files import apply_overrides, builtin_names, default_scenario, load
+from jaxquad.config.files import apply_overrides, builtin_names, default_scenario, load, read
 from jaxquad.config.keys import ScenarioError
 from jaxquad.config.lookup import values
 from jaxquad.config.schema import SECTIONS
@@ -29,6 +29,7 @@ __all__ = [
     "default_scenario",
     "load",
     "own_run",
+    "read",
     "validate",
     "values",
 ]

@@ -7,7 +7,7 @@ The defaults of the settings and of the objective are those of ``studies.tuning.
 
 from __future__ import annotations
 
-from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive
+from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
 from jaxquad.math import smooth
@@ -88,7 +88,7 @@ _BOUNDS = {
 
 _TRAIN = {
     "samples": _count(64, "training samples, drawn from the [montecarlo] distributions"),
-    "seed": nonnegative("int", 1, "-", "PRNG seed of the training samples"),
+    "seed": seed(1, "PRNG seed of the training samples"),
     "duration": positive(30.0, "s", "training horizon"),
     "dt": positive(None, "s", "integration step while training (default: integration.dt)"),
     "divergence_margin": Key(
@@ -104,7 +104,7 @@ _TRAIN = {
 
 _VALIDATION = {
     "samples": _count(256, "validation samples, drawn from the [montecarlo] distributions"),
-    "seed": nonnegative("int", 2, "-", "PRNG seed of the validation samples (must differ from tune.train.seed)"),
+    "seed": seed(2, "PRNG seed of the validation samples (must differ from tune.train.seed)"),
     "duration": positive(None, "s", "validation horizon (default: integration.duration)"),
 }
 

@@ -67,6 +67,13 @@ def bounds_of(doc: dict, gains) -> tuple:
     """One tune.Bound per key of ``[tune.bounds]`` that is a gain of the scenario's law (a study may
     bound the gains of several laws, so that one file tunes each with the same budget and
     objective); TuneError when none is."""
+    given = _given_bounds(doc)
+    return tuple(tune.Bound(tune.resolve(gains, name), float(low), float(high)) for name, (low, high) in given.items())
+
+
+def _given_bounds(doc: dict) -> dict:
+    """``{name as written: [low, high]}`` of the ``[tune.bounds]`` keys that are gains of the
+    scenario's law; TuneError when none is."""
     kind = _kind(doc)
     given = {name: value for name, value in doc.get("tune", {}).get("bounds", {}).items() if name in laws.tunable(kind)}
     if not given:
@@ -74,7 +81,7 @@ def bounds_of(doc: dict, gains) -> tuple:
             f"tune.bounds = {doc.get('tune', {}).get('bounds', {})!r}: expected at least one tuned "
             f"gain of controller.kind = {kind!r}; accepted: {', '.join(laws.tunable(kind))}"
         )
-    return tuple(tune.Bound(tune.resolve(gains, name), float(low), float(high)) for name, (low, high) in given.items())
+    return given
 
 
 def with_changes(doc: dict, changes: dict) -> dict:
@@ -191,7 +198,7 @@ def check(doc: dict) -> None:
     training_document(doc)
     validation_document(doc)
     gains = scenario_lib.build(doc, jax.dtypes.canonicalize_dtype(jnp.float64)).gains
-    tune.check_bounds(gains, bounds_of(doc, gains))
+    tune.check_bounds(gains, bounds_of(doc, gains), [f"tune.bounds.{name}" for name in _given_bounds(doc)])
 
 
 def problem(doc: dict, dtype=jnp.float32) -> tune.Problem:

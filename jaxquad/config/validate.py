@@ -65,7 +65,9 @@ def _check_tables(doc: dict) -> None:
         _check_section(doc, path, keys)
     for path, kinds in KINDED.items():
         node = section(doc, path)
-        kind = node.get("kind", KIND_DEFAULTS.get(path)) if isinstance(node, dict) else None
+        if not isinstance(node, dict):
+            raise ScenarioError(f"{path} = {node!r}: expected a table")
+        kind = node.get("kind", KIND_DEFAULTS.get(path))
         if kind not in kinds:
             raise ScenarioError(f"{path}.kind = {kind!r}: expected one of {', '.join(repr(k) for k in kinds)}")
         _check_section(doc, path, kinds[kind])

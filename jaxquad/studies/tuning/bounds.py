@@ -47,11 +47,13 @@ def resolve(gains, name: str) -> tuple:
         raise TuneError(f"tune.gains = {err}") from None
 
 
-def check_bounds(gains, bounds) -> None:
-    """Raise TuneError unless every tuned gain starts strictly inside its bounds."""
-    for bound in bounds:
+def check_bounds(gains, bounds, keys=None) -> None:
+    """Raise TuneError unless every tuned gain starts strictly inside its bounds; ``keys`` are the
+    names under which the bounds are reported (default ``tune.bounds.<bound.name>``)."""
+    keys = keys or [f"tune.bounds.{bound.name}" for bound in bounds]
+    for bound, key in zip(bounds, keys, strict=True):
         if not (0.0 <= bound.low < bound.high) or math.isnan(bound.high):
-            raise TuneError(f"tune.bounds.{bound.name} = [{bound.low!r}, {bound.high!r}]: expected 0 <= low < high")
+            raise TuneError(f"{key} = [{bound.low!r}, {bound.high!r}]: expected 0 <= low < high")
         for value in jax.tree.leaves(gain_paths.get(gains, bound.path)):
             value = float(value)
             if not bound.low < value < bound.high:
