@@ -16,7 +16,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "to_jsonable", "write_csv", "write_json", "write_npz", "write_toml"]
+__all__ = ["atomic_path", "remove_orphans", "to_jsonable", "write_csv", "write_json", "write_npz", "write_toml"]
+
+
+_TEMPORARY = ".tmp"  # the suffix of the temporary file of an atomic write: ``.NAME.XXXXXXXX.tmp``
 
 
 @contextmanager
@@ -24,7 +27,7 @@ def atomic_path(path):
     """Yield a temporary path beside ``path``; on success rename it to ``path`` (atomic on POSIX)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY, dir=path.parent)
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -35,6 +38,15 @@ def atomic_path(path):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_orphans(folder) -> list:
+    """Delete the temporary files that atomic writes of a killed process left in ``folder`` and its
+    subfolders; returns their paths."""
+    orphans = [p for p in Path(folder).rglob(f".*{_TEMPORARY}") if p.is_file()]
+    for path in orphans:
+        path.unlink(missing_ok=True)
+    return orphans
 
 
 def to_jsonable(value):

@@ -4,9 +4,11 @@
 (``config.dispersion``) and its ``[montecarlo]`` settings, and runs ``studies.montecarlo`` with the
 chunk files of ``out_dir`` as its chunk store. Files in ``out_dir`` (process 0 writes them):
 
-* ``study.json``: the scenario, seed, dtype, N, C and their fingerprint (written first);
-* ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint; a rerun with the same
-  directory and study loads them instead of simulating again, and refuses a directory of another study;
+* ``study.json``: the scenario, seed, dtype, device count, N, C and their fingerprint (written first);
+  a rerun into a directory of another study is refused, naming the keys that differ;
+* ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint, its number and a checksum;
+  a rerun with the same directory and study loads them instead of simulating again, and recomputes
+  a chunk file that is truncated, corrupt, another chunk's or another study's (``ChunkFiles``);
 * ``samples.npz`` (every column and series) and ``samples.csv`` (the same without the series);
 * ``summary.json``: the study's summary (``statistics.summarize``) with the scenario's name and the fingerprint;
 * ``envelopes.png``, ``worst.png``, ``metrics.png`` (``plotting.save_study_figures``).
@@ -18,6 +20,7 @@ import copy
 import hashlib
 import json
 import sys
+import zipfile
 from pathlib import Path
 
 import jax
@@ -26,6 +29,7 @@ import numpy as np
 
 from jaxquad import __version__
 from jaxquad.app import io
+from jaxquad.app.settings_diff import differences
 from jaxquad.config import dispersion
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.sim.setup import Setup
@@ -36,6 +40,7 @@ __all__ = [
     "StudyDirError",
     "fingerprint",
     "finish",
+    "identity",
     "open_store",
     "read_study",
     "resolved",
@@ -48,20 +53,50 @@ class StudyDirError(ValueError):
     """A study directory that does not match the requested study; the message is one line."""
 
 
-def fingerprint(doc: dict, dtype_name: str) -> str:
-    """SHA-256 of everything that determines the results: the scenario (less output locations) and dtype."""
+def identity(doc: dict, dtype_name: str, devices: int) -> dict:
+    """Everything that determines the bits of a study's results: the scenario (less output
+    locations), the dtype and the device count (the chunks' shards are summed otherwise)."""
     relevant = {k: v for k, v in doc.items() if k != "output"}
     relevant["montecarlo"] = {k: v for k, v in doc["montecarlo"].items() if k != "dir"}
-    text = json.dumps({"config": relevant, "dtype": dtype_name}, sort_keys=True)
+    return {"config": relevant, "dtype": dtype_name, "devices": devices}
+
+
+def fingerprint(doc: dict, dtype_name: str, devices: int) -> str:
+    """SHA-256 of the study's ``identity``."""
+    text = json.dumps(identity(doc, dtype_name, devices), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+_RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "devices", "jaxquad_version", "config")
+
+
+def _read_record(path: Path, shown: str) -> dict:
+    """The ``study.json`` at ``path`` (of the directory ``shown``, for the messages), checked:
+    StudyDirError when it cannot be read, is not a study record or is from another version."""
+    try:
+        record = json.loads(path.read_text())
+    except OSError as err:
+        raise StudyDirError(f"{shown}: its study.json cannot be read ({err.strerror})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        record = None
+    version = record.get("jaxquad_version") if isinstance(record, dict) else None
+    if version is not None and version != __version__:
+        raise StudyDirError(
+            f"{shown}: holds a study of jaxquad {version} (this is {__version__}); rerun it into another directory"
+        )
+    if not isinstance(record, dict) or any(key not in record for key in _RECORD):
+        raise StudyDirError(
+            f"{shown}: its study.json is corrupt (not a study record); delete the directory or choose another one"
+        )
+    return record
+
+
 def read_study(study_dir) -> dict:
-    """The ``study.json`` of a study directory; StudyDirError when there is none."""
-    path = Path(study_dir) / "study.json"
+    """The ``study.json`` of a study directory; StudyDirError when there is none or it is not usable."""
+    path, shown = Path(study_dir) / "study.json", f"--study = {str(study_dir)!r}"
     if not path.is_file():
-        raise StudyDirError(f"--study = {str(study_dir)!r}: no study.json there (not a Monte Carlo study directory)")
-    return json.loads(path.read_text())
+        raise StudyDirError(f"{shown}: no study.json there (not a Monte Carlo study directory)")
+    return _read_record(path, shown)
 
 
 def sample_setup(study: dict, index: int, dtype) -> Setup:
@@ -72,44 +107,77 @@ def sample_setup(study: dict, index: int, dtype) -> Setup:
     return montecarlo.sample_setup(setup, dispersion.dispersions(doc, setup.gains), seed, index)
 
 
+def _checksum(columns: dict) -> str:
+    """SHA-256 of a chunk's columns: each name, dtype, shape and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(columns):
+        array = np.ascontiguousarray(columns[name])
+        digest.update(f"{name}:{array.dtype.str}:{array.shape}:".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+_CHUNK_KEYS = ("fingerprint", "chunk", "checksum")  # what a chunk file holds beside its columns
+
+
 class ChunkFiles:
     """The chunk store of a study directory (``montecarlo.ChunkStore``): ``chunks/chunk_NNNNNN.npz``
-    with the study's fingerprint; only the ``writer`` process saves."""
+    with the study's fingerprint, the chunk's number and a checksum of its columns (whose ``index``
+    are its samples); only the ``writer`` process saves. A file that is not the chunk asked for
+    (truncated, corrupt, another chunk's or another study's) is named on stderr and recomputed."""
 
-    def __init__(self, out_dir: Path, fingerprint: str, writer: bool):
+    def __init__(self, out_dir: Path, fingerprint: str, writer: bool, samples: int, chunk_size: int):
         self.out_dir, self.fingerprint, self.writer = out_dir, fingerprint, writer
+        self.samples, self.chunk_size = samples, chunk_size
 
     def _path(self, chunk: int) -> Path:
         return self.out_dir / "chunks" / f"chunk_{chunk:06d}.npz"
 
+    def _verified(self, path: Path, chunk: int) -> tuple:
+        """``(columns, None)`` of a chunk file that holds chunk ``chunk`` of this study, else ``(None, why not)``."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                columns = {name: data[name] for name in data.files}
+            found = {key: str(columns.pop(key)) for key in _CHUNK_KEYS}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+            return None, "truncated or corrupt (not a chunk file)"
+        if found["fingerprint"] != self.fingerprint:
+            return None, f"from another study (fingerprint {found['fingerprint'][:12]}, not {self.fingerprint[:12]})"
+        if found["checksum"] != _checksum(columns) or "index" not in columns:
+            return None, "corrupt (its contents do not match its checksum)"
+        expected = np.arange(chunk * self.chunk_size, min((chunk + 1) * self.chunk_size, self.samples))
+        if found["chunk"] != str(chunk) or not np.array_equal(columns["index"], expected):
+            return None, f"holds the samples of chunk {found['chunk']}, not of chunk {chunk}"
+        return columns, None
+
     def load(self, chunk: int) -> dict | None:
         path = self._path(chunk)
-        if not path.is_file():
+        if not path.exists():
             return None
-        with np.load(path, allow_pickle=False) as data:
-            columns = {name: data[name] for name in data.files}
-        if str(columns.pop("fingerprint")) != self.fingerprint:
-            raise StudyDirError(
-                f"{path}: this chunk belongs to another study (fingerprint differs); delete the directory "
-                "or choose another --out"
-            )
+        columns, problem = self._verified(path, chunk)
+        if problem is not None:
+            print(f"  {path}: {problem}; recomputing it", file=sys.stderr, flush=True)
         return columns
 
     def save(self, chunk: int, columns: dict) -> None:
         if self.writer:
-            io.write_npz(self._path(chunk), {**columns, "fingerprint": np.asarray(self.fingerprint)})
+            stamps = {"fingerprint": self.fingerprint, "chunk": str(chunk), "checksum": _checksum(columns)}
+            io.write_npz(self._path(chunk), {**columns, **{k: np.asarray(v) for k, v in stamps.items()}})
 
 
 def _prepare_directory(out_dir: Path, record: dict) -> None:
     """Write study.json, or check that the one there describes the same study."""
     path = out_dir / "study.json"
     if path.is_file():
-        found = json.loads(path.read_text()).get("fingerprint")
-        if found != record["fingerprint"]:
+        found = _read_record(path, f"--out = {str(out_dir)!r}")
+        if found["fingerprint"] != record["fingerprint"]:
+            changed = differences(
+                identity(found["config"], found["dtype"], found["devices"]),
+                identity(record["config"], record["dtype"], record["devices"]),
+            )
             raise StudyDirError(
-                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed or dtype "
-                f"(fingerprint {str(found)[:12]} != {record['fingerprint'][:12]}); choose another "
-                "directory or delete it"
+                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed, dtype or device count "
+                f"({changed}); choose another directory or delete it"
             )
     else:
         io.write_json(path, record)
@@ -170,19 +238,21 @@ def open_store(out_dir, doc: dict, dtype_name: str) -> ChunkFiles:
     ``study.json``, or StudyDirError when the one there is of another study."""
     out_dir = Path(out_dir)
     settings = scenario_lib.values(doc, "montecarlo")
+    devices = jax.device_count()
     record = {
-        "fingerprint": fingerprint(doc, dtype_name),
+        "fingerprint": fingerprint(doc, dtype_name, devices),
         "samples": settings["samples"],
         "seed": settings["seed"],
         "chunk_size": settings["chunk_size"],
         "dtype": dtype_name,
+        "devices": devices,
         "jaxquad_version": __version__,
         "config": doc,
     }
     writer = jax.process_index() == 0
     if writer:
         _prepare_directory(out_dir, record)
-    return ChunkFiles(out_dir, record["fingerprint"], writer)
+    return ChunkFiles(out_dir, record["fingerprint"], writer, settings["samples"], settings["chunk_size"])
 
 
 def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:

@@ -33,8 +33,9 @@ from jaxquad.config import tuning as tune_config
 from jaxquad.studies import statistics
 from jaxquad.studies import tuning as tune
 
-__all__ = ["REPORTED", "NpzCheckpoints", "check", "run"]
+__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run"]
 
+CHECKPOINT = "checkpoint.npz"  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
 REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
 
@@ -80,7 +81,7 @@ def run(
     problem, settings = tune_config.problem(doc, dtype), tune_config.settings_of(doc)
     out_dir = Path(out_dir)
     result = tune.tune(
-        problem, settings, checkpoints=NpzCheckpoints(out_dir / "checkpoint.npz"), resume=resume, progress=progress
+        problem, settings, checkpoints=NpzCheckpoints(out_dir / CHECKPOINT), resume=resume, progress=progress
     )
     io.write_json(out_dir / "history.json", result.history)
     tables = tune_config.gains_tables(result.best.gains, doc)

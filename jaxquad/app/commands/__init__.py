@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["CONFIG_HELP", "add_set", "error"]
+__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "error"]
 
 CONFIG_HELP = "scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier ones)"
 
@@ -20,4 +20,11 @@ def add_set(parser, example: str) -> None:
     """The repeatable ``--set KEY=VALUE`` option of the scenario commands."""
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help=f"override one key, e.g. {example} (repeatable)"
+    )
+
+
+def add_overwrite(parser) -> None:
+    """The ``--overwrite`` option: replace the earlier run in the output directory (``jaxquad.app.run_dir``)."""
+    parser.add_argument(
+        "--overwrite", action="store_true", help="delete the earlier run in the output directory first, then run"
     )

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import error
+from jaxquad.app.commands import add_overwrite, error
 
 __all__ = ["add_parser", "compare"]
 
@@ -24,25 +24,33 @@ def add_parser(sub) -> None:
     cp.add_argument("--scenarios", nargs="+", default=None, help="library scenario names or scenario files")
     cp.add_argument("--samples", type=int, default=None, help="Monte Carlo samples per row (default 256)")
     cp.add_argument("--out", type=Path, default=None, help="output directory (default: compare.dir)")
+    add_overwrite(cp)
     cp.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     cp.set_defaults(handler=compare)
 
 
-def _given(args) -> dict:
-    """The ``[compare]`` table of ``--config`` (if any) with the options over it; ValueError for an unreadable file."""
-    import tomllib
+_OPTIONS = ("controllers", "scenarios", "samples")  # the settings that an option of the same name gives
+
+
+def _given(args) -> tuple:
+    """``(given, given_as)`` of ``compare.settings``: the ``[compare]`` table of ``--config`` (if any)
+    with the options over it, and the option that gave each setting; ScenarioError for a file
+    that cannot be read or a ``compare`` that is not a table."""
+    from jaxquad.config import scenario as scenario_lib
 
     given = {}
     if args.config is not None:
-        try:
-            given = tomllib.loads(args.config.read_text()).get("compare", {})
-        except (OSError, tomllib.TOMLDecodeError) as err:
-            raise ValueError(f"--config = {str(args.config)!r}: not a readable TOML file ({err})") from None
-    options = (("controllers", args.controllers), ("scenarios", args.scenarios), ("samples", args.samples))
-    given.update({k: v for k, v in options if v is not None})
+        given = scenario_lib.read(args.config, "--config").get("compare", {})
+        if not isinstance(given, dict):
+            raise scenario_lib.ScenarioError(
+                f"compare = {given!r} (in --config {str(args.config)!r}): expected a table"
+            )
+    options = {key: getattr(args, key) for key in _OPTIONS if getattr(args, key) is not None}
+    given.update(options)
+    given_as = {key: f"--{key}" for key in options}
     if args.out is not None:
-        given["dir"] = str(args.out)
-    return given
+        given["dir"], given_as["dir"] = str(args.out), "--out"
+    return given, given_as
 
 
 def _progress(tic: float):
@@ -59,12 +67,20 @@ def _progress(tic: float):
 
 def compare(args) -> int:
     """Run ``jaxquad compare`` (``jaxquad.app.cli``); returns the exit code."""
+    from jaxquad.app import run_dir
     from jaxquad.config import compare as compare_config
     from jaxquad.config import scenario as scenario_lib
 
     try:
-        config = compare_config.settings(_given(args))
-    except (ValueError, compare_config.CompareError, scenario_lib.ScenarioError) as err:
+        config = compare_config.settings(*_given(args))
+        settings = {
+            "compare": {k: v for k, v in config.items() if k != "dir"},
+            "dtype": "float64" if args.x64 else "float32",
+        }
+        run_dir.prepare(
+            config["dir"], "--out" if args.out else "compare.dir", "compare", settings, overwrite=args.overwrite
+        )
+    except (compare_config.CompareError, scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("compare", err)
 
     import jax
@@ -82,6 +98,7 @@ def compare(args) -> int:
     )
     tic = time.perf_counter()
     result = comparison.run(config, dtype=dtype, progress=_progress(tic))
+    run_dir.finished(config["dir"])
     print(comparison.markdown_table(result.rows))
     print(
         f"  done in {time.perf_counter() - tic:.0f} s; wrote {config['dir']}/comparison.md, comparison.json and "

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
 
 __all__ = ["add_parser", "montecarlo"]
 
@@ -23,6 +23,7 @@ def add_parser(sub) -> None:
     mc.add_argument(
         "--out", type=Path, default=None, help="study directory (default: montecarlo.dir); rerunning into it resumes"
     )
+    add_overwrite(mc)
     mc.add_argument(
         "--chunk-size", type=int, default=None, help="samples per compiled batch (default: montecarlo.chunk_size)"
     )
@@ -56,13 +57,19 @@ def montecarlo(args) -> int:
             return error("montecarlo", f"--devices = {args.devices}: expected an integer >= 1")
         flags = os.environ.get("XLA_FLAGS", "")
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={args.devices}".strip()
+    from jaxquad.app import run_dir
     from jaxquad.config import scenario as scenario_lib
 
     settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
     overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
     try:
         doc = scenario_lib.load(args.config, overrides)
-    except scenario_lib.ScenarioError as err:
+        out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
+        run_settings = run_dir.settings_of(doc, "float64" if args.x64 else "float32")
+        run_dir.prepare(
+            out_dir, "--out", "montecarlo", run_settings, overwrite=args.overwrite, resume=True, progress=("chunks",)
+        )
+    except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
 
     import jax
@@ -73,7 +80,6 @@ def montecarlo(args) -> int:
     from jaxquad.app import study_dir
 
     dtype = jnp.float64 if args.x64 else jnp.float32
-    out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
     print(
         f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
@@ -85,6 +91,7 @@ def montecarlo(args) -> int:
         study = study_dir.run(doc, out_dir, dtype, progress=True)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", err)
+    run_dir.finished(out_dir)
     print(_study_table(study.summary))
     print(
         f"  done in {time.perf_counter() - tic:.1f} s; wrote {out_dir}/summary.json, samples.npz, samples.csv, "

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
 
 __all__ = ["add_parser", "simulate"]
 
@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
         "--gains", type=Path, default=None, help="a gains file (jaxquad tune's gains.toml) laid over the scenario"
     )
     sim.add_argument("--out", type=Path, default=None, help="output directory (default: output.dir)")
+    add_overwrite(sim)
     sim.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     sim.add_argument(
         "--study",
@@ -125,12 +126,18 @@ def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
 
 def simulate(args) -> int:
     """Run ``jaxquad simulate`` (``jaxquad.app.cli``); returns the exit code."""
-    from jaxquad.app import study_dir
+    from jaxquad.app import run_dir, study_dir
     from jaxquad.config import scenario as scenario_lib
 
     try:
         doc, x64, study = _scenario_and_precision(args)
-    except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
+        default_dir = args.study / f"sample_{args.sample}" if study else scenario_lib.values(doc, "output")["dir"]
+        out_dir = Path(args.out or default_dir)
+        settings = run_dir.settings_of(doc, "float64" if x64 else "float32")
+        if study is not None:
+            settings["study"] = {"dir": str(args.study.resolve()), "sample": args.sample}
+        run_dir.prepare(out_dir, "--out", "simulate", settings, overwrite=args.overwrite)
+    except (scenario_lib.ScenarioError, study_dir.StudyDirError, run_dir.RunDirError) as err:
         return error("simulate", err)
 
     import jax
@@ -143,12 +150,12 @@ def simulate(args) -> int:
 
     dtype = jnp.float64 if x64 else jnp.float32
     name = doc.get("name", "paper")
-    if study is None:
-        setup, default_dir = scenario_lib.build(doc, dtype), scenario_lib.values(doc, "output")["dir"]
-    else:
-        setup, default_dir = study_dir.sample_setup(study, args.sample, dtype), args.study / f"sample_{args.sample}"
+    try:
+        setup = scenario_lib.build(doc, dtype) if study is None else study_dir.sample_setup(study, args.sample, dtype)
+    except scenario_lib.ScenarioError as err:
+        return error("simulate", err)
+    if study is not None:
         name = f"{name}, sample {args.sample}"
-    out_dir = Path(args.out or default_dir)
     config = setup.config
     print(
         f"jaxquad simulate: scenario {name!r}, {config.duration:g} s, "
@@ -168,6 +175,7 @@ def simulate(args) -> int:
     if study is not None:
         summary["study"] = {"dir": str(args.study), "sample": args.sample, "seed": study["seed"]}
     written = _write(result, doc, out_dir, name, summary)
+    run_dir.finished(out_dir)
     print(_metrics_table(metrics))
     if metrics["diverged"]:
         print(f"  DIVERGED at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)

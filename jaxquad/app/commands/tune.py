@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
 
 __all__ = ["add_parser", "tune"]
 
@@ -17,6 +17,7 @@ def add_parser(sub) -> None:
     add_set(tn, "--set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
     tn.add_argument("--out", type=Path, default=None, help="output directory (default: tune.dir)")
     tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
+    add_overwrite(tn)
     tn.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     tn.add_argument(
         "--no-evaluate", action="store_true", help="skip the final before/after validation studies and figures"
@@ -81,15 +82,25 @@ def tune(args) -> int:
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
-    from jaxquad.app import tune_study
+    from jaxquad.app import run_dir, tune_study
     from jaxquad.studies import tuning as tune
 
     dtype = jnp.float64 if args.x64 else jnp.float32
+    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     try:
         tune_study.check(doc)
-    except (scenario_lib.ScenarioError, tune.TuneError) as err:
+        run_dir.prepare(
+            out_dir,
+            "--out",
+            "tune",
+            run_dir.settings_of(doc, jnp.dtype(dtype).name),
+            overwrite=args.overwrite,
+            resume=args.resume,
+            progress=(tune_study.CHECKPOINT,),
+            again="pass --resume to continue it or --overwrite to start again",
+        )
+    except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
-    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     iterations = scenario_lib.values(doc, "tune")["iterations"]
     print(
         f"jaxquad tune: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, into {out_dir}"
@@ -104,6 +115,7 @@ def tune(args) -> int:
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
+    run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))
     print(

@@ -1,0 +1,149 @@
+"""The output directory of a command, checked before anything is compiled.
+
+A command's directory holds one run, marked by ``run.json``: the command, the jaxquad version, the
+run's settings (``settings_of``) and whether it finished. ``prepare`` refuses, with one line naming
+the directory and what to do, a path that is a file or cannot be written, a directory holding
+files of no run, a run of another command, and a run of the same command with other settings or
+from another version. A run of the same command and settings is continued where the command
+resumes, else refused. ``overwrite`` empties the directory of the earlier run first, so that no
+file of it stays beside the new results. An unfinished run that holds nothing to continue from (a
+start that failed) is cleared without asking. Temporary files of interrupted atomic writes are
+deleted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from jaxquad import __version__
+from jaxquad.app import io
+from jaxquad.app.settings_diff import differences, flat
+
+__all__ = ["MARKER", "RunDirError", "finished", "prepare", "settings_of"]
+
+MARKER = "run.json"
+_LOCATIONS = ("output.dir", "montecarlo.dir", "tune.dir")  # where results go: not part of a run's settings
+
+
+class RunDirError(ValueError):
+    """An output location that a command cannot use; the message is one line."""
+
+
+def settings_of(doc: dict, dtype_name: str) -> dict:
+    """The settings of a run of scenario ``doc`` in ``dtype_name``: every key but the output locations."""
+    return {**{k: v for k, v in flat(doc).items() if k not in _LOCATIONS}, "dtype": dtype_name}
+
+
+def _check_writable(out: Path, shown: str, option: str) -> None:
+    """RunDirError unless the directory ``out``, or the nearest folder above it that exists, accepts a file."""
+    existing = next(p for p in (out, *out.parents) if p.exists())
+    if not existing.is_dir():
+        raise RunDirError(f"{shown}: {str(existing)!r} is a file, not a directory; choose another {option}")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".jaxquad-probe.", suffix=".tmp", dir=existing)
+        os.close(handle)
+        os.unlink(probe)
+    except OSError as err:
+        raise RunDirError(
+            f"{shown}: cannot write in {str(existing)!r} ({err.strerror}); choose another {option}"
+        ) from None
+
+
+def _marker(out: Path) -> dict | None:
+    """The ``run.json`` of ``out``: None when there is none, ``{}`` when it cannot be read."""
+    path = out / MARKER
+    if not path.exists():
+        return None
+    try:
+        marker = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return {}
+    return marker if isinstance(marker, dict) else {}
+
+
+def _clear(out: Path) -> None:
+    for entry in out.iterdir():
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
+def _start(out: Path, command: str, settings: dict) -> bool:
+    io.write_json(
+        out / MARKER, {"command": command, "jaxquad_version": __version__, "settings": settings, "complete": False}
+    )
+    return False
+
+
+def _holds(path: Path) -> bool:
+    return path.is_file() or (path.is_dir() and any(path.iterdir()))
+
+
+def prepare(
+    out,
+    option: str,
+    command: str,
+    settings: dict,
+    *,
+    overwrite: bool = False,
+    resume: bool = False,
+    progress: tuple = (),
+    again: str = "pass --overwrite to replace it",
+) -> bool:
+    """Make ``out`` ready for a run of ``command`` with ``settings`` (module docstring) and mark it;
+    returns True when the run continues the earlier one there.
+
+    ``option``: how the user gave ``out`` (``--out``), for the messages; ``resume``: continue an earlier
+    run of the same settings; ``progress``: the entries of an unfinished run that hold results to
+    continue from; ``again``: what to do about an earlier run of the same settings that is not resumed.
+    """
+    out = Path(out)
+    shown = f"{option} = {str(out)!r}"
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"{shown}: is a file, not a directory; choose another {option}")
+    _check_writable(out, shown, option)
+    if not out.is_dir() or not any(out.iterdir()):
+        return _start(out, command, settings)
+    io.remove_orphans(out)
+    marker = _marker(out)
+    if marker is None:
+        raise RunDirError(f"{shown}: holds files of no jaxquad run (no {MARKER}); choose another {option} or empty it")
+    if marker and marker.get("command") != command:
+        raise RunDirError(
+            f"{shown}: holds a `jaxquad {marker.get('command')}` run, not a {command} one; choose another {option}"
+        )
+    if overwrite or (not marker.get("complete") and not any(_holds(out / name) for name in progress)):
+        _clear(out)
+        return _start(out, command, settings)
+    if not marker:
+        raise RunDirError(
+            f"{shown}: its {MARKER} cannot be read; pass --overwrite to replace the run or choose another {option}"
+        )
+    if marker.get("jaxquad_version") != __version__:
+        raise RunDirError(
+            f"{shown}: holds a {command} run of jaxquad {marker.get('jaxquad_version')} (this is {__version__}); "
+            f"pass --overwrite to replace it or choose another {option}"
+        )
+    changed = differences(marker.get("settings", {}), settings)
+    if changed:
+        raise RunDirError(
+            f"{shown}: holds a {command} run of other settings ({changed}); pass --overwrite to replace it "
+            f"or choose another {option}"
+        )
+    if not resume:
+        raise RunDirError(
+            f"{shown}: holds an earlier {command} run of the same settings; {again} or choose another {option}"
+        )
+    io.write_json(out / MARKER, {**marker, "complete": False})
+    return True
+
+
+def finished(out) -> None:
+    """Mark the run in ``out`` finished (its ``run.json``)."""
+    path = Path(out) / MARKER
+    io.write_json(path, {**json.loads(path.read_text()), "complete": True})
