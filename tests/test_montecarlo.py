@@ -296,7 +296,8 @@ def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sampl
     assert "Wilson 95 % interval" in proc.stdout
     # Two devices run half a chunk each: equal to rounding (see test_chunked_equals_unchunked).
     sharded = json.loads((tmp_path / "mc" / "summary.json").read_text())
-    assert sharded["fingerprint"] == result.summary["fingerprint"]
+    # The device count changes the bits, so it is part of the fingerprint: a study is never resumed on another.
+    assert sharded["fingerprint"] != result.summary["fingerprint"]
     assert (
         sharded["diverged"] == result.summary["diverged"]
         and sharded["worst"]["indices"] == result.summary["worst"]["indices"]

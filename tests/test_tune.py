@@ -64,7 +64,10 @@ def test_gain_names_and_aliases(problem):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (dict(bounds=(("attitude", "mu1"), 20.0, 50.0)), r"^attitude.mu1 = 10.0: outside its bounds"),
+        (
+            dict(bounds=(("attitude", "mu1"), 20.0, 50.0)),
+            r"^tune.bounds.attitude.mu1 = \[20.0, 50.0\]: the gain starts at 10.0, outside",
+        ),
         (dict(bounds=(("attitude", "mu1"), 5.0, 1.0)), r"^tune.bounds.attitude.mu1 = \[5.0, 1.0\]: expected 0 <= low"),
         (dict(learning_rate=0.0), r"^tune.learning_rate = 0.0: expected a number > 0"),
         (dict(learning_rate=-1e-3), r"^tune.learning_rate = -0.001: expected a number > 0"),

@@ -38,13 +38,9 @@ def _doc(*overrides):
         (
             ["tune.bounds.mu1=[20.0, 50.0]"],
             tune.TuneError,
-            r"^attitude.mu1 = 10.0: outside its bounds; expected 20.0 < value < 50.0$",
+            r"^tune.bounds.mu1 = \[20.0, 50.0\]: the gain starts at 10.0, outside; expected 20.0 < value < 50.0$",
         ),
-        (
-            ["tune.bounds.theta=[0.5, 0.1]"],
-            tune.TuneError,
-            r"^tune.bounds.position.theta = \[0.5, 0.1\]: expected 0 <= low",
-        ),
+        (["tune.bounds.theta=[0.5, 0.1]"], tune.TuneError, r"^tune.bounds.theta = \[0.5, 0.1\]: expected 0 <= low"),
         (
             ["tune.validation.seed=1"],
             tune.TuneError,

@@ -50,6 +50,7 @@ def main(argv=None) -> int:
     """Run the command of ``argv`` (default ``sys.argv[1:]``); returns its exit code. An interrupt
     and an exception no check foresaw end in one line (``jaxquad.app.failures``), never a traceback."""
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed, for "resume with: ..."
     # Before the first computation: XLA reads its flags once. main() called in a process whose JAX
     # runs already keeps that process's flags.
     with contextlib.suppress(xla_flags.BackendStartedError):

@@ -109,21 +109,21 @@ def prepare(
     _check_writable(out, shown, option)
     if not out.is_dir() or not any(out.iterdir()):
         return _start(out, command, settings)
-    io.remove_orphans(out)
     marker = _marker(out)
     if marker is None:
         raise RunDirError(f"{shown}: holds files of no jaxquad run (no {MARKER}); choose another {option} or empty it")
+    io.remove_orphans(out)
     if marker and marker.get("command") != command:
         raise RunDirError(
             f"{shown}: holds a `jaxquad {marker.get('command')}` run, not a {command} one; choose another {option}"
         )
-    if overwrite or (not marker.get("complete") and not any(_holds(out / name) for name in progress)):
-        _clear(out)
-        return _start(out, command, settings)
-    if not marker:
+    if not marker and not overwrite:
         raise RunDirError(
             f"{shown}: its {MARKER} cannot be read; pass --overwrite to replace the run or choose another {option}"
         )
+    if overwrite or (not marker.get("complete") and not any(_holds(out / name) for name in progress)):
+        _clear(out)
+        return _start(out, command, settings)
     if marker.get("jaxquad_version") != __version__:
         raise RunDirError(
             f"{shown}: holds a {command} run of jaxquad {marker.get('jaxquad_version')} (this is {__version__}); "

@@ -37,6 +37,7 @@ from jaxquad.studies import montecarlo
 
 __all__ = [
     "ChunkFiles",
+    "ProgressPrinter",
     "StudyDirError",
     "fingerprint",
     "finish",
@@ -183,14 +184,16 @@ def _prepare_directory(out_dir: Path, record: dict) -> None:
         io.write_json(path, record)
 
 
-class _ProgressPrinter:
+class ProgressPrinter:
     """A ``montecarlo`` progress callback: one line per chunk on stderr with the samples done, and
-    samples/s with the ETA once a compiled chunk has run."""
+    samples/s with the ETA once a compiled chunk has run; ``last`` is the latest ChunkDone (None before the first)."""
 
     def __init__(self):
         self.first, self.done, self.simulated, self.seconds = None, 0, 0, 0.0
+        self.last: montecarlo.ChunkDone | None = None
 
     def __call__(self, done: montecarlo.ChunkDone) -> None:
+        self.last = done
         count, self.done = done.done - self.done, done.done
         text = f"  chunk {done.chunk + 1}/{done.chunks}  {done.done}/{done.samples} samples"
         if done.loaded:
@@ -266,11 +269,12 @@ def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures
     return study
 
 
-def run(doc: dict, out_dir=None, dtype=jnp.float64, progress: bool = False, figures: bool = True) -> montecarlo.Study:
+def run(doc: dict, out_dir=None, dtype=jnp.float64, progress=False, figures: bool = True) -> montecarlo.Study:
     """The Monte Carlo study of a scenario (its ``[montecarlo]`` section), kept in ``out_dir``
     (module docstring; None keeps everything in memory).
 
-    ``progress`` prints one line per chunk on stderr; ``figures`` writes the figures. Raises
+    ``progress``: True prints one line per chunk on stderr (a ProgressPrinter), a callable is called
+    with each ``montecarlo.ChunkDone``; ``figures`` writes the figures. Raises
     ScenarioError (bad input) and StudyDirError (``out_dir`` holds another study) before anything
     is compiled. Returns the Study with its summary as JSON values (that of ``summary.json``).
     """
@@ -286,6 +290,6 @@ def run(doc: dict, out_dir=None, dtype=jnp.float64, progress: bool = False, figu
         rank_by=settings["rank_by"],
         worst=settings["worst"],
         store=store,
-        progress=_ProgressPrinter() if progress else None,
+        progress=ProgressPrinter() if progress is True else progress or None,
     )
     return finish(study, doc, store, figures)

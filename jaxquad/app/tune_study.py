@@ -20,7 +20,7 @@ from __future__ import annotations
 import copy
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import jax
@@ -28,12 +28,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad.app import io, plotting, study_dir
+from jaxquad.app.run_dir import settings_of
+from jaxquad.app.settings_diff import differences
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
 from jaxquad.studies import statistics
 from jaxquad.studies import tuning as tune
 
-__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run"]
+__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of"]
 
 CHECKPOINT = "checkpoint.npz"  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
@@ -43,25 +45,39 @@ REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "to
 @dataclass(frozen=True)
 class NpzCheckpoints:
     """A tune.CheckpointStore of one atomic ``.npz`` file at ``path``: the iteration, every leaf of the
-    loop state (``leaf_0000`` …, in ``jax.tree.leaves`` order) and the history as JSON."""
+    loop state (``leaf_0000`` …, in ``jax.tree.leaves`` order), the history as JSON and the
+    ``setup`` it belongs to (JSON: the whole tuning set-up, ``setup_of``; none by default). A checkpoint of
+    another set-up is refused (TuneError naming the keys that differ)."""
 
     path: Path
+    setup: dict = field(default_factory=dict)
 
     def save(self, checkpoint: tune.Checkpoint) -> None:
         leaves = jax.tree.leaves(checkpoint.state)
         arrays = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(leaves)}
         arrays["iteration"] = np.asarray(checkpoint.iteration)
         arrays["history"] = np.asarray(json.dumps(io.to_jsonable(checkpoint.history)))
+        arrays["setup"] = np.asarray(json.dumps(self.setup, sort_keys=True))
         io.write_npz(self.path, arrays)
 
     def load(self, like: tune.LoopState) -> tune.Checkpoint | None:
         if not Path(self.path).exists():
             return None
         with np.load(self.path) as data:
+            found = json.loads(str(data["setup"])) if "setup" in data.files else {}
+            changed = differences(found, self.setup)
+            if changed:
+                raise tune.TuneError(f"{self.path}: a checkpoint of another tuning set-up ({changed}); resume refused")
             leaves, structure = jax.tree.flatten(like)
             restored = [jnp.asarray(data[f"leaf_{i:04d}"], jnp.asarray(leaf).dtype) for i, leaf in enumerate(leaves)]
             state = jax.tree.unflatten(structure, restored)
             return tune.Checkpoint(int(data["iteration"]), state, json.loads(str(data["history"])))
+
+
+def setup_of(doc: dict, dtype) -> dict:
+    """The whole tuning set-up of a scenario in ``dtype`` (scenario, bounds, optimiser, objective,
+    samples: every key but the output locations), as a checkpoint records it."""
+    return json.loads(json.dumps(settings_of(doc, jnp.dtype(dtype).name)))
 
 
 def check(doc: dict) -> None:
@@ -80,9 +96,8 @@ def run(
     doc = copy.deepcopy(doc)
     problem, settings = tune_config.problem(doc, dtype), tune_config.settings_of(doc)
     out_dir = Path(out_dir)
-    result = tune.tune(
-        problem, settings, checkpoints=NpzCheckpoints(out_dir / CHECKPOINT), resume=resume, progress=progress
-    )
+    checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, setup_of(doc, dtype))
+    result = tune.tune(problem, settings, checkpoints=checkpoints, resume=resume, progress=progress)
     io.write_json(out_dir / "history.json", result.history)
     tables = tune_config.gains_tables(result.best.gains, doc)
     tuned = [b.name for b in problem.bounds]

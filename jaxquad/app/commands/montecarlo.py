@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
 
+from jaxquad.app import failures
 from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
 
 __all__ = ["add_parser", "montecarlo"]
@@ -87,10 +89,15 @@ def montecarlo(args) -> int:
         file=sys.stderr,
     )
     tic = time.perf_counter()
+    printer = study_dir.ProgressPrinter()
     try:
-        study = study_dir.run(doc, out_dir, dtype, progress=True)
+        study = study_dir.run(doc, out_dir, dtype, progress=printer)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", err)
+    except KeyboardInterrupt:
+        done = "before its first chunk" if printer.last is None else f"after chunk {printer.last.chunk + 1}"
+        of = "" if printer.last is None else f" of {printer.last.chunks}"
+        return failures.interrupted("montecarlo", f"{done}{of}; resume with: jaxquad {shlex.join(args.argv)}")
     run_dir.finished(out_dir)
     print(_study_table(study.summary))
     print(

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import shlex
 import sys
 import time
 from pathlib import Path
 
+from jaxquad.app import failures
 from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
 
 __all__ = ["add_parser", "tune"]
@@ -115,6 +117,11 @@ def tune(args) -> int:
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
+    except KeyboardInterrupt:
+        again = args.argv + ([] if args.resume else ["--resume"])
+        return failures.interrupted(
+            "tune", f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(again)}"
+        )
     run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))

@@ -58,7 +58,8 @@ def check_bounds(gains, bounds, keys=None) -> None:
             value = float(value)
             if not bound.low < value < bound.high:
                 raise TuneError(
-                    f"{bound.name} = {value!r}: outside its bounds; expected {bound.low!r} < value < {bound.high!r}"
+                    f"{key} = [{bound.low!r}, {bound.high!r}]: the gain starts at {value!r}, outside; expected "
+                    f"{bound.low!r} < value < {bound.high!r}"
                 )
 
 
