@@ -464,3 +464,35 @@ def test_a_study_rerun_with_another_setting_is_refused_naming_it(whole, tmp_path
         folder,
     )
     assert len(list((folder / "chunks").iterdir())) == 3
+
+
+def test_results_that_would_not_fit_in_memory_are_refused_before_compiling(tmp_path, capsys, monkeypatch):
+    from jaxquad.app import memory
+
+    monkeypatch.setattr(memory, "machine_bytes", lambda: 16 * 10**9)
+    long_run = ["--set", "integration.duration=100000", "--set", "metrics.window=1", "--out", tmp_path / "sim"]
+    _refused(
+        capsys,
+        "the logged trajectory (100000000 records) would take about 17.6 GB, more than half of this machine's 16 GB "
+        "of memory; raise output.log_every (now 1) or shorten integration.duration",
+        "simulate",
+        *long_run,
+    )
+    _refused(
+        capsys,
+        "the error series of the study (10000000 samples x 2001 records) would take about 320 GB, more than half of "
+        "this machine's 16 GB of memory; use fewer montecarlo.samples, a larger montecarlo.record_every (now 0.5) or "
+        "a shorter integration.duration",
+        "montecarlo",
+        "--samples",
+        "10000000",
+        "--x64",
+        "--set",
+        "integration.duration=1000",
+        "--out",
+        tmp_path / "mc",
+    )
+    # The failed starts leave nothing that blocks the corrected runs.
+    for command in ("simulate", "montecarlo"):
+        folder = tmp_path / ("sim" if command == "simulate" else "mc")
+        assert run_dir.prepare(folder, "--out", command, _settings(*SHORT), progress=("chunks",)) is False

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad import __version__
-from jaxquad.app import io
+from jaxquad.app import io, memory
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import dispersion
 from jaxquad.config import scenario as scenario_lib
@@ -222,16 +222,24 @@ def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: 
 
 def resolved(doc: dict, dtype) -> tuple:
     """``(doc, setup, settings)``: the validated scenario with its effective chunk size, its Setup
-    and its ``[montecarlo]`` values; a study argument not accepted is a ScenarioError naming its key."""
+    and its ``[montecarlo]`` values; a study argument not accepted is a ScenarioError naming its key,
+    a study whose results would not fit in memory a TooLargeError (``app.memory``)."""
     scenario_lib.validate(doc)
     doc = copy.deepcopy(doc)
     settings = scenario_lib.values(doc, "montecarlo")
     setup = scenario_lib.build(doc, dtype)
     try:
         settings["chunk_size"] = montecarlo.chunk_size_for(settings["samples"], settings["chunk_size"])
-        montecarlo.record_steps(setup.config, settings["record_every"])
+        steps = montecarlo.record_steps(setup.config, settings["record_every"])
     except montecarlo.StudyError as err:
         raise scenario_lib.ScenarioError(f"montecarlo.{err}") from None
+    records = setup.config.n_steps // steps + 1
+    memory.check_fits(
+        f"the error series of the study ({settings['samples']} samples x {records} records)",
+        settings["samples"] * records * len(montecarlo.SERIES) * jnp.dtype(dtype).itemsize,
+        f"use fewer montecarlo.samples, a larger montecarlo.record_every (now {settings['record_every']!r}) or a "
+        "shorter integration.duration",
+    )
     doc.setdefault("montecarlo", {})["chunk_size"] = settings["chunk_size"]
     return doc, setup, settings
 

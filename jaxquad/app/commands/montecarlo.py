@@ -82,6 +82,10 @@ def montecarlo(args) -> int:
     from jaxquad.app import study_dir
 
     dtype = jnp.float64 if args.x64 else jnp.float32
+    try:
+        study_dir.resolved(doc, dtype)  # the settings that need JAX (device count, dtype, sizes), before the header
+    except scenario_lib.ScenarioError as err:
+        return error("montecarlo", err)
     print(
         f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "

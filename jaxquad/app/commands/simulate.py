@@ -85,18 +85,45 @@ def _scenario_and_precision(args):
     return study["config"], study["dtype"] == "float64", study
 
 
-def _run(setup, progress):
-    """The compiled rollout of ``setup`` and its result: ``(result, compile_seconds, run_seconds)``."""
+def _check_size(lowered, config) -> None:
+    """TooLargeError (``app.memory``) when the logged trajectory of the traced rollout would not fit in memory."""
+    import jax
+
+    from jaxquad.app import memory
+
+    trajectory = lowered.out_info.trajectory
+    if trajectory is not None:
+        nbytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(trajectory))
+        memory.check_fits(
+            f"the logged trajectory ({config.n_steps // config.log_every} records)",
+            nbytes,
+            f"raise output.log_every (now {config.log_every}) or shorten integration.duration",
+        )
+
+
+def _lowered(setup, progress):
+    """The traced rollout of ``setup`` (``jax.stages.Lowered``); TooLargeError when its trajectory
+    would not fit in memory."""
     import jax
 
     from jaxquad.sim.rollout import rollout
 
     config = setup.config
     run = jax.jit(lambda g, p, r, x: rollout(setup.controller, config, g, p, r, x, progress=progress))
+    lowered = run.lower(setup.gains, setup.plant, setup.reference, setup.x0)
+    _check_size(lowered, config)
+    return lowered
+
+
+def _run(setup, lowered, progress):
+    """The compiled rollout and its result: ``(result, compile_seconds, run_seconds)``."""
+    import jax
+
+    config = setup.config
     arguments = (setup.gains, setup.plant, setup.reference, setup.x0)
     print("  compiling ...", file=sys.stderr)
     tic = time.perf_counter()
-    compiled = run.lower(*arguments).compile()
+    compiled = lowered.compile()
     compile_seconds = time.perf_counter() - tic
     tic = time.perf_counter()
     result = jax.block_until_ready(compiled(*arguments))
@@ -157,13 +184,18 @@ def simulate(args) -> int:
     if study is not None:
         name = f"{name}, sample {args.sample}"
     config = setup.config
+    progress = _progress_printer(config.n_steps, config.step)
+    try:
+        lowered = _lowered(setup, progress)
+    except scenario_lib.ScenarioError as err:  # a TooLargeError
+        return error("simulate", err)
     print(
         f"jaxquad simulate: scenario {name!r}, {config.duration:g} s, "
         f"{config.n_steps} steps of {config.step:g} s ({config.integrator}, {config.mode}), "
         f"{jnp.dtype(dtype).name}",
         file=sys.stderr,
     )
-    result, compile_seconds, run_seconds = _run(setup, _progress_printer(config.n_steps, config.step))
+    result, compile_seconds, run_seconds = _run(setup, lowered, progress)
     metrics = io.to_jsonable(metrics_lib.named_arrays(result.metrics))
     summary = {
         "scenario": name,
