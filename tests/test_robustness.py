@@ -496,3 +496,24 @@ def test_results_that_would_not_fit_in_memory_are_refused_before_compiling(tmp_p
     for command in ("simulate", "montecarlo"):
         folder = tmp_path / ("sim" if command == "simulate" else "mc")
         assert run_dir.prepare(folder, "--out", command, _settings(*SHORT), progress=("chunks",)) is False
+
+
+# What a diverged or short run shows ------------------------------------------------------------
+
+
+def test_a_diverged_short_run_says_when_and_shows_n_a_for_what_it_cannot_give(tmp_path, capsys):
+    folder = tmp_path / "sim"
+    short = [*SHORT, "metrics.settle_time=1", "divergence.max_speed=3"]  # settling after the end; fast is diverged
+    code = cli.main(["simulate", "--x64", *[a for o in short for a in ("--set", o)], "--out", str(folder)])
+    out, err = capsys.readouterr()
+    assert code == 0
+    summary = json.loads((folder / "summary.json").read_text())
+    metrics = summary["metrics"]
+    assert metrics["diverged"] is True and 0.0 < metrics["diverge_time"] < 0.5
+    assert f"  diverged at t = {metrics['diverge_time']:.3f} s" in err.splitlines()
+    assert metrics["pos_err_max_settled"] == "n/a"
+    assert any(line.split() == ["pos_err_max_settled", "n/a"] for line in out.splitlines())
+    assert not any(word in out for word in ("nan", "None", "inf"))
+    assert None not in metrics.values() and "NaN" not in json.dumps(metrics)
+    assert json.loads((folder / "run.json").read_text())["complete"] is True
+    assert sorted(p.name for p in folder.iterdir()) == ["run.json", "summary.json", "trajectory.npz"]

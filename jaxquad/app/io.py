@@ -16,7 +16,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "remove_orphans", "to_jsonable", "write_csv", "write_json", "write_npz", "write_toml"]
+__all__ = [
+    "NOT_AVAILABLE",
+    "atomic_path",
+    "available",
+    "number",
+    "remove_orphans",
+    "to_jsonable",
+    "write_csv",
+    "write_json",
+    "write_npz",
+    "write_toml",
+]
 
 
 _TEMPORARY = ".tmp"  # the suffix of the temporary file of an atomic write: ``.NAME.XXXXXXXX.tmp``
@@ -64,6 +75,25 @@ def to_jsonable(value):
             return None if isinstance(item, float) and not math.isfinite(item) else item
         return [to_jsonable(v) for v in arr]
     return value
+
+
+NOT_AVAILABLE = "n/a"  # what a result shows for a metric that a run cannot give (NaN, inf)
+
+
+def available(value):
+    """A JSON value (``to_jsonable``) with every None, the place of a NaN or inf, as ``NOT_AVAILABLE``."""
+    if isinstance(value, dict):
+        return {k: available(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [available(v) for v in value]
+    return NOT_AVAILABLE if value is None else value
+
+
+def number(value, spec: str) -> str:
+    """``value`` formatted with ``spec``, or ``NOT_AVAILABLE`` for None, NaN, inf and ``NOT_AVAILABLE``."""
+    if value is None or value == NOT_AVAILABLE or not math.isfinite(value):
+        return NOT_AVAILABLE
+    return format(value, spec)
 
 
 def write_json(path, data) -> None:

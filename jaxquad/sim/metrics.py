@@ -247,7 +247,10 @@ def finalize(acc: Accumulator, window: MetricsWindow, estimates, diverged, diver
         pos_rms_axis=_rms(acc.sq_pos_all.stack(), acc.count_all),
         pos_rms_window=_rms(total(acc.sq_pos_window), acc.count_window),
         pos_rms_window_axis=_rms(acc.sq_pos_window.stack(), acc.count_window),
-        pos_err_max_settled=acc.max_pos_settled,
+        # No step after settle_time (a run shorter than it): the metric has no value.
+        pos_err_max_settled=acc.max_pos_settled
+        if window.settle_start < window.n_steps
+        else jnp.full_like(acc.max_pos_settled, jnp.nan),
         att_rms_deg=degrees * _rms(acc.sq_att_all, acc.count_all),
         att_rms_window_deg=degrees * _rms(acc.sq_att_window, acc.count_window),
         att_max_deg=degrees * acc.max_att_all,

@@ -36,6 +36,8 @@ def add_parser(sub) -> None:
 
 def _study_table(summary: dict) -> str:
     """Failure rate and, for the main metrics, median / p95 / max over the non-diverged samples."""
+    from jaxquad.app import io
+
     failed = summary["diverged"]
     low, high = failed["wilson95"]
     lines = [
@@ -45,7 +47,7 @@ def _study_table(summary: dict) -> str:
     ]
     for name in TABLE_METRICS:
         stats = summary["metrics"][name]
-        cells = ["-" if stats[k] is None else f"{stats[k]:.4g}" for k in ("median", "p95", "max")]
+        cells = [io.number(stats[k], ".4g") for k in ("median", "p95", "max")]
         lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells))
     worst = summary["worst"]
     lines.append(f"  worst by {worst['by']}: samples {', '.join(str(i) for i in worst['indices'])}")

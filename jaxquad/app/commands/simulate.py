@@ -53,12 +53,12 @@ def _progress_printer(total_steps: int, step_seconds: float, stream=sys.stderr):
 
 
 def _metrics_table(metrics: dict) -> str:
+    from jaxquad.app import io
+
     def fmt(value):
         if isinstance(value, list):
             return "(" + ", ".join(fmt(v) for v in value) + ")"
-        if isinstance(value, bool) or value is None:
-            return str(value)
-        return f"{value:.4g}"
+        return str(value) if isinstance(value, bool) else io.number(value, ".4g")
 
     width = max(len(k) for k in metrics)
     return "\n".join(f"  {k.ljust(width)}  {fmt(v)}" for k, v in metrics.items())
@@ -196,7 +196,7 @@ def simulate(args) -> int:
         file=sys.stderr,
     )
     result, compile_seconds, run_seconds = _run(setup, lowered, progress)
-    metrics = io.to_jsonable(metrics_lib.named_arrays(result.metrics))
+    metrics = io.available(io.to_jsonable(metrics_lib.named_arrays(result.metrics)))
     summary = {
         "scenario": name,
         "dtype": jnp.dtype(dtype).name,
@@ -210,6 +210,6 @@ def simulate(args) -> int:
     run_dir.finished(out_dir)
     print(_metrics_table(metrics))
     if metrics["diverged"]:
-        print(f"  DIVERGED at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
+        print(f"  diverged at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
     print("  wrote " + ", ".join(str(p) for p in written), file=sys.stderr)
     return 0

@@ -55,6 +55,8 @@ def _tune_printer(iterations: int, stream=sys.stderr):
 
 def _report_table(report: dict) -> str:
     """The before/after validation table of ``jaxquad tune``'s report."""
+    from jaxquad.app import io
+
     rows = report["validation"]
     names = list(rows)
     metrics = [m for m in rows[names[0]] if m != "samples"]
@@ -64,8 +66,8 @@ def _report_table(report: dict) -> str:
         lines.append(
             "  "
             + metric.ljust(20)
-            + "".join(f"{rows[n][metric]:16.5g}" for n in names)
-            + (f"{ratio:15.3f}" if ratio is not None else "".rjust(15))
+            + "".join(io.number(rows[n][metric], ".5g").rjust(16) for n in names)
+            + (io.number(ratio, ".3f").rjust(15) if ratio is not None else "".rjust(15))
         )
     return "\n".join(lines)
 
