@@ -3,7 +3,12 @@ output directories that are checked before compiling and never mix two runs; chu
 that are verified on resume."""
 
 import json
+import re
+import shlex
 import shutil
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -517,3 +522,59 @@ def test_a_diverged_short_run_says_when_and_shows_n_a_for_what_it_cannot_give(tm
     assert None not in metrics.values() and "NaN" not in json.dumps(metrics)
     assert json.loads((folder / "run.json").read_text())["complete"] is True
     assert sorted(p.name for p in folder.iterdir()) == ["run.json", "summary.json", "trajectory.npz"]
+
+
+# Signals -----------------------------------------------------------------------------------------
+
+SIGNALLED = ["--x64", "--samples", "400", "--chunk-size", "2", *SETS]  # 200 short chunks: time to interrupt
+
+
+def _start(folder, args=SIGNALLED):
+    return subprocess.Popen(
+        [sys.executable, "-m", "jaxquad.app.cli", "montecarlo", *args, "--out", str(folder)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _after_chunks(proc, folder, count: int) -> None:
+    """Wait until the study in ``folder`` has written ``count`` chunks."""
+    last = folder / "chunks" / f"chunk_{count - 1:06d}.npz"
+    deadline = time.monotonic() + 600
+    while not last.exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.02)
+
+
+@pytest.mark.slow
+def test_a_study_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_bits(tmp_path, capsys):
+    folder = tmp_path / "study"
+    proc = _start(folder)
+    _after_chunks(proc, folder, 2)
+    proc.send_signal(signal.SIGINT)
+    tic = time.monotonic()
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130 and time.monotonic() - tic < 3.0
+    lines = [line for line in err.splitlines() if line.strip()]
+    again = "jaxquad montecarlo " + shlex.join([*SIGNALLED, "--out", str(folder)])
+    assert re.fullmatch(
+        rf"jaxquad montecarlo: interrupted after chunk \d+ of 200; resume with: {re.escape(again)}", lines[-1]
+    )
+    assert "Traceback" not in err
+
+    proc = _start(folder)  # the resumed run, killed in its turn
+    done = len(list((folder / "chunks").iterdir()))
+    _after_chunks(proc, folder, done + 2)
+    proc.kill()
+    proc.communicate(timeout=60)
+
+    code, lines, _ = _main(capsys, "montecarlo", *SIGNALLED, "--out", folder)
+    assert code == 0 and "  chunk 1/200  2/400 samples  (loaded from an earlier run)" in lines
+    assert not list(folder.rglob("*.tmp"))
+    whole = tmp_path / "whole"
+    assert cli.main(["montecarlo", *SIGNALLED, "--out", str(whole)]) == 0
+    for name in ("summary.json", "samples.csv"):
+        assert (folder / name).read_bytes() == (whole / name).read_bytes()
+    resumed, expected = _columns(folder), _columns(whole)
+    for name in expected:
+        np.testing.assert_array_equal(resumed[name], expected[name], err_msg=name)

@@ -47,10 +47,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Run the command of ``argv`` (default ``sys.argv[1:]``); returns its exit code. An interrupt
-    and an exception no check foresaw end in one line (``jaxquad.app.failures``), never a traceback."""
+    """Run the command of ``argv`` (default ``sys.argv[1:]``, the program's); returns its exit code.
+    An interrupt and an exception no check foresaw end in one line (``jaxquad.app.failures``),
+    never a traceback."""
     args = build_parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed, for "resume with: ..."
+    if argv is None:  # run as a program: Ctrl-C stops it at once, even inside a compiled computation
+        failures.stop_at_once_on_interrupt(args.command)
     # Before the first computation: XLA reads its flags once. main() called in a process whose JAX
     # runs already keeps that process's flags.
     with contextlib.suppress(xla_flags.BackendStartedError):
@@ -61,6 +64,8 @@ def main(argv=None) -> int:
         return failures.interrupted(args.command)
     except Exception as err:  # the one handler of failures that no check foresaw
         return failures.internal_error(args.command, err)
+    finally:
+        failures.note("")
 
 
 if __name__ == "__main__":

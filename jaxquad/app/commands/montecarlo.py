@@ -96,14 +96,17 @@ def montecarlo(args) -> int:
     )
     tic = time.perf_counter()
     printer = study_dir.ProgressPrinter()
+    again = f"resume with: jaxquad {shlex.join(args.argv)}"
+
+    def progress(done) -> None:
+        printer(done)
+        failures.note(f"after chunk {done.chunk + 1} of {done.chunks}; {again}")
+
+    failures.note(f"before its first chunk; {again}")
     try:
-        study = study_dir.run(doc, out_dir, dtype, progress=printer)
+        study = study_dir.run(doc, out_dir, dtype, progress=progress)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", err)
-    except KeyboardInterrupt:
-        done = "before its first chunk" if printer.last is None else f"after chunk {printer.last.chunk + 1}"
-        of = "" if printer.last is None else f" of {printer.last.chunks}"
-        return failures.interrupted("montecarlo", f"{done}{of}; resume with: jaxquad {shlex.join(args.argv)}")
     run_dir.finished(out_dir)
     print(_study_table(study.summary))
     print(

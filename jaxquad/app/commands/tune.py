@@ -113,17 +113,14 @@ def tune(args) -> int:
     )
     print("  compiling the gradient (the first iteration includes it) ...", file=sys.stderr)
     tic = time.perf_counter()
+    resumed = args.argv + ([] if args.resume else ["--resume"])
+    failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")
     try:
         report = tune_study.run(
             doc, out_dir, dtype, resume=args.resume, progress=_tune_printer(iterations), evaluate=not args.no_evaluate
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
-    except KeyboardInterrupt:
-        again = args.argv + ([] if args.resume else ["--resume"])
-        return failures.interrupted(
-            "tune", f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(again)}"
-        )
     run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))
