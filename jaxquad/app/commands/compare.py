@@ -77,8 +77,10 @@ def compare(args) -> int:
             "compare": {k: v for k, v in config.items() if k != "dir"},
             "dtype": "float64" if args.x64 else "float32",
         }
+        option = "--out" if args.out else "compare.dir"
+        # A rerun of the same settings resumes the rows' studies (jaxquad.app.comparison).
         run_dir.prepare(
-            config["dir"], "--out" if args.out else "compare.dir", "compare", settings, overwrite=args.overwrite
+            config["dir"], option, "compare", settings, overwrite=args.overwrite, resume=True, progress=("studies",)
         )
     except (compare_config.CompareError, scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("compare", err)
