@@ -578,3 +578,22 @@ def test_a_study_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_
     resumed, expected = _columns(folder), _columns(whole)
     for name in expected:
         np.testing.assert_array_equal(resumed[name], expected[name], err_msg=name)
+
+
+def test_tuning_warns_of_diverging_best_gains_and_of_a_zero_gradient():
+    from jaxquad.app import tune_warnings
+
+    def record(iteration, grad_norm, diverged=None):
+        out = {"iteration": iteration, "grad_norm": grad_norm}
+        if diverged is not None:
+            out["validation"] = {"loss": 1.0 / iteration, "diverged": diverged}
+        return out
+
+    healthy = [record(1, 0.5, 0), record(2, 0.0), record(3, 0.0), record(4, 0.3, 0)]
+    assert tune_warnings.warnings(healthy) == []
+    history = [record(1, 0.5, 0), record(2, 0.0), record(3, 0.0), record(4, 0.0, 2)]
+    assert tune_warnings.warnings(history) == [
+        "the best validated gains (iteration 4) diverge on 2 validation sample(s); do not fly them without checking",
+        "the gradient has been zero since iteration 2: the gains do not move (every training sample diverged, or "
+        "the tuned gains do not act on the objective)",
+    ]

@@ -10,7 +10,8 @@ Settings; ``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in 
 * ``validation/default_flown``, ``tuned_flown``, ``tuned_smooth``: Monte Carlo studies of the
   validation samples with the default and the tuned gains under the flown switching law, and with
   the tuned gains under the training law (not for a law without switching);
-* ``report.json``: those studies' mean metrics and the tuned-to-default ratios;
+* ``report.json``: the run's warnings (``tune_warnings``), those studies' mean metrics and the
+  tuned-to-default ratios;
 * ``loss.png``, ``gains.png``, ``envelopes.png`` (validation error envelopes before and after) and
   ``trajectory.png`` (the scenario's own run before and after).
 """
@@ -27,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.app import io, plotting, study_dir
+from jaxquad.app import io, plotting, study_dir, tune_warnings
 from jaxquad.app.run_dir import settings_of
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import scenario as scenario_lib
@@ -105,8 +106,10 @@ def run(
         f"Gains tuned by `jaxquad tune` (iteration {result.best.iteration} of {settings.iterations}, the best "
         f"validated).\nTuned: {', '.join(tuned)}.\nUse: jaxquad simulate --config SCENARIO --gains gains.toml"
     )
-    io.write_toml(out_dir / "gains.toml", tables, header)
+    warned = tune_warnings.warnings(result.history)
+    io.write_toml(out_dir / "gains.toml", tables, "\n".join([header, *(f"Warning: {text}." for text in warned)]))
     report = {
+        "warnings": warned,
         "best_iteration": result.best.iteration,
         "iterations": settings.iterations,
         "tuned": tuned,

@@ -29,8 +29,12 @@ def add_parser(sub) -> None:
 
 def _tune_printer(iterations: int, stream=sys.stderr):
     """A ``progress(record)`` callback of ``tune.tune``: iteration, loss, gradient norm, validation
-    and ETA, one line per iteration."""
+    and ETA, one line per iteration, and each warning (``app.tune_warnings``) when it first holds."""
+    from jaxquad.app import tune_warnings
+
     first: dict = {}
+    history: list = []
+    warned: set = set()
 
     def report(record):
         first.setdefault("start", (record["iteration"] - 1, record["seconds"]))
@@ -48,6 +52,11 @@ def _tune_printer(iterations: int, stream=sys.stderr):
                 f"\n    validation: loss {val['loss']:.5g}  position RMS (window) {val['pos_rms_window']:.4g} m  "
                 f"diverged {val['diverged']}"
             )
+        history.append(record)
+        for text in tune_warnings.warnings(history):
+            if text not in warned:
+                warned.add(text)
+                line += f"\n    warning: {text}"
         print(line, file=stream, flush=True)
 
     return report
@@ -124,6 +133,8 @@ def tune(args) -> int:
     run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))
+    for text in report["warnings"]:
+        print(f"  warning: {text}", file=sys.stderr)
     print(
         f"  done in {time.perf_counter() - tic:.1f} s; best validated iteration {report['best_iteration']}; wrote "
         f"{out_dir}/gains.toml, history.json, report.json"
