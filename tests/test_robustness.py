@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from jaxquad import __version__
-from jaxquad.app import cli, run_dir
+from jaxquad.app import cli, run_dir, study_dir
 from jaxquad.config import scenario
 
 SHORT = [
@@ -597,3 +597,25 @@ def test_tuning_warns_of_diverging_best_gains_and_of_a_zero_gradient():
         "the gradient has been zero since iteration 2: the gains do not move (every training sample diverged, or "
         "the tuned gains do not act on the objective)",
     ]
+
+
+def test_a_study_summary_shows_n_a_for_statistics_without_a_value():
+    from jaxquad.studies import montecarlo
+
+    summary = {"metrics": {"pos_rms": {"median": float("nan"), "max": float("inf"), "mean": 1.5}}, "seed": 3}
+    study = study_dir.finish(montecarlo.Study({}, np.zeros(1), summary), {}, None, figures=False)
+    assert study.summary == {
+        "scenario": "paper",
+        "metrics": {"pos_rms": {"median": "n/a", "max": "n/a", "mean": 1.5}},
+        "seed": 3,
+    }
+
+
+def test_a_truncated_checkpoint_is_one_line(tmp_path):
+    from jaxquad.app import tune_study
+    from jaxquad.studies import tuning as tune
+
+    (tmp_path / "checkpoint.npz").write_bytes(b"PK\x03\x04 cut short")
+    state = tune.LoopState(*[np.zeros(()) for _ in tune.LoopState._fields])
+    with pytest.raises(tune.TuneError, match=r"checkpoint.npz: the checkpoint cannot be read \(truncated or corrupt\)"):
+        tune_study.NpzCheckpoints(tmp_path / "checkpoint.npz").load(state)

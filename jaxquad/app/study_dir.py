@@ -268,10 +268,11 @@ def open_store(out_dir, doc: dict, dtype_name: str) -> ChunkFiles:
 
 def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:
     """The study with the scenario's name and the fingerprint (if kept in ``store``'s directory)
-    in its summary, as JSON values; writes the files of the module docstring there."""
+    in its summary, as JSON values (a statistic without a value, NaN or inf, as ``io.NOT_AVAILABLE``);
+    writes the files of the module docstring there."""
     name = doc.get("name", "paper")
     extra = {"scenario": name} if store is None else {"scenario": name, "fingerprint": store.fingerprint}
-    study = study._replace(summary=io.to_jsonable({**extra, **study.summary}))
+    study = study._replace(summary=io.available(io.to_jsonable({**extra, **study.summary})))
     if store is not None and store.writer:
         _write_outputs(store.out_dir, study, f"({name}, N = {len(study.columns['index'])})", figures)
     return study

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import json
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,15 +65,21 @@ class NpzCheckpoints:
     def load(self, like: tune.LoopState) -> tune.Checkpoint | None:
         if not Path(self.path).exists():
             return None
-        with np.load(self.path) as data:
-            found = json.loads(str(data["setup"])) if "setup" in data.files else {}
-            changed = differences(found, self.setup)
-            if changed:
-                raise tune.TuneError(f"{self.path}: a checkpoint of another tuning set-up ({changed}); resume refused")
-            leaves, structure = jax.tree.flatten(like)
-            restored = [jnp.asarray(data[f"leaf_{i:04d}"], jnp.asarray(leaf).dtype) for i, leaf in enumerate(leaves)]
-            state = jax.tree.unflatten(structure, restored)
-            return tune.Checkpoint(int(data["iteration"]), state, json.loads(str(data["history"])))
+        try:
+            with np.load(self.path) as data:
+                arrays = {name: data[name] for name in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            raise tune.TuneError(
+                f"{self.path}: the checkpoint cannot be read (truncated or corrupt); pass --overwrite to start again"
+            ) from None
+        found = json.loads(str(arrays["setup"])) if "setup" in arrays else {}
+        changed = differences(found, self.setup)
+        if changed:
+            raise tune.TuneError(f"{self.path}: a checkpoint of another tuning set-up ({changed}); resume refused")
+        leaves, structure = jax.tree.flatten(like)
+        restored = [jnp.asarray(arrays[f"leaf_{i:04d}"], jnp.asarray(leaf).dtype) for i, leaf in enumerate(leaves)]
+        state = jax.tree.unflatten(structure, restored)
+        return tune.Checkpoint(int(arrays["iteration"]), state, json.loads(str(arrays["history"])))
 
 
 def setup_of(doc: dict, dtype) -> dict:
