@@ -205,7 +205,7 @@ def test_ranking_metrics_are_scalar_metrics(study):
     [
         ("montecarlo.samples=0", "montecarlo.samples = 0: expected an integer >= 1"),
         ("montecarlo.chunk_size=0", "montecarlo.chunk_size = 0: expected an integer >= 1"),
-        ("montecarlo.seed=-1", "montecarlo.seed = -1: expected an integer >= 0"),
+        ("montecarlo.seed=-1", "montecarlo.seed = -1: expected an integer >= 0 and <= 4294967295"),
     ],
 )
 def test_bad_study_settings_are_errors_naming_the_key(override, message):

@@ -619,3 +619,19 @@ def test_a_truncated_checkpoint_is_one_line(tmp_path):
     state = tune.LoopState(*[np.zeros(()) for _ in tune.LoopState._fields])
     with pytest.raises(tune.TuneError, match=r"checkpoint.npz: the checkpoint cannot be read \(truncated or corrupt\)"):
         tune_study.NpzCheckpoints(tmp_path / "checkpoint.npz").load(state)
+
+
+def test_a_study_is_not_resumed_on_another_device_count(whole, tmp_path, capsys):
+    folder = tmp_path / "other_devices"
+    shutil.copytree(whole, folder)
+    marker = json.loads((folder / "run.json").read_text())
+    (folder / "run.json").write_text(json.dumps({**marker, "settings": {**marker["settings"], "devices": 2}}))
+    _refused(
+        capsys,
+        f"--out = '{folder}': holds a montecarlo run of other settings (devices: 2 -> 1); pass --overwrite to "
+        "replace it or choose another --out",
+        "montecarlo",
+        *STUDY,
+        "--out",
+        folder,
+    )

@@ -69,14 +69,15 @@ def montecarlo(args) -> int:
     try:
         doc = scenario_lib.load(args.config, overrides)
         out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
-        run_settings = run_dir.settings_of(doc, "float64" if args.x64 else "float32")
+        import jax
+
+        # The device count changes a study's bits (study_dir.identity): a study resumes on the same count.
+        run_settings = {**run_dir.settings_of(doc, "float64" if args.x64 else "float32"), "devices": jax.device_count()}
         run_dir.prepare(
             out_dir, "--out", "montecarlo", run_settings, overwrite=args.overwrite, resume=True, progress=("chunks",)
         )
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
-
-    import jax
 
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
