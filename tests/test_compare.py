@@ -48,7 +48,7 @@ settle_time = 0.5
         (
             {"scenarios": ["no_such_scenario"]},
             scenario.ScenarioError,
-            r"^--config = 'no_such_scenario': no such file, nor a library scenario \(one of .*inverted.*loop",
+            r"^compare.scenarios = 'no_such_scenario': no such file, nor a library scenario \(one of .*inverted.*loop",
         ),
     ],
 )

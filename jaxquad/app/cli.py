@@ -20,7 +20,9 @@ per iteration, and writes DIR/gains.toml, which ``jaxquad simulate --gains DIR/g
 (``jaxquad.app.comparison``; FILE holds a ``[compare]`` table) and writes DIR/comparison.md, comparison.json
 and the figures.
 
-A ``--config`` FILE may also name a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
+Every command checks its output directory before compiling and never mixes two runs there
+(``jaxquad.app.run_dir``); ``--overwrite`` replaces the earlier run. A ``--config`` FILE may also name
+a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
 Each command is a module of ``jaxquad.app.commands``.
 """
 
