@@ -47,11 +47,17 @@ def _main(capsys, *args) -> tuple:
     return code, [line for line in capsys.readouterr().err.splitlines() if line.strip()], seconds
 
 
-def _refused(capsys, line: str, *args) -> None:
-    """The command exits with 2 and prints only ``jaxquad COMMAND: error: LINE``, in under 3 s."""
+LOCATION_SECONDS = 3.0  # an output location is refused within this
+# Other bad input is refused before compiling: well within this, while compiling the shortest rollout
+# takes over 20 s on the 2-core machine (building and tracing a scenario takes a few seconds under load).
+BEFORE_COMPILING_SECONDS = 10.0
+
+
+def _refused(capsys, line: str, *args, within: float = LOCATION_SECONDS) -> None:
+    """The command exits with 2 and prints only ``jaxquad COMMAND: error: LINE``, in under ``within`` s."""
     code, lines, seconds = _main(capsys, *args)
     assert (code, lines) == (2, [f"jaxquad {args[0]}: error: {line}"])
-    assert seconds < 3.0
+    assert seconds < within
 
 
 @pytest.fixture
@@ -84,7 +90,7 @@ def files(tmp_path):
 )
 def test_a_file_that_is_no_scenario_is_named_as_the_user_gave_it(files, capsys, args, line):
     args = [str(files / a) if a.endswith((".toml", "folder")) else a for a in args]
-    _refused(capsys, line.format(files), *args, "--out", files / "out")
+    _refused(capsys, line.format(files), *args, "--out", files / "out", within=BEFORE_COMPILING_SECONDS)
     assert not (files / "out").exists()
 
 
@@ -110,7 +116,7 @@ def test_a_file_that_is_no_scenario_is_named_as_the_user_gave_it(files, capsys, 
     ],
 )
 def test_bad_values_are_one_line_naming_the_key_as_typed(tmp_path, capsys, command, override, line):
-    _refused(capsys, line, command, "--set", override, "--out", tmp_path / "out")
+    _refused(capsys, line, command, "--set", override, "--out", tmp_path / "out", within=BEFORE_COMPILING_SECONDS)
     assert not (tmp_path / "out").exists()
 
 
@@ -133,7 +139,7 @@ def test_bad_values_are_one_line_naming_the_key_as_typed(tmp_path, capsys, comma
     ],
 )
 def test_a_value_float32_cannot_hold_is_refused_in_a_float32_run_and_not_in_float64(tmp_path, capsys, override, line):
-    _refused(capsys, line, "simulate", "--set", override, "--out", tmp_path / "out")
+    _refused(capsys, line, "simulate", "--set", override, "--out", tmp_path / "out", within=BEFORE_COMPILING_SECONDS)
     doc = scenario.load(overrides=[override])
     assert scenario.build(doc, jax.numpy.float64).config is not None  # float64 holds it
     # The failed start leaves nothing that blocks the corrected run in the same directory.
@@ -482,6 +488,7 @@ def test_results_that_would_not_fit_in_memory_are_refused_before_compiling(tmp_p
         "of memory; raise output.log_every (now 1) or shorten integration.duration",
         "simulate",
         *long_run,
+        within=BEFORE_COMPILING_SECONDS,
     )
     _refused(
         capsys,
@@ -496,6 +503,7 @@ def test_results_that_would_not_fit_in_memory_are_refused_before_compiling(tmp_p
         "integration.duration=1000",
         "--out",
         tmp_path / "mc",
+        within=BEFORE_COMPILING_SECONDS,
     )
     # The failed starts leave nothing that blocks the corrected runs.
     for command in ("simulate", "montecarlo"):
@@ -526,6 +534,8 @@ def test_a_diverged_short_run_says_when_and_shows_n_a_for_what_it_cannot_give(tm
 
 # Signals -----------------------------------------------------------------------------------------
 
+# Ctrl-C stops a command in about a second; a compile beside it on the 2-core machine may slow that.
+STOP_SECONDS = 5.0
 SIGNALLED = ["--x64", "--samples", "400", "--chunk-size", "2", *SETS]  # 200 short chunks: time to interrupt
 
 
@@ -554,7 +564,7 @@ def test_a_study_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_
     proc.send_signal(signal.SIGINT)
     tic = time.monotonic()
     err = proc.communicate(timeout=60)[1]
-    assert proc.returncode == 130 and time.monotonic() - tic < 3.0
+    assert proc.returncode == 130 and time.monotonic() - tic < STOP_SECONDS
     lines = [line for line in err.splitlines() if line.strip()]
     again = "jaxquad montecarlo " + shlex.join([*SIGNALLED, "--out", str(folder)])
     assert re.fullmatch(
@@ -635,3 +645,65 @@ def test_a_study_is_not_resumed_on_another_device_count(whole, tmp_path, capsys)
         "--out",
         folder,
     )
+
+
+TUNING = [
+    "--x64",
+    "--no-evaluate",
+    *SETS,
+    *("--set", "tune.iterations=30", "--set", "tune.checkpoint_every=1", "--set", "tune.validate_every=10"),
+    *("--set", "tune.train.samples=2", "--set", "tune.validation.samples=2", "--set", "tune.train.duration=0.5"),
+    *("--set", "tune.bounds.mu1=[1.0, 50.0]", "--set", "tune.gradient=forward"),
+]
+
+
+def _tune(folder, *extra):
+    return subprocess.Popen(
+        [sys.executable, "-m", "jaxquad.app.cli", "tune", *TUNING, "--out", str(folder), *extra],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _after_a_checkpoint(proc, folder, since: int = 0) -> int:
+    """Wait until the tuning run in ``folder`` writes a checkpoint after ``since`` (ns); its time."""
+    path = folder / "checkpoint.npz"
+    deadline = time.monotonic() + 900
+    while not (path.exists() and path.stat().st_mtime_ns > since):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        time.sleep(0.01)
+    return path.stat().st_mtime_ns
+
+
+def _tuned(folder) -> tuple:
+    """What a tuning run leaves: its gains file and its history without the times."""
+    history = json.loads((folder / "history.json").read_text())
+    return (folder / "gains.toml").read_text(), [{k: v for k, v in r.items() if k != "seconds"} for r in history]
+
+
+@pytest.mark.slow  # about 8 minutes: four tuning runs, each compiling its gradient
+def test_tuning_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_gains(tmp_path):
+    whole = _tune(tmp_path / "whole")  # beside the interrupted ones
+    folder = tmp_path / "tuned"
+    proc = _tune(folder)
+    _after_a_checkpoint(proc, folder)
+    proc.send_signal(signal.SIGINT)
+    tic = time.monotonic()
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130 and time.monotonic() - tic < STOP_SECONDS and "Traceback" not in err
+    again = "jaxquad tune " + shlex.join([*TUNING, "--out", str(folder), "--resume"])
+    assert (
+        err.splitlines()[-1]
+        == f"jaxquad tune: interrupted (it continues from its last checkpoint); resume with: {again}"
+    )
+
+    proc = _tune(folder, "--resume")
+    stamp = _after_a_checkpoint(proc, folder, (folder / "checkpoint.npz").stat().st_mtime_ns)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert stamp and json.loads((folder / "run.json").read_text())["complete"] is False
+
+    proc = _tune(folder, "--resume")
+    assert proc.communicate(timeout=900)[1] and proc.returncode == 0
+    assert whole.communicate(timeout=900)[1] and whole.returncode == 0
+    assert _tuned(folder) == _tuned(tmp_path / "whole")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "error"]
+__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "dtype_name", "error"]
 
 CONFIG_HELP = "scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier ones)"
 
@@ -28,3 +28,8 @@ def add_overwrite(parser) -> None:
     parser.add_argument(
         "--overwrite", action="store_true", help="delete the earlier run in the output directory first, then run"
     )
+
+
+def dtype_name(x64: bool) -> str:
+    """The float dtype of a run, by name: float64 with ``--x64``, else float32."""
+    return "float64" if x64 else "float32"

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import add_overwrite, error
+from jaxquad.app.commands import add_overwrite, dtype_name, error
 
 __all__ = ["add_parser", "compare"]
 
@@ -73,10 +73,7 @@ def compare(args) -> int:
 
     try:
         config = compare_config.settings(*_given(args))
-        settings = {
-            "compare": {k: v for k, v in config.items() if k != "dir"},
-            "dtype": "float64" if args.x64 else "float32",
-        }
+        settings = {"compare": {k: v for k, v in config.items() if k != "dir"}, "dtype": dtype_name(args.x64)}
         option = "--out" if args.out else "compare.dir"
         # A rerun of the same settings resumes the rows' studies (jaxquad.app.comparison).
         run_dir.prepare(

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
 
 __all__ = ["add_parser", "montecarlo"]
 
@@ -72,7 +72,7 @@ def montecarlo(args) -> int:
         import jax
 
         # The device count changes a study's bits (study_dir.identity): a study resumes on the same count.
-        run_settings = {**run_dir.settings_of(doc, "float64" if args.x64 else "float32"), "devices": jax.device_count()}
+        run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), "devices": jax.device_count()}
         run_dir.prepare(
             out_dir, "--out", "montecarlo", run_settings, overwrite=args.overwrite, resume=True, progress=("chunks",)
         )

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
 
 __all__ = ["add_parser", "simulate"]
 
@@ -160,7 +160,7 @@ def simulate(args) -> int:
         doc, x64, study = _scenario_and_precision(args)
         default_dir = args.study / f"sample_{args.sample}" if study else scenario_lib.values(doc, "output")["dir"]
         out_dir = Path(args.out or default_dir)
-        settings = run_dir.settings_of(doc, "float64" if x64 else "float32")
+        settings = run_dir.settings_of(doc, dtype_name(x64))
         if study is not None:
             settings["study"] = {"dir": str(args.study.resolve()), "sample": args.sample}
         run_dir.prepare(out_dir, "--out", "simulate", settings, overwrite=args.overwrite)
