@@ -20,6 +20,11 @@ from jaxquad import __version__
 from jaxquad.app import cli, run_dir, study_dir
 from jaxquad.config import scenario
 
+# The commands run in this process keep its XLA flags (cli.main configures them only before JAX
+# starts its backend, and sim.xla_flags' option changes the last bits), so that the other test
+# modules of this worker see the flags they would see without this one.
+jax.devices()
+
 SHORT = [
     "integration.duration=0.5",
     "metrics.window=0.5",
@@ -557,7 +562,7 @@ def _after_chunks(proc, folder, count: int) -> None:
 
 
 @pytest.mark.slow
-def test_a_study_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_bits(tmp_path, capsys):
+def test_a_study_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_bits(tmp_path):
     folder = tmp_path / "study"
     proc = _start(folder)
     _after_chunks(proc, folder, 2)
@@ -578,16 +583,18 @@ def test_a_study_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_
     proc.kill()
     proc.communicate(timeout=60)
 
-    code, lines, _ = _main(capsys, "montecarlo", *SIGNALLED, "--out", folder)
-    assert code == 0 and "  chunk 1/200  2/400 samples  (loaded from an earlier run)" in lines
-    assert not list(folder.rglob("*.tmp"))
+    # The resumed and the uninterrupted study run as programs too: with the CLI's XLA flags.
     whole = tmp_path / "whole"
-    assert cli.main(["montecarlo", *SIGNALLED, "--out", str(whole)]) == 0
+    resumed, uninterrupted = _start(folder), _start(whole)
+    errs = [run.communicate(timeout=900)[1] for run in (resumed, uninterrupted)]
+    assert (resumed.returncode, uninterrupted.returncode) == (0, 0), errs
+    assert "  chunk 1/200  2/400 samples  (loaded from an earlier run)" in errs[0].splitlines()
+    assert not list(folder.rglob("*.tmp"))
     for name in ("summary.json", "samples.csv"):
         assert (folder / name).read_bytes() == (whole / name).read_bytes()
-    resumed, expected = _columns(folder), _columns(whole)
+    got, expected = _columns(folder), _columns(whole)
     for name in expected:
-        np.testing.assert_array_equal(resumed[name], expected[name], err_msg=name)
+        np.testing.assert_array_equal(got[name], expected[name], err_msg=name)
 
 
 def test_tuning_warns_of_diverging_best_gains_and_of_a_zero_gradient():
@@ -665,14 +672,13 @@ def _tune(folder, *extra):
     )
 
 
-def _after_a_checkpoint(proc, folder, since: int = 0) -> int:
-    """Wait until the tuning run in ``folder`` writes a checkpoint after ``since`` (ns); its time."""
+def _after_a_checkpoint(proc, folder, since: int = 0) -> None:
+    """Wait until the tuning run in ``folder`` writes a checkpoint after ``since`` (ns)."""
     path = folder / "checkpoint.npz"
     deadline = time.monotonic() + 900
     while not (path.exists() and path.stat().st_mtime_ns > since):
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
         time.sleep(0.01)
-    return path.stat().st_mtime_ns
 
 
 def _tuned(folder) -> tuple:
@@ -698,12 +704,13 @@ def test_tuning_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_g
     )
 
     proc = _tune(folder, "--resume")
-    stamp = _after_a_checkpoint(proc, folder, (folder / "checkpoint.npz").stat().st_mtime_ns)
+    _after_a_checkpoint(proc, folder, (folder / "checkpoint.npz").stat().st_mtime_ns)
     proc.kill()
     proc.communicate(timeout=60)
-    assert stamp and json.loads((folder / "run.json").read_text())["complete"] is False
+    assert not (folder / "history.json").exists()  # killed before its end
+    assert json.loads((folder / "run.json").read_text())["complete"] is False
 
-    proc = _tune(folder, "--resume")
-    assert proc.communicate(timeout=900)[1] and proc.returncode == 0
-    assert whole.communicate(timeout=900)[1] and whole.returncode == 0
+    for run in (_tune(folder, "--resume"), whole):
+        err = run.communicate(timeout=900)[1]
+        assert run.returncode == 0, err
     assert _tuned(folder) == _tuned(tmp_path / "whole")

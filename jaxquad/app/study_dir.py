@@ -4,7 +4,7 @@
 (``config.dispersion``) and its ``[montecarlo]`` settings, and runs ``studies.montecarlo`` with the
 chunk files of ``out_dir`` as its chunk store. Files in ``out_dir`` (process 0 writes them):
 
-* ``study.json``: the scenario, seed, dtype, device count, N, C and their fingerprint (written first);
+* ``study.json``: the scenario, seed, dtype, platform (``platform``), N, C and their fingerprint (written first);
   a rerun into a directory of another study is refused, naming the keys that differ;
 * ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint, its number and a checksum;
   a rerun with the same directory and study loads them instead of simulating again, and recomputes
@@ -32,6 +32,7 @@ from jaxquad.app import io, memory
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import dispersion
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.sim import xla_flags
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
 
@@ -43,6 +44,7 @@ __all__ = [
     "finish",
     "identity",
     "open_store",
+    "platform",
     "read_study",
     "resolved",
     "run",
@@ -54,21 +56,27 @@ class StudyDirError(ValueError):
     """A study directory that does not match the requested study; the message is one line."""
 
 
-def identity(doc: dict, dtype_name: str, devices: int) -> dict:
+def platform() -> dict:
+    """What of this process changes a study's bits: the device count (a chunk is sharded over the
+    devices) and whether XLA runs with ``sim.xla_flags`` (the CLI's; it changes the last bits)."""
+    return {"devices": jax.device_count(), "xla_flags": xla_flags.in_force()}
+
+
+def identity(doc: dict, dtype_name: str, platform: dict) -> dict:
     """Everything that determines the bits of a study's results: the scenario (less output
-    locations), the dtype and the device count (the chunks' shards are summed otherwise)."""
+    locations), the dtype and the ``platform``."""
     relevant = {k: v for k, v in doc.items() if k != "output"}
     relevant["montecarlo"] = {k: v for k, v in doc["montecarlo"].items() if k != "dir"}
-    return {"config": relevant, "dtype": dtype_name, "devices": devices}
+    return {"config": relevant, "dtype": dtype_name, **platform}
 
 
-def fingerprint(doc: dict, dtype_name: str, devices: int) -> str:
+def fingerprint(doc: dict, dtype_name: str, platform: dict) -> str:
     """SHA-256 of the study's ``identity``."""
-    text = json.dumps(identity(doc, dtype_name, devices), sort_keys=True)
+    text = json.dumps(identity(doc, dtype_name, platform), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-_RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "devices", "jaxquad_version", "config")
+_RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "platform", "jaxquad_version", "config")
 
 
 def _read_record(path: Path, shown: str) -> dict:
@@ -173,11 +181,11 @@ def _prepare_directory(out_dir: Path, record: dict) -> None:
         found = _read_record(path, f"--out = {str(out_dir)!r}")
         if found["fingerprint"] != record["fingerprint"]:
             changed = differences(
-                identity(found["config"], found["dtype"], found["devices"]),
-                identity(record["config"], record["dtype"], record["devices"]),
+                identity(found["config"], found["dtype"], found["platform"]),
+                identity(record["config"], record["dtype"], record["platform"]),
             )
             raise StudyDirError(
-                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed, dtype or device count "
+                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed, dtype or platform "
                 f"({changed}); choose another directory or delete it"
             )
     else:
@@ -249,14 +257,14 @@ def open_store(out_dir, doc: dict, dtype_name: str) -> ChunkFiles:
     ``study.json``, or StudyDirError when the one there is of another study."""
     out_dir = Path(out_dir)
     settings = scenario_lib.values(doc, "montecarlo")
-    devices = jax.device_count()
+    here = platform()
     record = {
-        "fingerprint": fingerprint(doc, dtype_name, devices),
+        "fingerprint": fingerprint(doc, dtype_name, here),
         "samples": settings["samples"],
         "seed": settings["seed"],
         "chunk_size": settings["chunk_size"],
         "dtype": dtype_name,
-        "devices": devices,
+        "platform": here,
         "jaxquad_version": __version__,
         "config": doc,
     }

@@ -69,20 +69,20 @@ def montecarlo(args) -> int:
     try:
         doc = scenario_lib.load(args.config, overrides)
         out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
-        import jax
+        from jaxquad.app import study_dir
 
-        # The device count changes a study's bits (study_dir.identity): a study resumes on the same count.
-        run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), "devices": jax.device_count()}
+        # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
+        run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
         run_dir.prepare(
             out_dir, "--out", "montecarlo", run_settings, overwrite=args.overwrite, resume=True, progress=("chunks",)
         )
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
 
+    import jax
+
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
-
-    from jaxquad.app import study_dir
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     try:
