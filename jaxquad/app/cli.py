@@ -22,7 +22,9 @@ per iteration, and writes DIR/gains.toml, which ``jaxquad simulate --gains DIR/g
 (``jaxquad.app.comparison``; FILE holds a ``[compare]`` table) and writes DIR/comparison.md, comparison.json
 and the figures.
 
-A ``--config`` FILE may also name a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
+Every command checks its output directory before compiling and never mixes two runs there
+(``jaxquad.app.run_dir``); ``--overwrite`` replaces the earlier run. A ``--config`` FILE may also name
+a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
 Each command is a module of ``jaxquad.app.commands``.
 """
 
@@ -32,6 +34,7 @@ import argparse
 import contextlib
 import sys
 
+from jaxquad.app import failures
 from jaxquad.app.commands import compare, montecarlo, simulate, tune
 from jaxquad.sim import xla_flags
 
@@ -48,12 +51,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run the command of ``argv`` (default ``sys.argv[1:]``, the program's); returns its exit code.
+    An interrupt and an exception no check foresaw end in one line (``jaxquad.app.failures``),
+    never a traceback."""
     args = build_parser().parse_args(argv)
-    # before the first computation (XLA reads its flags once); main() called in a process whose JAX
-    # runs already keeps that process's flags
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed, for "resume with: ..."
+    if argv is None:  # run as a program: Ctrl-C stops it at once, even inside a compiled computation
+        failures.stop_at_once_on_interrupt(args.command)
+    # Before the first computation: XLA reads its flags once. main() called in a process whose JAX
+    # runs already keeps that process's flags.
     with contextlib.suppress(xla_flags.BackendStartedError):
         xla_flags.configure()
-    return args.handler(args)
+    try:
+        return args.handler(args)
+    except KeyboardInterrupt:
+        return failures.interrupted(args.command)
+    except Exception as err:  # the one handler of failures that no check foresaw
+        return failures.internal_error(args.command, err)
+    finally:
+        failures.note("")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,21 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "to_jsonable", "write_csv", "write_json", "write_npz", "write_toml"]
+__all__ = [
+    "NOT_AVAILABLE",
+    "atomic_path",
+    "available",
+    "number",
+    "remove_orphans",
+    "to_jsonable",
+    "write_csv",
+    "write_json",
+    "write_npz",
+    "write_toml",
+]
+
+
+_TEMPORARY = ".tmp"  # the suffix of the temporary file of an atomic write: ``.NAME.XXXXXXXX.tmp``
 
 
 @contextmanager
@@ -24,7 +38,7 @@ def atomic_path(path):
     """Yield a temporary path beside ``path``; on success rename it to ``path`` (atomic on POSIX)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY, dir=path.parent)
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -35,6 +49,15 @@ def atomic_path(path):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_orphans(folder) -> list:
+    """Delete the temporary files that atomic writes of a killed process left in ``folder`` and its
+    subfolders; returns their paths."""
+    orphans = [p for p in Path(folder).rglob(f".*{_TEMPORARY}") if p.is_file()]
+    for path in orphans:
+        path.unlink(missing_ok=True)
+    return orphans
 
 
 def to_jsonable(value):
@@ -52,6 +75,25 @@ def to_jsonable(value):
             return None if isinstance(item, float) and not math.isfinite(item) else item
         return [to_jsonable(v) for v in arr]
     return value
+
+
+NOT_AVAILABLE = "n/a"  # what a result shows for a metric that a run cannot give (NaN, inf)
+
+
+def available(value):
+    """A JSON value (``to_jsonable``) with every None, the place of a NaN or inf, as ``NOT_AVAILABLE``."""
+    if isinstance(value, dict):
+        return {k: available(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [available(v) for v in value]
+    return NOT_AVAILABLE if value is None else value
+
+
+def number(value, spec: str) -> str:
+    """``value`` formatted with ``spec``, or ``NOT_AVAILABLE`` for None, NaN, inf and ``NOT_AVAILABLE``."""
+    if value is None or value == NOT_AVAILABLE or not math.isfinite(value):
+        return NOT_AVAILABLE
+    return format(value, spec)
 
 
 def write_json(path, data) -> None:

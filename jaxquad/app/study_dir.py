@@ -4,9 +4,11 @@
 (``config.dispersion``) and its ``[montecarlo]`` settings, and runs ``studies.montecarlo`` with the
 chunk files of ``out_dir`` as its chunk store. Files in ``out_dir`` (process 0 writes them):
 
-* ``study.json``: the scenario, seed, dtype, N, C and their fingerprint (written first);
-* ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint; a rerun with the same
-  directory and study loads them instead of simulating again, and refuses a directory of another study;
+* ``study.json``: the scenario, seed, dtype, platform (``platform``), N, C and their fingerprint (written first);
+  a rerun into a directory of another study is refused, naming the keys that differ;
+* ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint, its number and a checksum;
+  a rerun with the same directory and study loads them instead of simulating again, and recomputes
+  a chunk file that is truncated, corrupt, another chunk's or another study's (``ChunkFiles``);
 * ``samples.npz`` (every column and series) and ``samples.csv`` (the same without the series);
 * ``summary.json``: the study's summary (``statistics.summarize``) with the scenario's name and the fingerprint;
 * ``envelopes.png``, ``worst.png``, ``metrics.png`` (``plotting.save_study_figures``).
@@ -18,6 +20,7 @@ import copy
 import hashlib
 import json
 import sys
+import zipfile
 from pathlib import Path
 
 import jax
@@ -25,18 +28,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad import __version__
-from jaxquad.app import io
+from jaxquad.app import io, memory
+from jaxquad.app.settings_diff import differences
 from jaxquad.config import dispersion
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.sim import xla_flags
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
 
 __all__ = [
     "ChunkFiles",
+    "ProgressPrinter",
     "StudyDirError",
     "fingerprint",
     "finish",
+    "identity",
     "open_store",
+    "platform",
     "read_study",
     "resolved",
     "run",
@@ -48,20 +56,56 @@ class StudyDirError(ValueError):
     """A study directory that does not match the requested study; the message is one line."""
 
 
-def fingerprint(doc: dict, dtype_name: str) -> str:
-    """SHA-256 of everything that determines the results: the scenario (less output locations) and dtype."""
+def platform() -> dict:
+    """What of this process changes a study's bits: the device count (a chunk is sharded over the
+    devices) and whether XLA runs with ``sim.xla_flags`` (the CLI's; it changes the last bits)."""
+    return {"devices": jax.device_count(), "xla_flags": xla_flags.in_force()}
+
+
+def identity(doc: dict, dtype_name: str, platform: dict) -> dict:
+    """Everything that determines the bits of a study's results: the scenario (less output
+    locations), the dtype and the ``platform``."""
     relevant = {k: v for k, v in doc.items() if k != "output"}
     relevant["montecarlo"] = {k: v for k, v in doc["montecarlo"].items() if k != "dir"}
-    text = json.dumps({"config": relevant, "dtype": dtype_name}, sort_keys=True)
+    return {"config": relevant, "dtype": dtype_name, **platform}
+
+
+def fingerprint(doc: dict, dtype_name: str, platform: dict) -> str:
+    """SHA-256 of the study's ``identity``."""
+    text = json.dumps(identity(doc, dtype_name, platform), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+_RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "platform", "jaxquad_version", "config")
+
+
+def _read_record(path: Path, shown: str) -> dict:
+    """The ``study.json`` at ``path`` (of the directory ``shown``, for the messages), checked:
+    StudyDirError when it cannot be read, is not a study record or is from another version."""
+    try:
+        record = json.loads(path.read_text())
+    except OSError as err:
+        raise StudyDirError(f"{shown}: its study.json cannot be read ({err.strerror})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        record = None
+    version = record.get("jaxquad_version") if isinstance(record, dict) else None
+    if version is not None and version != __version__:
+        raise StudyDirError(
+            f"{shown}: holds a study of jaxquad {version} (this is {__version__}); rerun it into another directory"
+        )
+    if not isinstance(record, dict) or any(key not in record for key in _RECORD):
+        raise StudyDirError(
+            f"{shown}: its study.json is corrupt (not a study record); delete the directory or choose another one"
+        )
+    return record
+
+
 def read_study(study_dir) -> dict:
-    """The ``study.json`` of a study directory; StudyDirError when there is none."""
-    path = Path(study_dir) / "study.json"
+    """The ``study.json`` of a study directory; StudyDirError when there is none or it is not usable."""
+    path, shown = Path(study_dir) / "study.json", f"--study = {str(study_dir)!r}"
     if not path.is_file():
-        raise StudyDirError(f"--study = {str(study_dir)!r}: no study.json there (not a Monte Carlo study directory)")
-    return json.loads(path.read_text())
+        raise StudyDirError(f"{shown}: no study.json there (not a Monte Carlo study directory)")
+    return _read_record(path, shown)
 
 
 def sample_setup(study: dict, index: int, dtype) -> Setup:
@@ -72,32 +116,62 @@ def sample_setup(study: dict, index: int, dtype) -> Setup:
     return montecarlo.sample_setup(setup, dispersion.dispersions(doc, setup.gains), seed, index)
 
 
+def _checksum(columns: dict) -> str:
+    """SHA-256 of a chunk's columns: each name, dtype, shape and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(columns):
+        array = np.ascontiguousarray(columns[name])
+        digest.update(f"{name}:{array.dtype.str}:{array.shape}:".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+_CHUNK_KEYS = ("fingerprint", "chunk", "checksum")  # what a chunk file holds beside its columns
+
+
 class ChunkFiles:
     """The chunk store of a study directory (``montecarlo.ChunkStore``): ``chunks/chunk_NNNNNN.npz``
-    with the study's fingerprint; only the ``writer`` process saves."""
+    with the study's fingerprint, the chunk's number and a checksum of its columns (whose ``index``
+    are its samples); only the ``writer`` process saves. A file that is not the chunk asked for
+    (truncated, corrupt, another chunk's or another study's) is named on stderr and recomputed."""
 
-    def __init__(self, out_dir: Path, fingerprint: str, writer: bool):
+    def __init__(self, out_dir: Path, fingerprint: str, writer: bool, samples: int, chunk_size: int):
         self.out_dir, self.fingerprint, self.writer = out_dir, fingerprint, writer
+        self.samples, self.chunk_size = samples, chunk_size
 
     def _path(self, chunk: int) -> Path:
         return self.out_dir / "chunks" / f"chunk_{chunk:06d}.npz"
 
+    def _verified(self, path: Path, chunk: int) -> tuple:
+        """``(columns, None)`` of a chunk file that holds chunk ``chunk`` of this study, else ``(None, why not)``."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                columns = {name: data[name] for name in data.files}
+            found = {key: str(columns.pop(key)) for key in _CHUNK_KEYS}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+            return None, "truncated or corrupt (not a chunk file)"
+        if found["fingerprint"] != self.fingerprint:
+            return None, f"from another study (fingerprint {found['fingerprint'][:12]}, not {self.fingerprint[:12]})"
+        if found["checksum"] != _checksum(columns) or "index" not in columns:
+            return None, "corrupt (its contents do not match its checksum)"
+        expected = np.arange(chunk * self.chunk_size, min((chunk + 1) * self.chunk_size, self.samples))
+        if found["chunk"] != str(chunk) or not np.array_equal(columns["index"], expected):
+            return None, f"holds the samples of chunk {found['chunk']}, not of chunk {chunk}"
+        return columns, None
+
     def load(self, chunk: int) -> dict | None:
         path = self._path(chunk)
-        if not path.is_file():
+        if not path.exists():
             return None
-        with np.load(path, allow_pickle=False) as data:
-            columns = {name: data[name] for name in data.files}
-        if str(columns.pop("fingerprint")) != self.fingerprint:
-            raise StudyDirError(
-                f"{path}: this chunk belongs to another study (fingerprint differs); delete the directory "
-                "or choose another --out"
-            )
+        columns, problem = self._verified(path, chunk)
+        if problem is not None:
+            print(f"  {path}: {problem}; recomputing it", file=sys.stderr, flush=True)
         return columns
 
     def save(self, chunk: int, columns: dict) -> None:
         if self.writer:
-            io.write_npz(self._path(chunk), {**columns, "fingerprint": np.asarray(self.fingerprint)})
+            stamps = {"fingerprint": self.fingerprint, "chunk": str(chunk), "checksum": _checksum(columns)}
+            io.write_npz(self._path(chunk), {**columns, **{k: np.asarray(v) for k, v in stamps.items()}})
 
 
 def _prepare_directory(out_dir: Path, record: dict, writer: bool) -> None:
@@ -105,25 +179,30 @@ def _prepare_directory(out_dir: Path, record: dict, writer: bool) -> None:
     all of them stop together), or write it (the ``writer``)."""
     path = out_dir / "study.json"
     if path.is_file():
-        found = json.loads(path.read_text()).get("fingerprint")
-        if found != record["fingerprint"]:
+        found = _read_record(path, f"--out = {str(out_dir)!r}")
+        if found["fingerprint"] != record["fingerprint"]:
+            changed = differences(
+                identity(found["config"], found["dtype"], found["platform"]),
+                identity(record["config"], record["dtype"], record["platform"]),
+            )
             raise StudyDirError(
-                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed or dtype "
-                f"(fingerprint {str(found)[:12]} != {record['fingerprint'][:12]}); choose another "
-                "directory or delete it"
+                f"--out = {str(out_dir)!r}: holds a study of another configuration, seed, dtype or platform "
+                f"({changed}); choose another directory or delete it"
             )
     elif writer:
         io.write_json(path, record)
 
 
-class _ProgressPrinter:
+class ProgressPrinter:
     """A ``montecarlo`` progress callback: one line per chunk on stderr with the samples done, and
-    samples/s with the ETA once a compiled chunk has run."""
+    samples/s with the ETA once a compiled chunk has run; ``last`` is the latest ChunkDone (None before the first)."""
 
     def __init__(self):
         self.first, self.done, self.simulated, self.seconds = None, 0, 0, 0.0
+        self.last: montecarlo.ChunkDone | None = None
 
     def __call__(self, done: montecarlo.ChunkDone) -> None:
+        self.last = done
         count, self.done = done.done - self.done, done.done
         text = f"  chunk {done.chunk + 1}/{done.chunks}  {done.done}/{done.samples} samples"
         if done.loaded:
@@ -152,16 +231,24 @@ def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: 
 
 def resolved(doc: dict, dtype) -> tuple:
     """``(doc, setup, settings)``: the validated scenario with its effective chunk size, its Setup
-    and its ``[montecarlo]`` values; a study argument not accepted is a ScenarioError naming its key."""
+    and its ``[montecarlo]`` values; a study argument not accepted is a ScenarioError naming its key,
+    a study whose results would not fit in memory a TooLargeError (``app.memory``)."""
     scenario_lib.validate(doc)
     doc = copy.deepcopy(doc)
     settings = scenario_lib.values(doc, "montecarlo")
     setup = scenario_lib.build(doc, dtype)
     try:
         settings["chunk_size"] = montecarlo.chunk_size_for(settings["samples"], settings["chunk_size"])
-        montecarlo.record_steps(setup.config, settings["record_every"])
+        steps = montecarlo.record_steps(setup.config, settings["record_every"])
     except montecarlo.StudyError as err:
         raise scenario_lib.ScenarioError(f"montecarlo.{err}") from None
+    records = setup.config.n_steps // steps + 1
+    memory.check_fits(
+        f"the error series of the study ({settings['samples']} samples x {records} records)",
+        settings["samples"] * records * len(montecarlo.SERIES) * jnp.dtype(dtype).itemsize,
+        f"use fewer montecarlo.samples, a larger montecarlo.record_every (now {settings['record_every']!r}) or a "
+        "shorter integration.duration",
+    )
     doc.setdefault("montecarlo", {})["chunk_size"] = settings["chunk_size"]
     return doc, setup, settings
 
@@ -171,36 +258,40 @@ def open_store(out_dir, doc: dict, dtype_name: str) -> ChunkFiles:
     ``study.json``, or StudyDirError when the one there is of another study."""
     out_dir = Path(out_dir)
     settings = scenario_lib.values(doc, "montecarlo")
+    here = platform()
     record = {
-        "fingerprint": fingerprint(doc, dtype_name),
+        "fingerprint": fingerprint(doc, dtype_name, here),
         "samples": settings["samples"],
         "seed": settings["seed"],
         "chunk_size": settings["chunk_size"],
         "dtype": dtype_name,
+        "platform": here,
         "jaxquad_version": __version__,
         "config": doc,
     }
     writer = jax.process_index() == 0
     _prepare_directory(out_dir, record, writer)
-    return ChunkFiles(out_dir, record["fingerprint"], writer)
+    return ChunkFiles(out_dir, record["fingerprint"], writer, settings["samples"], settings["chunk_size"])
 
 
 def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:
     """The study with the scenario's name and the fingerprint (if kept in ``store``'s directory)
-    in its summary, as JSON values; writes the files of the module docstring there."""
+    in its summary, as JSON values (a statistic without a value, NaN or inf, as ``io.NOT_AVAILABLE``);
+    writes the files of the module docstring there."""
     name = doc.get("name", "paper")
     extra = {"scenario": name} if store is None else {"scenario": name, "fingerprint": store.fingerprint}
-    study = study._replace(summary=io.to_jsonable({**extra, **study.summary}))
+    study = study._replace(summary=io.available(io.to_jsonable({**extra, **study.summary})))
     if store is not None and store.writer:
         _write_outputs(store.out_dir, study, f"({name}, N = {len(study.columns['index'])})", figures)
     return study
 
 
-def run(doc: dict, out_dir=None, dtype=jnp.float64, progress: bool = False, figures: bool = True) -> montecarlo.Study:
+def run(doc: dict, out_dir=None, dtype=jnp.float64, progress=False, figures: bool = True) -> montecarlo.Study:
     """The Monte Carlo study of a scenario (its ``[montecarlo]`` section), kept in ``out_dir``
     (module docstring; None keeps everything in memory).
 
-    ``progress`` prints one line per chunk on stderr (process 0); ``figures`` writes the figures. Raises
+    ``progress``: True prints one line per chunk on stderr (a ProgressPrinter, on process 0), a
+    callable is called with each ``montecarlo.ChunkDone``; ``figures`` writes the figures. Raises
     ScenarioError (bad input) and StudyDirError (``out_dir`` holds another study) before anything
     is compiled. Returns the Study with its summary as JSON values (that of ``summary.json``).
     """
@@ -216,6 +307,6 @@ def run(doc: dict, out_dir=None, dtype=jnp.float64, progress: bool = False, figu
         rank_by=settings["rank_by"],
         worst=settings["worst"],
         store=store,
-        progress=_ProgressPrinter() if progress and jax.process_index() == 0 else None,
+        progress=(ProgressPrinter() if jax.process_index() == 0 else None) if progress is True else progress or None,
     )
     return finish(study, doc, store, figures)

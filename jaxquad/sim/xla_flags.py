@@ -17,8 +17,10 @@ and a notebook or script does the same::
     from jaxquad.sim import xla_flags
     xla_flags.configure()   # before the first JAX computation of the process
 
-Results do not depend on it: it changes how the loop is launched, not what it computes (the stored
-bit-for-bit metrics of ``tests/test_stored_metrics.py`` hold with and without it).
+It changes how the loop is compiled, not what it computes, yet the code generated for one kernel
+rounds differently in the last bit (the metrics of ``tests/test_stored_metrics.py`` agree to about
+1e-15 relative, not bit for bit). A result is reproducible bit for bit under the same flags, which is
+why a Monte Carlo study records ``in_force()`` in its fingerprint.
 """
 
 from __future__ import annotations

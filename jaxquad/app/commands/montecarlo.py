@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_set, error
+from jaxquad.app import failures
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
 
 __all__ = ["add_parser", "montecarlo"]
 
@@ -23,6 +25,7 @@ def add_parser(sub) -> None:
     mc.add_argument(
         "--out", type=Path, default=None, help="study directory (default: montecarlo.dir); rerunning into it resumes"
     )
+    add_overwrite(mc)
     mc.add_argument(
         "--chunk-size", type=int, default=None, help="samples per compiled batch (default: montecarlo.chunk_size)"
     )
@@ -73,6 +76,8 @@ def _join_processes(args) -> None:
 
 def _study_table(summary: dict) -> str:
     """Failure rate and, for the main metrics, median / p95 / max over the non-diverged samples."""
+    from jaxquad.app import io
+
     failed = summary["diverged"]
     low, high = failed["wilson95"]
     lines = [
@@ -82,7 +87,7 @@ def _study_table(summary: dict) -> str:
     ]
     for name in TABLE_METRICS:
         stats = summary["metrics"][name]
-        cells = ["-" if stats[k] is None else f"{stats[k]:.4g}" for k in ("median", "p95", "max")]
+        cells = [io.number(stats[k], ".4g") for k in ("median", "p95", "max")]
         lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells))
     worst = summary["worst"]
     lines.append(f"  worst by {worst['by']}: samples {', '.join(str(i) for i in worst['indices'])}")
@@ -98,13 +103,22 @@ def montecarlo(args) -> int:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={args.devices}".strip()
     if (message := _processes_error(args)) is not None:
         return error("montecarlo", message)
+    from jaxquad.app import run_dir
     from jaxquad.config import scenario as scenario_lib
 
     settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
     overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
     try:
         doc = scenario_lib.load(args.config, overrides)
-    except scenario_lib.ScenarioError as err:
+        out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
+        from jaxquad.app import study_dir
+
+        # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
+        run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
+        run_dir.prepare(
+            out_dir, "--out", "montecarlo", run_settings, overwrite=args.overwrite, resume=True, progress=("chunks",)
+        )
+    except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
 
     _join_processes(args)
@@ -113,10 +127,11 @@ def montecarlo(args) -> int:
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
-    from jaxquad.app import study_dir
-
     dtype = jnp.float64 if args.x64 else jnp.float32
-    out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
+    try:
+        study_dir.resolved(doc, dtype)  # the settings that need JAX (device count, dtype, sizes), before the header
+    except scenario_lib.ScenarioError as err:
+        return error("montecarlo", err)
     print(
         f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
@@ -124,12 +139,22 @@ def montecarlo(args) -> int:
         file=sys.stderr,
     )
     tic = time.perf_counter()
+    printer = study_dir.ProgressPrinter() if jax.process_index() == 0 else None  # process 0 reports
+    again = f"resume with: jaxquad {shlex.join(args.argv)}"
+
+    def progress(done) -> None:
+        if printer is not None:
+            printer(done)
+        failures.note(f"after chunk {done.chunk + 1} of {done.chunks}; {again}")
+
+    failures.note(f"before its first chunk; {again}")
     try:
-        study = study_dir.run(doc, out_dir, dtype, progress=True)
+        study = study_dir.run(doc, out_dir, dtype, progress=progress)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", err)
     if jax.process_index() != 0:
         return 0  # process 0 prints the results and writes the files
+    run_dir.finished(out_dir)
     print(_study_table(study.summary))
     print(
         f"  done in {time.perf_counter() - tic:.1f} s; wrote {out_dir}/summary.json, samples.npz, samples.csv, "

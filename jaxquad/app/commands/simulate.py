@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
 
 __all__ = ["add_parser", "simulate"]
 
@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
         "--gains", type=Path, default=None, help="a gains file (jaxquad tune's gains.toml) laid over the scenario"
     )
     sim.add_argument("--out", type=Path, default=None, help="output directory (default: output.dir)")
+    add_overwrite(sim)
     sim.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     sim.add_argument(
         "--study",
@@ -52,12 +53,12 @@ def _progress_printer(total_steps: int, step_seconds: float, stream=sys.stderr):
 
 
 def _metrics_table(metrics: dict) -> str:
+    from jaxquad.app import io
+
     def fmt(value):
         if isinstance(value, list):
             return "(" + ", ".join(fmt(v) for v in value) + ")"
-        if isinstance(value, bool) or value is None:
-            return str(value)
-        return f"{value:.4g}"
+        return str(value) if isinstance(value, bool) else io.number(value, ".4g")
 
     width = max(len(k) for k in metrics)
     return "\n".join(f"  {k.ljust(width)}  {fmt(v)}" for k, v in metrics.items())
@@ -84,18 +85,45 @@ def _scenario_and_precision(args):
     return study["config"], study["dtype"] == "float64", study
 
 
-def _run(setup, progress):
-    """The compiled rollout of ``setup`` and its result: ``(result, compile_seconds, run_seconds)``."""
+def _check_size(lowered, config) -> None:
+    """TooLargeError (``app.memory``) when the logged trajectory of the traced rollout would not fit in memory."""
+    import jax
+
+    from jaxquad.app import memory
+
+    trajectory = lowered.out_info.trajectory
+    if trajectory is not None:
+        nbytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(trajectory))
+        memory.check_fits(
+            f"the logged trajectory ({config.n_steps // config.log_every} records)",
+            nbytes,
+            f"raise output.log_every (now {config.log_every}) or shorten integration.duration",
+        )
+
+
+def _lowered(setup, progress):
+    """The traced rollout of ``setup`` (``jax.stages.Lowered``); TooLargeError when its trajectory
+    would not fit in memory."""
     import jax
 
     from jaxquad.sim.rollout import rollout
 
     config = setup.config
     run = jax.jit(lambda g, p, r, x: rollout(setup.controller, config, g, p, r, x, progress=progress))
+    lowered = run.lower(setup.gains, setup.plant, setup.reference, setup.x0)
+    _check_size(lowered, config)
+    return lowered
+
+
+def _run(setup, lowered, progress):
+    """The compiled rollout and its result: ``(result, compile_seconds, run_seconds)``."""
+    import jax
+
+    config = setup.config
     arguments = (setup.gains, setup.plant, setup.reference, setup.x0)
     print("  compiling ...", file=sys.stderr)
     tic = time.perf_counter()
-    compiled = run.lower(*arguments).compile()
+    compiled = lowered.compile()
     compile_seconds = time.perf_counter() - tic
     tic = time.perf_counter()
     result = jax.block_until_ready(compiled(*arguments))
@@ -125,12 +153,18 @@ def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
 
 def simulate(args) -> int:
     """Run ``jaxquad simulate`` (``jaxquad.app.cli``); returns the exit code."""
-    from jaxquad.app import study_dir
+    from jaxquad.app import run_dir, study_dir
     from jaxquad.config import scenario as scenario_lib
 
     try:
         doc, x64, study = _scenario_and_precision(args)
-    except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
+        default_dir = args.study / f"sample_{args.sample}" if study else scenario_lib.values(doc, "output")["dir"]
+        out_dir = Path(args.out or default_dir)
+        settings = run_dir.settings_of(doc, dtype_name(x64))
+        if study is not None:
+            settings["study"] = {"dir": str(args.study.resolve()), "sample": args.sample}
+        run_dir.prepare(out_dir, "--out", "simulate", settings, overwrite=args.overwrite)
+    except (scenario_lib.ScenarioError, study_dir.StudyDirError, run_dir.RunDirError) as err:
         return error("simulate", err)
 
     import jax
@@ -143,21 +177,26 @@ def simulate(args) -> int:
 
     dtype = jnp.float64 if x64 else jnp.float32
     name = doc.get("name", "paper")
-    if study is None:
-        setup, default_dir = scenario_lib.build(doc, dtype), scenario_lib.values(doc, "output")["dir"]
-    else:
-        setup, default_dir = study_dir.sample_setup(study, args.sample, dtype), args.study / f"sample_{args.sample}"
+    try:
+        setup = scenario_lib.build(doc, dtype) if study is None else study_dir.sample_setup(study, args.sample, dtype)
+    except scenario_lib.ScenarioError as err:
+        return error("simulate", err)
+    if study is not None:
         name = f"{name}, sample {args.sample}"
-    out_dir = Path(args.out or default_dir)
     config = setup.config
+    progress = _progress_printer(config.n_steps, config.step)
+    try:
+        lowered = _lowered(setup, progress)
+    except scenario_lib.ScenarioError as err:  # a TooLargeError
+        return error("simulate", err)
     print(
         f"jaxquad simulate: scenario {name!r}, {config.duration:g} s, "
         f"{config.n_steps} steps of {config.step:g} s ({config.integrator}, {config.mode}), "
         f"{jnp.dtype(dtype).name}",
         file=sys.stderr,
     )
-    result, compile_seconds, run_seconds = _run(setup, _progress_printer(config.n_steps, config.step))
-    metrics = io.to_jsonable(metrics_lib.named_arrays(result.metrics))
+    result, compile_seconds, run_seconds = _run(setup, lowered, progress)
+    metrics = io.available(io.to_jsonable(metrics_lib.named_arrays(result.metrics)))
     summary = {
         "scenario": name,
         "dtype": jnp.dtype(dtype).name,
@@ -168,8 +207,9 @@ def simulate(args) -> int:
     if study is not None:
         summary["study"] = {"dir": str(args.study), "sample": args.sample, "seed": study["seed"]}
     written = _write(result, doc, out_dir, name, summary)
+    run_dir.finished(out_dir)
     print(_metrics_table(metrics))
     if metrics["diverged"]:
-        print(f"  DIVERGED at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
+        print(f"  diverged at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
     print("  wrote " + ", ".join(str(p) for p in written), file=sys.stderr)
     return 0

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import shlex
 import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_set, error
+from jaxquad.app import failures
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
 
 __all__ = ["add_parser", "tune"]
 
@@ -17,6 +19,7 @@ def add_parser(sub) -> None:
     add_set(tn, "--set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
     tn.add_argument("--out", type=Path, default=None, help="output directory (default: tune.dir)")
     tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
+    add_overwrite(tn)
     tn.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     tn.add_argument(
         "--no-evaluate", action="store_true", help="skip the final before/after validation studies and figures"
@@ -26,8 +29,12 @@ def add_parser(sub) -> None:
 
 def _tune_printer(iterations: int, stream=sys.stderr):
     """A ``progress(record)`` callback of ``tune.tune``: iteration, loss, gradient norm, validation
-    and ETA, one line per iteration."""
+    and ETA, one line per iteration, and each warning (``app.tune_warnings``) when it first holds."""
+    from jaxquad.app import tune_warnings
+
     first: dict = {}
+    history: list = []
+    warned: set = set()
 
     def report(record):
         first.setdefault("start", (record["iteration"] - 1, record["seconds"]))
@@ -45,6 +52,11 @@ def _tune_printer(iterations: int, stream=sys.stderr):
                 f"\n    validation: loss {val['loss']:.5g}  position RMS (window) {val['pos_rms_window']:.4g} m  "
                 f"diverged {val['diverged']}"
             )
+        history.append(record)
+        for text in tune_warnings.warnings(history):
+            if text not in warned:
+                warned.add(text)
+                line += f"\n    warning: {text}"
         print(line, file=stream, flush=True)
 
     return report
@@ -52,6 +64,8 @@ def _tune_printer(iterations: int, stream=sys.stderr):
 
 def _report_table(report: dict) -> str:
     """The before/after validation table of ``jaxquad tune``'s report."""
+    from jaxquad.app import io
+
     rows = report["validation"]
     names = list(rows)
     metrics = [m for m in rows[names[0]] if m != "samples"]
@@ -61,8 +75,8 @@ def _report_table(report: dict) -> str:
         lines.append(
             "  "
             + metric.ljust(20)
-            + "".join(f"{rows[n][metric]:16.5g}" for n in names)
-            + (f"{ratio:15.3f}" if ratio is not None else "".rjust(15))
+            + "".join(io.number(rows[n][metric], ".5g").rjust(16) for n in names)
+            + (io.number(ratio, ".3f").rjust(15) if ratio is not None else "".rjust(15))
         )
     return "\n".join(lines)
 
@@ -81,15 +95,25 @@ def tune(args) -> int:
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
-    from jaxquad.app import tune_study
+    from jaxquad.app import run_dir, tune_study
     from jaxquad.studies import tuning as tune
 
     dtype = jnp.float64 if args.x64 else jnp.float32
+    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     try:
         tune_study.check(doc)
-    except (scenario_lib.ScenarioError, tune.TuneError) as err:
+        run_dir.prepare(
+            out_dir,
+            "--out",
+            "tune",
+            run_dir.settings_of(doc, jnp.dtype(dtype).name),
+            overwrite=args.overwrite,
+            resume=args.resume,
+            progress=(tune_study.CHECKPOINT,),
+            again="pass --resume to continue it or --overwrite to start again",
+        )
+    except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
-    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     iterations = scenario_lib.values(doc, "tune")["iterations"]
     print(
         f"jaxquad tune: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, into {out_dir}"
@@ -98,14 +122,19 @@ def tune(args) -> int:
     )
     print("  compiling the gradient (the first iteration includes it) ...", file=sys.stderr)
     tic = time.perf_counter()
+    resumed = args.argv + ([] if args.resume else ["--resume"])
+    failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")
     try:
         report = tune_study.run(
             doc, out_dir, dtype, resume=args.resume, progress=_tune_printer(iterations), evaluate=not args.no_evaluate
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
+    run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))
+    for text in report["warnings"]:
+        print(f"  warning: {text}", file=sys.stderr)
     print(
         f"  done in {time.perf_counter() - tic:.1f} s; best validated iteration {report['best_iteration']}; wrote "
         f"{out_dir}/gains.toml, history.json, report.json"
