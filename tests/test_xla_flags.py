@@ -11,11 +11,13 @@ import pytest
 from jaxquad.sim import xla_flags
 
 OPTION = "xla_cpu_small_while_loop_byte_threshold"
-# Whether XLA:CPU compiles a time loop with an 800 kB carry (10⁵ samples' states) as one small call.
+# Whether XLA:CPU compiles a time loop with a 40 kB carry (one sample's states, 10⁴ floats) as one
+# small call, and one with a 4 MB carry (a large batch) as separate kernels.
 PROBE = """
 import jax, jax.numpy as jnp
 scan = lambda x: jax.lax.scan(lambda c, _: (jnp.sin(c) + 1.0, None), x, None, length=9)[0]
-hoisted = 'xla_cpu_small_call="true"' in jax.jit(scan).lower(jnp.ones(10**5)).compile().as_text()
+small_call = lambda n: 'xla_cpu_small_call="true"' in jax.jit(scan).lower(jnp.ones(n)).compile().as_text()
+hoisted = small_call(10**4) and not small_call(10**6)
 """
 
 
@@ -33,7 +35,7 @@ def test_merge_keeps_the_users_flags_and_options():
     merged = xla_flags.with_options("--xla_force_host_platform_device_count=2 --xla_backend_extra_options=a=1,b=2")
     assert merged.split() == [
         "--xla_force_host_platform_device_count=2",
-        f"--xla_backend_extra_options={OPTION}={2**30},a=1,b=2",
+        f"--xla_backend_extra_options={OPTION}={2**18},a=1,b=2",
     ]
 
 
@@ -46,7 +48,7 @@ def test_a_value_the_user_set_wins():
 def test_configure_sets_an_empty_environment():
     env: dict[str, str] = {}
     xla_flags.configure(env)
-    assert env == {"XLA_FLAGS": f"--xla_backend_extra_options={OPTION}={2**30}"}
+    assert env == {"XLA_FLAGS": f"--xla_backend_extra_options={OPTION}={2**18}"}
 
 
 def test_in_force_in_this_process():

@@ -2,12 +2,18 @@
 
 A rollout is one ``lax.scan`` over 10⁴–10⁵ small steps. By default XLA:CPU runs each step as a
 sequence of separately launched kernels (thunks), so a single sample is launch-bound. Raising
-XLA:CPU's *small while loop* threshold compiles the whole time loop into one kernel:
+XLA:CPU's *small while loop* threshold compiles a time loop whose buffers stay below it into one
+kernel:
 
-    xla_cpu_small_while_loop_byte_threshold = 2³⁰  (a loop whose buffers total less is one kernel)
+    xla_cpu_small_while_loop_byte_threshold = 2¹⁸ (256 KiB: one sample, or a batch of up to about 16
+    samples in float32, 8 in float64)
 
-On the 2-core machine of ``docs/performance.md`` (jaxlib 0.10.2) this makes the default 100 s run
-several times faster; ``benchmarks/`` measures it. The option is an XLA *backend extra option*, which
+On the 2-core machine of ``docs/performance.md`` (jax and jaxlib 0.10.2) this makes the default 100 s
+run about 10× faster (``benchmarks/simulate.py``). Larger batches keep XLA's own kernels, which
+vectorise across the batch: hoisted into one kernel, a batch of 1024 ran at 0.54× the speed and
+compiled 2× slower.
+
+The option is an XLA *backend extra option*, which
 jaxlib does not accept per compilation (``jax.jit(..., compiler_options=...)`` refuses map-valued
 options), so it goes into the ``XLA_FLAGS`` environment variable, which XLA reads once, when JAX
 starts its first backend. ``configure()`` adds it there, keeping every flag the user set (a value
@@ -30,7 +36,7 @@ from collections.abc import MutableMapping
 
 __all__ = ["BACKEND_OPTIONS", "BackendStartedError", "configure", "in_force"]
 
-BACKEND_OPTIONS = {"xla_cpu_small_while_loop_byte_threshold": str(2**30)}
+BACKEND_OPTIONS = {"xla_cpu_small_while_loop_byte_threshold": str(2**18)}
 _EXTRA = "--xla_backend_extra_options="
 
 
