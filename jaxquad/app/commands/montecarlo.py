@@ -113,6 +113,7 @@ def montecarlo(args) -> int:
         out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
         from jaxquad.app import study_dir
 
+        _join_processes(args)  # before study_dir.platform() starts JAX's backend
         # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
         run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
         run_dir.prepare(
@@ -121,7 +122,6 @@ def montecarlo(args) -> int:
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
 
-    _join_processes(args)
     import jax
 
     jax.config.update("jax_enable_x64", bool(args.x64))
