@@ -82,9 +82,8 @@ class DesiredAttitude(NamedTuple):
 
 def _position_loop(vehicle, options: CascadeOptions, gains: CascadeGains, y, ref, t):
     """Q_d of the position loop at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux."""
-    pos, vel, psi_hat, _, _ = y
     opts = options.position
-    law = lambda r: qabc.virtual_control(gains.position, psi_hat, pos - r.pos, vel, r.vel, r.acc, opts.law)
+    law = lambda r: qabc.virtual_control_at(gains.position, opts.law, y, r)
     target, vel_err = thrust_vector(vehicle, opts, law, ref, t, opts.attitude_command)
     return target.quat_des, (target.thrust, vel_err, target.pos_des, target.guard)
 
@@ -94,11 +93,7 @@ def staged_position_loop(vehicle, options: qabc.PositionOptions, gains: qabc.Pos
     by ``feedforward.staged``, for the command ``command(F, ψ_d) -> (c, (ℑ, F after the guard, guard))``
     of F before the guard (``limited_command`` or one built on it); the other arguments as
     ``desired_attitude``."""
-
-    def law(y, r):
-        pos, vel, psi_hat, _, _ = y
-        return qabc.virtual_control(gains, psi_hat, pos - r.pos, vel, r.vel, r.acc, options.law)
-
+    law = lambda y, r: qabc.virtual_control_at(gains, options.law, y, r)
     field = lambda y, command_aux, vel_err: qabc.nominal_rates(vehicle, gains, y, command_aux[0], vel_err)
     motions = reference_motions(ref, t)
     c, c_dot, c_ddot, ((thrust, _, guard), vel_err) = feedforward.staged(

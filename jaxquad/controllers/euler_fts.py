@@ -117,9 +117,8 @@ def _angles(vehicle, accel, yaw) -> Vector3:
 
 def _desired_angles(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, ref, t):
     """η_d at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux (module docstring)."""
-    pos, vel, psi_hat, _, _ = y
     opts = options.position
-    law = lambda r: qabc.virtual_control(gains.position, psi_hat, pos - r.pos, vel, r.vel, r.acc, opts.law)
+    law = lambda r: qabc.virtual_control_at(gains.position, opts.law, y, r)
     target, vel_err = thrust_vector(vehicle, opts, law, ref, t)  # ℑ = m0 ‖g e3 − F‖; Q_d unused
     eta_des = _angles(vehicle, target.accel, target.yaw)
     return eta_des, (target.thrust, vel_err, target.pos_des, target.guard)

@@ -41,6 +41,7 @@ __all__ = [
     "nominal_rates",
     "psi_hat_rate",
     "virtual_control",
+    "virtual_control_at",
 ]
 
 OUTER_LAWS = ("backstepping", "paper")
@@ -116,6 +117,13 @@ def virtual_control(gains: PositionGains, psi_hat, pos_err, vel, ref_vel, ref_ac
     else:
         raise ValueError(f"law = {law!r}: accepted values are {', '.join(OUTER_LAWS)}")
     return accel, vel_err
+
+
+def virtual_control_at(gains: PositionGains, law, y, motion):
+    """``virtual_control`` at the controller's view ``y = (p, v, ψ̂, Q, ω)`` and the reference motion
+    ``motion`` (p_d, ṗ_d, p̈_d: Vector3s ``pos``, ``vel``, ``acc`` in {I}); ``law`` one of ``OUTER_LAWS``."""
+    pos, vel, psi_hat, _, _ = y
+    return virtual_control(gains, psi_hat, pos - motion.pos, vel, motion.vel, motion.acc, law)
 
 
 def limit_virtual_control(accel, gravity, max_tilt, vertical_margin):
