@@ -42,7 +42,8 @@ def _random_states(setup, count, seed):
         pos = trajectories.position(setup.reference, t) + components(rng.uniform(-2.0, 2.0, 3))
         q = quat.from_axis_angle(components(rng.normal(size=3)), jnp.asarray(rng.uniform(0.0, 1.0)))
         x = PlantState(pos, components(rng.uniform(-1.0, 1.0, 3)), q, components(rng.uniform(-0.5, 0.5, 3)))
-        yield t, x, euler_fts.EulerFTSState(components(rng.uniform(1.0, 4.0, 3)), components(rng.uniform(0.2, 2.0, 3)))
+        psi_hat, k_hat = components(rng.uniform(1.0, 4.0, 3)), components(rng.uniform(0.2, 2.0, 3))
+        yield t, x, euler_fts.EulerFTSState(psi_hat, k_hat, setup.plant.vehicle.mass)
 
 
 def test_sliding_variable_obeys_its_reaching_law(nominal_setup):

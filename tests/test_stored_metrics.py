@@ -34,6 +34,7 @@ RTOL = 1e-10  # over a 2 s closed-loop run (measured: below 1e-14)
 def _with_stored_names(metrics: dict) -> dict:
     """``metrics`` (``metrics.named_arrays``) under the names of the stored run (module docstring)."""
     estimates = [metrics.pop(name) for name in list(metrics) if name.startswith("estimates_final.")]
+    estimates = [e for e in estimates if np.shape(e) == (3,)]  # the stored run predates m̂ (a scalar)
     estimates += [np.zeros(3)] * (2 - len(estimates))
     metrics["psi_hat_final"], metrics["Lambda_hat_final"] = estimates
     metrics["s_bar_flip_rate"] = metrics.pop("surface_flip_rate")

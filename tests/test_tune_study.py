@@ -67,7 +67,7 @@ def test_a_study_without_tuned_gains_is_refused():
     with pytest.raises(
         tune.TuneError,
         match=r"^tune.bounds = \{'kp': \[1.0, 2.0\]\}: expected at least one tuned gain "
-        r"of controller.kind = 'qabc_qasmc'; accepted: theta, eta, psi_hat0, ",
+        r"of controller.kind = 'qabc_qasmc'; accepted: theta, eta, psi_hat0, gamma_m, ",
     ):
         tune_study.check(scenario.load(None, ["tune.bounds.kp=[1.0, 2.0]"]))
 

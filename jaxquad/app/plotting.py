@@ -104,7 +104,8 @@ def input_figure(traj: dict, title: str = ""):
 
 def adaptation_figure(traj: dict, title: str = ""):
     """The controller's adaptive estimates, one panel per ``estimates.*`` entry of ``traj`` (the
-    cascade's psi_hat and Lambda_hat, the Euler FTSMC's psi_hat and k_hat, the PID's integral)."""
+    cascade's psi_hat, Lambda_hat and mass_hat, the Euler FTSMC's psi_hat, k_hat and mass_hat, the PID's
+    integral)."""
     names = [key for key in traj if key.startswith("estimates.")]
     rows = max(len(names), 1)
     fig, axes = _subplots(rows, 1, figsize=(10, 3 * rows), sharex=True, squeeze=False)
@@ -113,7 +114,7 @@ def adaptation_figure(traj: dict, title: str = ""):
         label = key.removeprefix("estimates.")
         values = np.reshape(traj[key], (len(traj["t"]), -1))
         for i in range(values.shape[1]):
-            ax.plot(traj["t"], values[:, i], label=f"{label}_{i + 1}")
+            ax.plot(traj["t"], values[:, i], label=f"{label}_{i + 1}" if values.shape[1] > 1 else label)
         ax.set_ylabel(label)
         ax.legend(loc="lower right")
     if not names:

@@ -32,7 +32,7 @@ __all__ = ["LAWS", "LAW_SECTIONS", "TUNABLE", "Law", "tables", "tunable"]
 # Gains that `[tune.bounds]` can name (unique across laws) -> the section of their scenario key: a key
 # given there is tuned within [low, high] (high may be inf), when it is a gain of the scenario's controller.kind.
 TUNABLE = {
-    **dict.fromkeys(("theta", "eta", "psi_hat0"), "controller.position"),
+    **dict.fromkeys(("theta", "eta", "psi_hat0", "gamma_m"), "controller.position"),
     **dict.fromkeys(("gamma1", "mu1", "lambda", "Lambda_hat0", "eps", "phi", "power"), "controller.attitude"),
     **dict.fromkeys(("alpha", "beta", "gamma", "k_s", "rho", "k_hat0", "width", "threshold"), "controller.euler"),
     **dict.fromkeys(("k_x", "k_v", "k_R", "k_omega"), "controller.se3"),
@@ -64,10 +64,17 @@ def _guard(section: dict) -> dict:
 def _position(values, dtype):
     pos = values("controller.position")
     gains = qabc.PositionGains(
-        theta=_vec(pos["theta"], dtype), eta=_vec(pos["eta"], dtype), psi_hat0=_vec(pos["psi_hat0"], dtype)
+        theta=_vec(pos["theta"], dtype),
+        eta=_vec(pos["eta"], dtype),
+        psi_hat0=_vec(pos["psi_hat0"], dtype),
+        gamma_m=jnp.asarray(pos["gamma_m"], dtype),
     )
     options = qabc.PositionOptions(
-        law=pos["law"], attitude_command=pos["attitude_command"], feedforward=pos["feedforward"], **_guard(pos)
+        law=pos["law"],
+        attitude_command=pos["attitude_command"],
+        feedforward=pos["feedforward"],
+        adapt_mass=pos["gamma_m"] > 0.0,  # γm = 0 is the paper's loop, bit for bit
+        **_guard(pos),
     )
     return gains, options
 

@@ -105,7 +105,7 @@ DISPERSED = {
     },
     "disturbance.force": _disturbance_parameters("force", "N", "{I}"),
     "disturbance.torque": _disturbance_parameters("torque", "N m", "{B}"),
-    "controller.position": _gains("controller.position", ("theta", "eta", "psi_hat0")),
+    "controller.position": _gains("controller.position", ("theta", "eta", "psi_hat0", "gamma_m")),
     "controller.attitude": _gains("controller.attitude", ("gamma1", "mu1", "lambda", "Lambda_hat0")),
     "controller.euler": _gains("controller.euler"),
     "controller.se3": _gains("controller.se3"),

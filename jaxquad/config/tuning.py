@@ -195,10 +195,16 @@ def check(doc: dict) -> None:
             f"tune.phi_start = {settings.phi_start!r}: controller.kind = {_kind(doc)!r} has no "
             "switching width to anneal; expected none"
         )
+    given = _given_bounds(doc)
+    if "gamma_m" in given and scenario_lib.values(doc, "controller.position")["gamma_m"] == 0.0:
+        raise tune.TuneError(
+            f"tune.bounds.gamma_m = {given['gamma_m']!r}: controller.position.gamma_m = 0 builds the loop without "
+            "mass adaptation; expected a starting controller.position.gamma_m > 0 to tune it from"
+        )
     training_document(doc)
     validation_document(doc)
     gains = scenario_lib.build(doc, jax.dtypes.canonicalize_dtype(jnp.float64)).gains
-    tune.check_bounds(gains, bounds_of(doc, gains), [f"tune.bounds.{name}" for name in _given_bounds(doc)])
+    tune.check_bounds(gains, bounds_of(doc, gains), [f"tune.bounds.{name}" for name in given])
 
 
 def problem(doc: dict, dtype=jnp.float32) -> tune.Problem:

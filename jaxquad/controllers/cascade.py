@@ -49,10 +49,12 @@ class CascadeGains(NamedTuple):
 
 
 class CascadeState(NamedTuple):
-    """Adaptive estimates (Vector3s): ``psi_hat`` ψ̂ [1/s] and ``Lambda_hat`` Λ̂ [N m]."""
+    """Adaptive estimates: ``psi_hat`` ψ̂ [1/s] and ``Lambda_hat`` Λ̂ [N m] (Vector3s), ``mass_hat`` m̂ ()
+    [kg] (``qabc.mass_hat_rate``; m0 throughout when γm = 0)."""
 
     psi_hat: Vector3
     Lambda_hat: Vector3
+    mass_hat: jnp.ndarray
 
 
 @dataclass(frozen=True)
@@ -133,15 +135,19 @@ def desired_attitude(
 def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controller:
     """QABC + QASMC for the nominal ``vehicle`` (a Vehicle; only m0, J0 and g are used).
 
-    Returns ``Controller(init, step)``; the state is CascadeState (ψ̂, Λ̂).
+    Returns ``Controller(init, step)``; the state is CascadeState (ψ̂, Λ̂, m̂). The position loop makes
+    the thrust with the mass estimate m̂ in place of m0 (``qabc``'s mass adaptation).
     """
 
     def init(gains: CascadeGains) -> CascadeState:
-        return CascadeState(psi_hat=gains.position.psi_hat0, Lambda_hat=gains.attitude.Lambda_hat0)
+        return CascadeState(
+            psi_hat=gains.position.psi_hat0, Lambda_hat=gains.attitude.Lambda_hat0, mass_hat=vehicle.mass
+        )
 
     def step(gains: CascadeGains, state: CascadeState, x, ref, t):
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
-        des = desired_attitude(vehicle, options, gains, y, ref, t)
+        believed = qabc.believed_vehicle(options.position, vehicle, state.mass_hat)
+        des = desired_attitude(believed, options, gains, y, ref, t)
         torque, Lambda_rate, s_bar = qasmc.attitude_torque(
             gains.attitude,
             options.attitude,
@@ -153,7 +159,18 @@ def qabc_qasmc(vehicle, options: CascadeOptions = CascadeOptions()) -> Controlle
             des.omega_des,
             des.omega_des_dot,
         )
-        rate = CascadeState(psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate)
+        mass_rate = qabc.mass_hat_rate(
+            options.position,
+            gains.position,
+            state.mass_hat,
+            vehicle.mass,
+            des.thrust / believed.mass,
+            des.vel_err,
+            x.quat,
+        )
+        rate = CascadeState(
+            psi_hat=qabc.psi_hat_rate(gains.position, des.vel_err), Lambda_hat=Lambda_rate, mass_hat=mass_rate
+        )
         diagnostics = Diagnostics(
             pos_des=des.pos_des, quat_des=des.quat_des, omega_des=des.omega_des, surface=s_bar, guard=des.guard
         )

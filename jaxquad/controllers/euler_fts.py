@@ -93,10 +93,12 @@ class EulerFTSGains(NamedTuple):
 
 
 class EulerFTSState(NamedTuple):
-    """Adaptive estimates (Vector3s): ``psi_hat`` ψ̂ [1/s] and ``k_hat`` k̂ [rad/s²]."""
+    """Adaptive estimates: ``psi_hat`` ψ̂ [1/s] and ``k_hat`` k̂ [rad/s²] (Vector3s), ``mass_hat`` m̂ () [kg]
+    (``qabc.mass_hat_rate``; m0 throughout when γm = 0)."""
 
     psi_hat: Vector3
     k_hat: Vector3
+    mass_hat: jnp.ndarray
 
 
 @dataclass(frozen=True)
@@ -185,15 +187,16 @@ def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, ome
 
 def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controller:
     """``Controller(init, step)``: QABC + Euler FTSMC for the nominal ``vehicle`` (m0, J0, g); the state
-    is EulerFTSState (ψ̂, k̂)."""
+    is EulerFTSState (ψ̂, k̂, m̂); the thrust uses the mass estimate m̂ as the cascade does."""
 
     def init(gains: EulerFTSGains) -> EulerFTSState:
-        return EulerFTSState(psi_hat=gains.position.psi_hat0, k_hat=gains.attitude.k_hat0)
+        return EulerFTSState(psi_hat=gains.position.psi_hat0, k_hat=gains.attitude.k_hat0, mass_hat=vehicle.mass)
 
     def step(gains: EulerFTSGains, state: EulerFTSState, x, ref, t):
         y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
+        believed = qabc.believed_vehicle(options.position, vehicle, state.mass_hat)
         eta_des, eta_des_dot, eta_des_ddot, (thrust, vel_err, pos_des, guard) = desired_euler(
-            vehicle, options, gains, y, ref, t
+            believed, options, gains, y, ref, t
         )
         torque, k_hat_rate, surface = attitude_torque(
             gains.attitude,
@@ -206,7 +209,10 @@ def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controll
             eta_des_dot,
             eta_des_ddot,
         )
-        rate = EulerFTSState(psi_hat=qabc.psi_hat_rate(gains.position, vel_err), k_hat=k_hat_rate)
+        mass_rate = qabc.mass_hat_rate(
+            options.position, gains.position, state.mass_hat, vehicle.mass, thrust / believed.mass, vel_err, x.quat
+        )
+        rate = EulerFTSState(psi_hat=qabc.psi_hat_rate(gains.position, vel_err), k_hat=k_hat_rate, mass_hat=mass_rate)
         diagnostics = Diagnostics(
             pos_des=pos_des,
             quat_des=euler.to_quaternion(eta_des),

@@ -13,6 +13,13 @@ The virtual acceleration F becomes a thrust and a desired attitude (D10, D11):
 
 so that ``g e3 − (ℑ/m0) R(Q_d) e3 = F`` exactly. Singularity guard (D12): before the map, Fz
 is capped at g − δ and the commanded tilt at ``max_tilt``, so ℑ ≥ m0 δ > 0 and q0d ≥ cos(max_tilt/2).
+
+Mass adaptation (not in the paper; equations.md section 5, D31), with γm = 0 the paper's law:
+
+    m̂̇ = γm ‖g e3 − F‖ ṽᵀ R(Q) e3,   m̂ ∈ [½ m0, 2 m0] (projection),   ℑ = m̂ ‖g e3 − F‖
+
+With V_m = (m − m̂)²/(2 γm m), V̇_m cancels the thrust error's term ṽᵀ (1 − m̂/m) ‖g e3 − F‖ R e3 in
+the velocity-error dynamics. The attitude command does not depend on m̂, only the thrust does.
 """
 
 from __future__ import annotations
@@ -36,7 +43,9 @@ __all__ = [
     "PositionGains",
     "PositionOptions",
     "attitude_command",
+    "believed_vehicle",
     "limit_virtual_control",
+    "mass_hat_rate",
     "nominal_field",
     "nominal_rates",
     "psi_hat_rate",
@@ -55,11 +64,13 @@ class PositionGains(NamedTuple):
         theta: backstepping gains θ [1/s].
         eta: adaptation rates η of ψ̂ [1/m²·s].
         psi_hat0: initial adaptive gain ψ̂(0) [1/s].
+        gamma_m: () mass adaptation rate γm [kg s²/m²] (0: none, the paper's law; D31).
     """
 
     theta: Vector3
     eta: Vector3
     psi_hat0: Vector3
+    gamma_m: jnp.ndarray
 
 
 @dataclass(frozen=True)
@@ -82,6 +93,8 @@ class PositionOptions:
         vertical_margin: δ, F_z is kept below g − δ [m/s²].
         feedforward: how the cascade takes the derivatives of its command, one of
             ``feedforward.METHODS``: ``"staged"`` (stage by stage) or ``"nested_jvp"`` (the oracle).
+        adapt_mass: whether the thrust uses the mass estimate m̂ (module docstring, D31); off, m̂ stays
+            m0 and the loop is the paper's, bit for bit.
     """
 
     law: str = "backstepping"
@@ -89,6 +102,7 @@ class PositionOptions:
     max_tilt: float = 1.3962634015954636  # 80 deg
     vertical_margin: float = 0.5
     feedforward: str = "staged"
+    adapt_mass: bool = False
 
     def __post_init__(self):
         if self.feedforward not in feedforward_methods.METHODS:
@@ -187,6 +201,40 @@ def nominal_rates(vehicle, gains: PositionGains, y, thrust, vel_err, omega_dot=N
     accel = translational_acceleration(q, thrust, vehicle.mass, vehicle.gravity)  # the plant's, with m0
     rate = omega.map(jnp.zeros_like) if omega_dot is None else omega_dot
     return (vel, accel, psi_hat_rate(gains, vel_err), quat.kinematics(q, omega), rate)
+
+
+MASS_RANGE = (0.5, 2.0)  # the projection's bounds on m̂, as multiples of m0
+
+
+def believed_vehicle(options: PositionOptions, vehicle, mass_hat):
+    """The Vehicle the position loop makes its thrust for: m0 replaced by m̂ () [kg], clipped to
+    ``MASS_RANGE`` · m0 (an RK4 stage may overstep the bound by O(dt)), where ``options.adapt_mass``;
+    else ``vehicle`` itself."""
+    if not options.adapt_mass:
+        return vehicle
+    low, high = MASS_RANGE[0] * vehicle.mass, MASS_RANGE[1] * vehicle.mass
+    return vehicle._replace(mass=jnp.clip(mass_hat, low, high))
+
+
+def mass_hat_rate(options: PositionOptions, gains: PositionGains, mass_hat, nominal_mass, specific_thrust, vel_err, q):
+    """Mass adaptation (module docstring, D31): ``m̂̇ = γm ‖g e3 − F‖ ṽᵀ R(Q) e3`` [kg/s], zero where m̂ is
+    at a bound of ``MASS_RANGE`` · m0 and the rate points outward, and zero without ``options.adapt_mass``.
+
+    Args:
+        options: PositionOptions (``adapt_mass``, static); gains: PositionGains (``gamma_m``).
+        mass_hat: () m̂ [kg]; nominal_mass: () m0 [kg].
+        specific_thrust: () ‖g e3 − F‖ = ℑ/m̂ [m/s²], F after the guard.
+        vel_err: Vector3 ṽ in {I} [m/s]; q: Quaternion Q (body to inertial).
+    """
+    if not options.adapt_mass:
+        return jnp.zeros_like(mass_hat)
+    down = quat.thrust_direction(q)  # R(Q) e3 in {I}
+    rate = gains.gamma_m * specific_thrust * (vel_err.x * down.x + vel_err.y * down.y + vel_err.z * down.z)
+    low, high = MASS_RANGE[0] * nominal_mass, MASS_RANGE[1] * nominal_mass
+    outward = jnp.logical_or(
+        jnp.logical_and(mass_hat >= high, rate > 0.0), jnp.logical_and(mass_hat <= low, rate < 0.0)
+    )
+    return jnp.where(outward, jnp.zeros_like(rate), rate)
 
 
 def psi_hat_rate(gains: PositionGains, vel_err):

@@ -37,7 +37,8 @@ class Trajectory(NamedTuple):
     t (R,) [s]; pos, vel (R, 3) {I}; quat (R, 4); omega (R, 3) {B}; pos_des (R, 3); quat_des (R, 4);
     omega_des (R, 3); thrust (R,) [N]; torque (R, 3) [N m] (applied: after the limits, or those of the
     rotor speeds); estimates: the controller's state, its adaptive estimates (the law's NamedTuple,
-    each Vector3 as (R, 3), e.g. the cascade's ``psi_hat`` [1/s] and ``Lambda_hat`` [N m]); surface
+    each Vector3 as (R, 3), each scalar as (R,), e.g. the cascade's ``psi_hat`` [1/s], ``Lambda_hat`` [N m]
+    and ``mass_hat`` [kg]); surface
     (R, 3) [rad/s] (``Diagnostics.surface``); att_err (R,) [rad]; guard (R,) flag; saturated (R,) flag
     (a thrust, torque or rotor-speed limit acted); rotor_speed (R, 4) [rad/s] (zeros without a rotor
     model). Inside the scan a record holds the component form (Vector3, Quaternion); ``rollout``
