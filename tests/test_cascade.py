@@ -128,7 +128,7 @@ def test_singularity_guard_gives_bounded_commands(paper_setup, accel):
     opts = qabc.PositionOptions()
 
     def command(a):
-        limited, flag = qabc.limit_virtual_control(a, vehicle.gravity, opts.max_tilt, opts.vertical_margin)
+        limited, flag = qabc.limit_virtual_control(a, vehicle.gravity, opts)
         thrust, q_des = qabc.attitude_command(limited, vehicle.mass, vehicle.gravity, "corrected")
         return thrust, q_des, flag
 

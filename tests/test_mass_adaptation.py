@@ -57,7 +57,15 @@ def test_projection_keeps_the_estimate_in_range():
 def test_gradient_with_respect_to_gamma_m_matches_central_differences():
     """d(whole-run position RMS)/dγm by reverse mode equals a central difference to 1e-6 relative."""
     setup = scenario.build(
-        scenario.load(overrides=["controller.position.gamma_m=0.5", "integration.duration=4.0", "integration.dt=0.01", "metrics.window=1.0"]), jnp.float64
+        scenario.load(
+            overrides=[
+                "controller.position.gamma_m=0.5",
+                "integration.duration=4.0",
+                "integration.dt=0.01",
+                "metrics.window=1.0",
+            ]
+        ),
+        jnp.float64,
     )
     config = dataclasses.replace(setup.config, log_every=0)
     path = gain_paths.parse(setup.gains, "gamma_m")

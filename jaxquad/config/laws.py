@@ -45,10 +45,12 @@ class Law(NamedTuple):
     ``values(section) -> dict`` (a section's keys with their defaults); ``sections``: the scenario
     sections of its gains and options; ``switching``: the dotted key
     of its switching law, which tuning replaces by a smooth one, and ``width``: the name of that
-    law's boundary-layer width (both None for a law without switching)."""
+    law's boundary-layer width (both None for a law without switching); ``guard``: the dotted key of
+    its singularity guard, which tuning flies smooth."""
 
     build: Callable
     sections: tuple
+    guard: str
     switching: str | None = None
     width: str | None = None
 
@@ -58,7 +60,12 @@ def _vec(value, dtype) -> Vector3:
 
 
 def _guard(section: dict) -> dict:
-    return {"max_tilt": math.radians(section["max_tilt_deg"]), "vertical_margin": section["vertical_margin"]}
+    return {
+        "max_tilt": math.radians(section["max_tilt_deg"]),
+        "vertical_margin": section["vertical_margin"],
+        "guard": section["guard"],
+        "guard_width": section["guard_width"],
+    }
 
 
 def _position(values, dtype):
@@ -133,14 +140,19 @@ LAWS = {
     "qabc_qasmc": Law(
         _qabc_qasmc,
         ("controller.position", "controller.attitude"),
+        "controller.position.guard",
         switching="controller.attitude.switching",
         width="phi",
     ),
     "euler_fts": Law(
-        _euler_fts, ("controller.position", "controller.euler"), switching="controller.euler.switching", width="width"
+        _euler_fts,
+        ("controller.position", "controller.euler"),
+        "controller.position.guard",
+        switching="controller.euler.switching",
+        width="width",
     ),
-    "se3": Law(_se3, ("controller.se3",)),
-    "pid": Law(_pid, ("controller.pid",)),
+    "se3": Law(_se3, ("controller.se3",), "controller.se3.guard"),
+    "pid": Law(_pid, ("controller.pid",), "controller.pid.guard"),
 }
 # The sections of each law's gains and options (``controller.kind``).
 LAW_SECTIONS = {kind: law.sections for kind, law in LAWS.items()}

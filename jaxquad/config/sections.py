@@ -41,6 +41,16 @@ def _guard_keys(defaults: dict, law: str = "") -> dict:
         "vertical_margin": positive(
             defaults["vertical_margin"], "m/s^2", f"{law}singularity guard: F_z is kept below g - margin"
         ),
+        "guard": Key(
+            "choice",
+            defaults["guard"],
+            "-",
+            f"{law}singularity guard: smooth (C2, so w_d and its rate stay continuous) or hard (clipped)",
+            choices=qabc.GUARDS,
+        ),
+        "guard_width": positive(
+            defaults["guard_width"], "m/s^2", f"{law}smooth singularity guard: band below each bound where it acts"
+        ),
     }
 
 

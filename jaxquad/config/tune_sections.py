@@ -10,6 +10,7 @@ from __future__ import annotations
 from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
+from jaxquad.controllers import qabc
 from jaxquad.math import smooth
 from jaxquad.studies import tuning
 
@@ -53,6 +54,14 @@ _TUNE = {
         "-",
         "smooth switching law flown while tuning (validation reports both it and controller.attitude.switching)",
         choices=tuple(kind for kind in smooth.SWITCHING_KINDS if kind != "sign"),
+    ),
+    "guard": Key(
+        "choice",
+        "smooth",
+        "-",
+        "singularity guard flown while tuning: smooth keeps w_d, its rate and the torque free of jumps "
+        "(validation flies the scenario's own)",
+        choices=qabc.GUARDS,
     ),
     "phi_start": Key(
         "float",

@@ -5,7 +5,8 @@ The ``[tune]`` sections (``schema.SECTIONS``) say which gains are tuned (``[tune
 optimiser settings, the objective and the samples. Training and validation samples are drawn from
 the scenario's ``[montecarlo]`` distributions with two different seeds, so validation sample i is
 sample i of a Monte Carlo study with the validation seed. Training flies the smooth law
-``tune.switching`` (φ annealed from ``tune.phi_start`` when given) over ``tune.train.duration``
+``tune.switching`` (φ annealed from ``tune.phi_start`` when given) and the singularity guard
+``tune.guard`` (smooth: no jump in the torque where it engages) over ``tune.train.duration``
 with step ``tune.train.dt``; validation flies the scenario's own law and step over
 ``tune.validation.duration``. Training counts a sample as diverged past
 ``tune.train.divergence_margin`` times the ``[divergence]`` bounds (a margin for the validation runs).
@@ -130,8 +131,10 @@ def training_document(doc: dict) -> dict:
     """The scenario of the training runs (module docstring), validated."""
     train = scenario_lib.values(doc, "tune.train")
     changes = _horizon_changes(doc, train["duration"], train["dt"])
+    tune_values = scenario_lib.values(doc, "tune")
     if _law(doc).switching is not None:
-        changes[_law(doc).switching] = scenario_lib.values(doc, "tune")["switching"]
+        changes[_law(doc).switching] = tune_values["switching"]
+    changes[_law(doc).guard] = tune_values["guard"]
     bounds = scenario_lib.values(doc, "divergence")
     changes.update({f"divergence.{name}": train["divergence_margin"] * value for name, value in bounds.items()})
     return _validated(with_changes(doc, changes), "tune.train")

@@ -13,6 +13,10 @@ The virtual acceleration F becomes a thrust and a desired attitude (D10, D11):
 
 so that ``g e3 − (ℑ/m0) R(Q_d) e3 = F`` exactly. Singularity guard (D12): before the map, Fz
 is capped at g − δ and the commanded tilt at ``max_tilt``, so ℑ ≥ m0 δ > 0 and q0d ≥ cos(max_tilt/2).
+``"hard"`` (the default) clips, so ω_d and ω̇_d jump where the guard engages; ``"smooth"`` caps both
+with ``smooth.soft_cap`` over a band of ``guard_width``, so that F, and with it Q_d, ω_d and ω̇_d, stay
+continuous (what tuning flies, ``tune.guard``). Its price is a curvature term ``Ḟ² soft_cap''`` in
+F̈, hence in ω̇_d and the torque, that grows as Ḟ²/width when F crosses the band fast.
 
 Mass adaptation (not in the paper; equations.md section 5, D31), with γm = 0 the paper's law:
 
@@ -32,12 +36,13 @@ import jax.numpy as jnp
 from jaxquad.controllers import feedforward as feedforward_methods
 from jaxquad.math import quaternion as quat
 from jaxquad.math.quaternion import Quaternion
-from jaxquad.math.smooth import safe_sqrt
+from jaxquad.math.smooth import safe_sqrt, soft_cap
 from jaxquad.math.vector import Vector3
 from jaxquad.plant.dynamics import translational_acceleration
 
 __all__ = [
     "ATTITUDE_COMMANDS",
+    "GUARDS",
     "OUTER_LAWS",
     "GuardOptions",
     "PositionGains",
@@ -54,6 +59,7 @@ __all__ = [
 ]
 
 OUTER_LAWS = ("backstepping", "paper")
+GUARDS = ("hard", "smooth")
 ATTITUDE_COMMANDS = ("corrected", "paper")
 
 
@@ -76,10 +82,13 @@ class PositionGains(NamedTuple):
 @dataclass(frozen=True)
 class GuardOptions:
     """Static options of the singularity guard ``limit_virtual_control``, for the laws that take only
-    it (SE(3), PID): ``max_tilt`` [rad] and ``vertical_margin`` δ [m/s²]."""
+    it (SE(3), PID): ``max_tilt`` [rad], ``vertical_margin`` δ [m/s²], ``guard`` (one of ``GUARDS``)
+    and ``guard_width``, the smooth guard's band [m/s²]."""
 
     max_tilt: float = 1.3962634015954636  # 80 deg
     vertical_margin: float = 0.5
+    guard: str = "hard"
+    guard_width: float = 5.0  # narrower bands give Ḟ²/width spikes in ω̇_d (docs/tuning.md)
 
 
 @dataclass(frozen=True)
@@ -91,6 +100,8 @@ class PositionOptions:
         attitude_command: ``"corrected"`` (D10, D11) or ``"paper"`` (eq23/24 as printed).
         max_tilt: largest commanded tilt of −z_B from −e3 [rad].
         vertical_margin: δ, F_z is kept below g − δ [m/s²].
+        guard: one of ``GUARDS``: ``"hard"`` (clipped) or ``"smooth"`` (C², over a band of ``guard_width``).
+        guard_width: the smooth guard's band [m/s²]: F_z from g − δ − width, ‖F_xy‖ from its bound − width.
         feedforward: how the cascade takes the derivatives of its command, one of
             ``feedforward.METHODS``: ``"staged"`` (stage by stage) or ``"nested_jvp"`` (the oracle).
         adapt_mass: whether the thrust uses the mass estimate m̂ (module docstring, D31); off, m̂ stays
@@ -99,8 +110,10 @@ class PositionOptions:
 
     law: str = "backstepping"
     attitude_command: str = "corrected"
-    max_tilt: float = 1.3962634015954636  # 80 deg
-    vertical_margin: float = 0.5
+    max_tilt: float = GuardOptions.max_tilt
+    vertical_margin: float = GuardOptions.vertical_margin
+    guard: str = GuardOptions.guard
+    guard_width: float = GuardOptions.guard_width
     feedforward: str = "staged"
     adapt_mass: bool = False
 
@@ -140,19 +153,28 @@ def virtual_control_at(gains: PositionGains, law, y, motion):
     return virtual_control(gains, psi_hat, pos - motion.pos, vel, motion.vel, motion.acc, law)
 
 
-def limit_virtual_control(accel, gravity, max_tilt, vertical_margin):
+def limit_virtual_control(accel, gravity, options):
     """Singularity guard (D12): ``F_z ≤ g − δ`` and tilt ``atan(‖F_xy‖/(g − F_z)) ≤ max_tilt``.
 
+    ``options`` (GuardOptions or PositionOptions; static) gives ``max_tilt``, ``vertical_margin`` δ and
+    ``guard``: ``"hard"`` clips F_z and scales F_xy onto the bound, ``"smooth"`` applies
+    ``smooth.soft_cap`` with ``guard_width`` to F_z and to ‖F_xy‖ (F unchanged outside the bands).
     Returns the limited F (Vector3) [m/s²] and a flag () that is 1.0 where either limit acted.
     """
-    ceiling = gravity - vertical_margin
-    vertical = jnp.minimum(accel.z, ceiling)
+    if options.guard not in GUARDS:
+        raise ValueError(f"guard = {options.guard!r}: accepted values are {', '.join(GUARDS)}")
+    ceiling = gravity - options.vertical_margin
+    smooth = options.guard == "smooth"
+    width = options.guard_width if smooth else 0.0
+    vertical = soft_cap(accel.z, ceiling, width) if smooth else jnp.minimum(accel.z, ceiling)
     horizontal_norm = safe_sqrt(accel.x * accel.x + accel.y * accel.y)
-    allowed = jnp.tan(max_tilt) * (gravity - vertical)
-    tilted = horizontal_norm > allowed
-    scale = jnp.where(tilted, allowed / jnp.where(tilted, horizontal_norm, 1.0), 1.0)
+    allowed = jnp.tan(options.max_tilt) * (gravity - vertical)
+    tilted = horizontal_norm > jnp.maximum(allowed - width, 0.0)  # never at ‖F_xy‖ = 0
+    safe_norm = jnp.where(tilted, horizontal_norm, 1.0)
+    capped = soft_cap(safe_norm, allowed, width) if smooth else allowed
+    scale = jnp.where(tilted, capped / safe_norm, 1.0)
     limited = Vector3(accel.x * scale, accel.y * scale, vertical)
-    active = jnp.logical_or(tilted, accel.z > ceiling).astype(vertical.dtype)
+    active = jnp.logical_or(tilted, accel.z > ceiling - width).astype(vertical.dtype)
     return limited, active
 
 

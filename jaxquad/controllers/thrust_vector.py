@@ -65,7 +65,7 @@ def limited_command(vehicle, options, accel, yaw, attitude_command="corrected"):
     """``(Q_d, (ℑ, F after the guard, guard flag))`` of F before the guard (Vector3, {I}) [m/s²] and the
     yaw ψ_d () [rad]: the guard, thrust and attitude of the module docstring (arguments as
     ``thrust_vector``)."""
-    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options.max_tilt, options.vertical_margin)
+    accel, guard = qabc.limit_virtual_control(accel, vehicle.gravity, options)
     thrust, q_tilt = qabc.attitude_command(accel, vehicle.mass, vehicle.gravity, attitude_command)
     return quat.multiply(q_tilt, quat.about_z(yaw)), (thrust, accel, guard)
 

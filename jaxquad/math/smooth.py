@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["SWITCHING_KINDS", "fractional_power", "safe_sqrt", "switch"]
+__all__ = ["SWITCHING_KINDS", "fractional_power", "safe_sqrt", "soft_cap", "switch"]
 
 SWITCHING_KINDS = ("boundary_layer", "tanh", "sign")
 
@@ -19,6 +19,19 @@ def safe_sqrt(x):
     """``√x`` for ``x ≥ 0`` with derivative 0 (not ∞) at ``x = 0``; any shape."""
     positive = x > 0.0
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
+def soft_cap(x, cap, width):
+    """A C² upper limit: ``x`` for ``x ≤ a = cap − width``, ``a + width · tanh((x − a)/width)`` above.
+
+    Increasing, below ``cap`` everywhere and equal to ``x`` (bit for bit) outside the band; tanh's
+    value, slope and curvature at 0 are those of the identity (0, 1, 0), so the value and its first two
+    derivatives are continuous at ``a`` (the third jumps, by −2/width²). Any shape; ``cap`` and
+    ``width > 0`` broadcast against ``x``.
+    """
+    onset = cap - width
+    above = x > onset
+    return jnp.where(above, onset + width * jnp.tanh((jnp.where(above, x, onset) - onset) / width), x)
 
 
 def fractional_power(x, power, eps, patch="c1"):
