@@ -15,16 +15,40 @@ The package is layered, each layer importing only those below it:
 * ``plant`` and ``trajectories``: the true vehicle, what the controller does not know, references;
 * ``math``: component-form vectors and quaternions, Euler angles, smooth surrogates.
 
-This module gathers what a notebook needs to run and study a closed loop in Python.
+This module gathers what a notebook needs to run and study a closed loop in Python. Its names are
+imported on first use, so that importing a module of the package (the command line, which checks
+its input before anything of JAX is needed) does not import JAX.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.2.0"
 
-from jaxquad.controllers import gains
-from jaxquad.sim.rollout import Plant, Result, SimConfig, Simulator, Trajectory, rollout
-from jaxquad.sim.setup import Setup
-from jaxquad.studies import sampling, tuning
-from jaxquad.studies.montecarlo import Study, montecarlo
+if TYPE_CHECKING:
+    from jaxquad.controllers import gains
+    from jaxquad.sim.rollout import Plant, Result, SimConfig, Simulator, Trajectory, rollout
+    from jaxquad.sim.setup import Setup
+    from jaxquad.studies import sampling, tuning
+    from jaxquad.studies.montecarlo import Study, montecarlo
+
+# name -> (module, attribute of it; None: the module itself)
+_EXPORTS = {
+    "Plant": ("jaxquad.sim.rollout", "Plant"),
+    "Result": ("jaxquad.sim.rollout", "Result"),
+    "Setup": ("jaxquad.sim.setup", "Setup"),
+    "SimConfig": ("jaxquad.sim.rollout", "SimConfig"),
+    "Simulator": ("jaxquad.sim.rollout", "Simulator"),
+    "Study": ("jaxquad.studies.montecarlo", "Study"),
+    "Trajectory": ("jaxquad.sim.rollout", "Trajectory"),
+    "gains": ("jaxquad.controllers.gains", None),
+    "montecarlo": ("jaxquad.studies.montecarlo", "montecarlo"),
+    "rollout": ("jaxquad.sim.rollout", "rollout"),
+    "sampling": ("jaxquad.studies.sampling", None),
+    "tuning": ("jaxquad.studies.tuning", None),
+}
 
 __all__ = [
     "Plant",
@@ -41,3 +65,18 @@ __all__ = [
     "sampling",
     "tuning",
 ]
+
+
+def __getattr__(name: str):
+    """The exported ``name``, imported on first use."""
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'jaxquad' has no attribute {name!r}")
+    module, attribute = _EXPORTS[name]
+    value = importlib.import_module(module)
+    value = value if attribute is None else getattr(value, attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list:
+    return sorted(set(globals()) | set(_EXPORTS))

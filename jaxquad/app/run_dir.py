@@ -8,7 +8,8 @@ from another version. A run of the same command and settings is continued where 
 resumes, else refused. ``overwrite`` empties the directory of the earlier run first, so that no
 file of it stays beside the new results. An unfinished run that holds nothing to continue from (a
 start that failed) is cleared without asking. Temporary files of interrupted atomic writes are
-deleted.
+deleted. ``check`` makes the same checks without changing anything, so that the command line can
+refuse an output directory before it imports JAX.
 """
 
 from __future__ import annotations
@@ -23,9 +24,12 @@ from jaxquad import __version__
 from jaxquad.app import io
 from jaxquad.app.settings_diff import differences, flat
 
-__all__ = ["MARKER", "RunDirError", "finished", "prepare", "settings_of"]
+__all__ = ["MARKER", "PROGRESS", "RunDirError", "check", "finished", "prepare", "settings_of"]
 
 MARKER = "run.json"
+# The entries of an unfinished run, by command, that hold results to continue from (``prepare``'s ``progress``).
+PROGRESS = {"montecarlo": ("chunks",), "tune": ("checkpoint.npz",), "compare": ("studies",)}
+_AGAIN = "pass --overwrite to replace it"
 _LOCATIONS = ("output.dir", "montecarlo.dir", "tune.dir")  # where results go: not part of a run's settings
 
 
@@ -84,35 +88,19 @@ def _holds(path: Path) -> bool:
     return path.is_file() or (path.is_dir() and any(path.iterdir()))
 
 
-def prepare(
-    out,
-    option: str,
-    command: str,
-    settings: dict,
-    *,
-    overwrite: bool = False,
-    resume: bool = False,
-    progress: tuple = (),
-    again: str = "pass --overwrite to replace it",
-) -> bool:
-    """Make ``out`` ready for a run of ``command`` with ``settings`` (module docstring) and mark it;
-    returns True when the run continues the earlier one there.
-
-    ``option``: how the user gave ``out`` (``--out``), for the messages; ``resume``: continue an earlier
-    run of the same settings; ``progress``: the entries of an unfinished run that hold results to
-    continue from; ``again``: what to do about an earlier run of the same settings that is not resumed.
-    """
-    out = Path(out)
+def _verdict(out: Path, option: str, command: str, settings, *, overwrite, resume, progress, again, partial) -> str:
+    """What ``prepare`` does with ``out``, changing nothing: "start" (no earlier run), "clear" (the
+    earlier run goes first) or "continue"; RunDirError where it refuses. ``settings`` None: not
+    compared; ``partial``: only the keys that ``settings`` gives are compared."""
     shown = f"{option} = {str(out)!r}"
     if out.exists() and not out.is_dir():
         raise RunDirError(f"{shown}: is a file, not a directory; choose another {option}")
     _check_writable(out, shown, option)
     if not out.is_dir() or not any(out.iterdir()):
-        return _start(out, command, settings)
+        return "start"
     marker = _marker(out)
     if marker is None:
         raise RunDirError(f"{shown}: holds files of no jaxquad run (no {MARKER}); choose another {option} or empty it")
-    io.remove_orphans(out)
     if marker and marker.get("command") != command:
         raise RunDirError(
             f"{shown}: holds a `jaxquad {marker.get('command')}` run, not a {command} one; choose another {option}"
@@ -122,28 +110,82 @@ def prepare(
             f"{shown}: its {MARKER} cannot be read; pass --overwrite to replace the run or choose another {option}"
         )
     if overwrite or (not marker.get("complete") and not any(_holds(out / name) for name in progress)):
-        _clear(out)
-        return _start(out, command, settings)
+        return "clear"
     if marker.get("jaxquad_version") != __version__:
         raise RunDirError(
             f"{shown}: holds a {command} run of jaxquad {marker.get('jaxquad_version')} (this is {__version__}); "
             f"pass --overwrite to replace it or choose another {option}"
         )
-    changed = differences(marker.get("settings", {}), settings)
-    if changed:
-        raise RunDirError(
-            f"{shown}: holds a {command} run of other settings ({changed}); pass --overwrite to replace it "
-            f"or choose another {option}"
-        )
+    if settings is not None:
+        earlier = flat(marker.get("settings", {}))
+        if partial:
+            earlier = {k: v for k, v in earlier.items() if k in flat(settings)}
+        if changed := differences(earlier, settings):
+            raise RunDirError(
+                f"{shown}: holds a {command} run of other settings ({changed}); pass --overwrite to replace it "
+                f"or choose another {option}"
+            )
     if not resume:
         raise RunDirError(
             f"{shown}: holds an earlier {command} run of the same settings; {again} or choose another {option}"
         )
-    io.write_json(out / MARKER, {**marker, "complete": False})
+    return "continue"
+
+
+def check(
+    out,
+    option: str,
+    command: str,
+    settings: dict | None = None,
+    *,
+    overwrite: bool = False,
+    resume: bool = False,
+    progress: tuple = (),
+    again: str = _AGAIN,
+) -> None:
+    """RunDirError where ``prepare`` would refuse ``out``, as far as ``settings`` tells; changes
+    nothing. The command line's first look at its output directory, before JAX is imported:
+    ``settings`` (None: not compared) may give only some of the run's settings, and only those
+    are compared. The arguments are ``prepare``'s."""
+    kw = {"overwrite": overwrite, "resume": resume, "progress": progress, "again": again}
+    _verdict(Path(out), option, command, settings, partial=True, **kw)
+
+
+def prepare(
+    out,
+    option: str,
+    command: str,
+    settings: dict,
+    *,
+    overwrite: bool = False,
+    resume: bool = False,
+    progress: tuple = (),
+    again: str = _AGAIN,
+) -> bool:
+    """Make ``out`` ready for a run of ``command`` with ``settings`` (module docstring) and mark it;
+    returns True when the run continues the earlier one there.
+
+    ``option``: how the user gave ``out`` (``--out``), for the messages; ``resume``: continue an earlier
+    run of the same settings; ``progress``: the entries of an unfinished run that hold results to
+    continue from; ``again``: what to do about an earlier run of the same settings that is not resumed.
+    """
+    out = Path(out)
+    kw = {"overwrite": overwrite, "resume": resume, "progress": progress, "again": again}
+    verdict = _verdict(out, option, command, settings, partial=False, **kw)
+    if verdict == "clear":
+        _clear(out)
+    if verdict != "continue":
+        return _start(out, command, settings)
+    io.remove_orphans(out)
+    _mark(out, complete=False)
     return True
+
+
+def _mark(out: Path, complete: bool) -> None:
+    path = out / MARKER
+    io.write_json(path, {**json.loads(path.read_text()), "complete": complete})
 
 
 def finished(out) -> None:
     """Mark the run in ``out`` finished (its ``run.json``)."""
-    path = Path(out) / MARKER
-    io.write_json(path, {**json.loads(path.read_text()), "complete": True})
+    _mark(Path(out), complete=True)

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad.app import io, plotting, study_dir, tune_warnings
-from jaxquad.app.run_dir import settings_of
+from jaxquad.app.run_dir import PROGRESS, settings_of
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
@@ -39,7 +39,7 @@ from jaxquad.studies import tuning as tune
 
 __all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of"]
 
-CHECKPOINT = "checkpoint.npz"  # the checkpoint file in the output directory
+CHECKPOINT = PROGRESS["tune"][0]  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
 REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
 

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 from jaxquad.config import laws
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config.files import OUTPUT_DIRS
 
 __all__ = ["DEFAULTS", "CompareError", "RowDocument", "documents", "settings"]
 
@@ -22,7 +23,7 @@ DEFAULTS = {
     "samples": 256,
     "gains": {},
     "log_every": 10,
-    "dir": "runs/compare",
+    "dir": OUTPUT_DIRS["compare"],
 }
 
 

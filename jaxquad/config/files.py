@@ -2,7 +2,9 @@
 
 A scenario is the built-in "paper" scenario (``jaxquad/config/scenarios/paper.toml``) overlaid with a
 user's file (or a scenario of the library ``jaxquad/config/scenarios/``, by name), a gains file and
-``--set section.key=value`` overrides, in that order; ``load`` validates the result.
+``--set section.key=value`` overrides, in that order (``merged``); ``jaxquad.config.scenario.load``
+validates the result. This module imports nothing of JAX nor of the schema, so that the command
+line can find and check a run's output directory (``output_dir``) before JAX is imported.
 """
 
 from __future__ import annotations
@@ -13,11 +15,43 @@ from importlib import resources
 from pathlib import Path
 
 from jaxquad.config.keys import ScenarioError
-from jaxquad.config.lookup import section
-from jaxquad.config.schema import KINDED
-from jaxquad.config.validate import validate
 
-__all__ = ["apply_overrides", "builtin_names", "default_scenario", "load", "overlay", "read"]
+__all__ = [
+    "KIND_IS_A_KEY",
+    "OUTPUT_DIRS",
+    "apply_overrides",
+    "builtin_names",
+    "default_scenario",
+    "merged",
+    "output_dir",
+    "overlay",
+    "read",
+    "section",
+]
+
+# The default output directory of each command, by the section whose ``dir`` key gives it.
+OUTPUT_DIRS = {"output": "runs/paper", "montecarlo": "runs/montecarlo", "tune": "runs/tune", "compare": "runs/compare"}
+# Tables whose ``kind`` is one of their keys (the control law), not the choice of their other keys.
+KIND_IS_A_KEY = ("controller",)
+
+
+def section(doc: dict, path: str, create: bool = False):
+    """The table at the dotted ``path`` of ``doc`` ({} where absent; ``create``: add the missing tables)."""
+    node = doc
+    for part in [p for p in path.split(".") if p]:
+        if create:
+            node = node.setdefault(part, {})
+        else:
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+    return node
+
+
+def output_dir(doc: dict, path: str) -> str | None:
+    """The output directory that section ``path`` of a scenario dict (``output``, ``montecarlo``,
+    ``tune``, ``compare``) gives, or its default; None when it is given as anything but a string."""
+    node = section(doc, path)
+    value = node.get("dir", OUTPUT_DIRS[path]) if isinstance(node, dict) else None
+    return value if isinstance(value, str) else None
 
 
 def _library(name: str) -> str:
@@ -41,12 +75,13 @@ def builtin_names() -> tuple:
 
 
 def overlay(base: dict, update: dict, path: str = "") -> dict:
-    """Deep-merge ``update`` into a copy of ``base``; a section whose ``kind`` changes restarts empty."""
+    """Deep-merge ``update`` into a copy of ``base``; a section whose ``kind`` changes restarts empty
+    (except those of ``KIND_IS_A_KEY``)."""
     out = copy.deepcopy(base)
     for key, value in update.items():
         full = f"{path}.{key}" if path else key
         if isinstance(value, dict) and isinstance(out.get(key), dict):
-            if full in KINDED and "kind" in value and value["kind"] != out[key].get("kind"):
+            if full not in KIND_IS_A_KEY and "kind" in value and value["kind"] != out[key].get("kind"):
                 out[key] = copy.deepcopy(value)
             else:
                 out[key] = overlay(out[key], value, full)
@@ -102,17 +137,15 @@ def apply_overrides(doc: dict, overrides) -> dict:
     return doc
 
 
-def load(path=None, overrides=(), gains=None, option: str = "--config") -> dict:
-    """Read a scenario: the built-in default, overlaid with the TOML file at ``path`` (if any; a list
-    of paths overlays each in turn, later ones over earlier ones), then with the gains file
-    ``gains`` (a scenario fragment such as ``jaxquad tune``'s gains.toml) and with ``overrides``
-    (strings ``"section.key=value"``, the value in TOML syntax). Validated. A file that cannot be
-    read is reported under ``option``, the name the user gave it by."""
+def merged(path=None, overrides=(), gains=None, option: str = "--config") -> dict:
+    """A scenario as given, not validated: the built-in default, overlaid with the TOML file at
+    ``path`` (if any; a list of paths overlays each in turn, later ones over earlier ones), then
+    with the gains file ``gains`` (a scenario fragment such as ``jaxquad tune``'s gains.toml) and
+    with ``overrides`` (strings ``"section.key=value"``, the value in TOML syntax). A file that
+    cannot be read is reported under ``option``, the name the user gave it by."""
     doc = default_scenario()
     paths = [] if path is None else list(path) if isinstance(path, (list, tuple)) else [path]
     for given_as, file in [(option, p) for p in paths] + [("--gains", gains)]:
         if file is not None:
             doc = overlay(doc, read(file, given_as))
-    doc = apply_overrides(doc, overrides)
-    validate(doc)
-    return doc
+    return apply_overrides(doc, overrides)

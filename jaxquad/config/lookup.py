@@ -2,20 +2,10 @@
 
 from __future__ import annotations
 
+from jaxquad.config.files import section
 from jaxquad.config.schema import KINDED, SECTIONS
 
 __all__ = ["defaults", "section", "values"]
-
-
-def section(doc: dict, path: str, create: bool = False):
-    """The table at the dotted ``path`` of ``doc`` ({} where absent; ``create``: add the missing tables)."""
-    node = doc
-    for part in [p for p in path.split(".") if p]:
-        if create:
-            node = node.setdefault(part, {})
-        else:
-            node = node.get(part, {}) if isinstance(node, dict) else {}
-    return node
 
 
 def defaults(path: str, kind: str | None = None) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 
+from jaxquad.config.files import OUTPUT_DIRS
 from jaxquad.config.keys import Key, nonnegative, positive, seed
 from jaxquad.config.kinds import KINDED
 from jaxquad.config.laws import TUNABLE
@@ -56,7 +57,7 @@ _SETTINGS = {
         "int", _STUDY["worst"], "-", "number of worst samples listed in summary.json and plotted", low=1, open_low=False
     ),
     "rank_by": Key("choice", _STUDY["rank_by"], "-", "metric that ranks the worst samples", choices=RANKING_METRICS),
-    "dir": Key("str", "runs/montecarlo", "-", "output directory of `jaxquad montecarlo`"),
+    "dir": Key("str", OUTPUT_DIRS["montecarlo"], "-", "output directory of `jaxquad montecarlo`"),
 }
 
 

@@ -12,7 +12,7 @@ This module gathers them in one place.
 from __future__ import annotations
 
 from jaxquad.config.build import build, own_run
-from jaxquad.config.files import apply_overrides, builtin_names, default_scenario, load, read
+from jaxquad.config.files import apply_overrides, builtin_names, default_scenario, merged, read
 from jaxquad.config.keys import ScenarioError
 from jaxquad.config.lookup import values
 from jaxquad.config.schema import SECTIONS
@@ -33,3 +33,11 @@ __all__ = [
     "validate",
     "values",
 ]
+
+
+def load(path=None, overrides=(), gains=None, option: str = "--config") -> dict:
+    """A scenario (``files.merged``: the built-in default, the files at ``path``, the gains file
+    ``gains``, then ``overrides``), validated; ScenarioError naming the first value not accepted."""
+    doc = merged(path, overrides, gains, option)
+    validate(doc)
+    return doc

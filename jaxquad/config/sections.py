@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from jaxquad.config.files import OUTPUT_DIRS
 from jaxquad.config.keys import INF, Key, dataclass_defaults, nonnegative, positive
 from jaxquad.config.laws import LAWS
 from jaxquad.controllers import euler_fts, feedforward, qabc, qasmc
@@ -199,7 +200,7 @@ _SENSORS = {
 }
 
 _OUTPUT = {
-    "dir": Key("str", "runs/paper", "-", "output directory of `jaxquad simulate`"),
+    "dir": Key("str", OUTPUT_DIRS["output"], "-", "output directory of `jaxquad simulate`"),
     "trajectory": Key("bool", True, "-", "write trajectory.npz"),
     "figures": Key("bool", True, "-", "write the figures"),
     "log_every": Key(

@@ -7,6 +7,7 @@ The defaults of the settings and of the objective are those of ``studies.tuning.
 
 from __future__ import annotations
 
+from jaxquad.config.files import OUTPUT_DIRS
 from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
@@ -70,7 +71,7 @@ _TUNE = {
     ),
     "validate_every": _count(_SETTINGS["validate_every"], "iterations between two validations (and the last one)"),
     "checkpoint_every": _count(_SETTINGS["checkpoint_every"], "iterations between two checkpoints (and the last one)"),
-    "dir": Key("str", "runs/tune", "-", "output directory of `jaxquad tune`"),
+    "dir": Key("str", OUTPUT_DIRS["tune"], "-", "output directory of `jaxquad tune`"),
 }
 
 _BOUNDS = {

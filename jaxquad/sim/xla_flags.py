@@ -32,6 +32,7 @@ why a Monte Carlo study records ``in_force()`` in its fingerprint.
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import MutableMapping
 
 __all__ = ["BACKEND_OPTIONS", "BackendStartedError", "configure", "in_force"]
@@ -45,6 +46,8 @@ class BackendStartedError(RuntimeError):
 
 
 def _backend_started() -> bool:
+    if "jax" not in sys.modules:  # not imported, so not started (and importing it here would take seconds)
+        return False
     from jax._src import xla_bridge  # JAX has no public query for this
 
     return xla_bridge.backends_are_initialized()

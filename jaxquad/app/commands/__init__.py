@@ -1,5 +1,7 @@
 """The commands of ``jaxquad`` (``jaxquad.app.cli``): one module per command, each with ``add_parser``
-(its arguments) and its handler. Handlers import JAX only after the input is checked."""
+(its arguments) and its handler. A handler checks its output directory (``run_dir.check``, on the
+scenario as given) before it imports anything of JAX, which takes seconds, and imports JAX only
+after the input is checked."""
 
 from __future__ import annotations
 

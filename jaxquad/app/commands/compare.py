@@ -36,21 +36,26 @@ def _given(args) -> tuple:
     """``(given, given_as)`` of ``compare.settings``: the ``[compare]`` table of ``--config`` (if any)
     with the options over it, and the option that gave each setting; ScenarioError for a file
     that cannot be read or a ``compare`` that is not a table."""
-    from jaxquad.config import scenario as scenario_lib
+    from jaxquad.config import files
+    from jaxquad.config.keys import ScenarioError
 
     given = {}
     if args.config is not None:
-        given = scenario_lib.read(args.config, "--config").get("compare", {})
+        given = files.read(args.config, "--config").get("compare", {})
         if not isinstance(given, dict):
-            raise scenario_lib.ScenarioError(
-                f"compare = {given!r} (in --config {str(args.config)!r}): expected a table"
-            )
+            raise ScenarioError(f"compare = {given!r} (in --config {str(args.config)!r}): expected a table")
     options = {key: getattr(args, key) for key in _OPTIONS if getattr(args, key) is not None}
     given.update(options)
     given_as = {key: f"--{key}" for key in options}
     if args.out is not None:
         given["dir"], given_as["dir"] = str(args.out), "--out"
     return given, given_as
+
+
+def _settings(config: dict, x64: bool) -> dict:
+    """The run's settings (``run_dir``) of the ``[compare]`` settings ``config``: all but the directory."""
+    table = {k: v for k, v in config.items() if k != "dir"}
+    return {"compare": table, "dtype": dtype_name(x64)} if table else {"dtype": dtype_name(x64)}
 
 
 def _progress(tic: float):
@@ -68,18 +73,24 @@ def _progress(tic: float):
 def compare(args) -> int:
     """Run ``jaxquad compare`` (``jaxquad.app.cli``); returns the exit code."""
     from jaxquad.app import run_dir
+    from jaxquad.config import files
+    from jaxquad.config.keys import ScenarioError
+
+    option = "--out" if args.out else "compare.dir"
+    # A rerun of the same settings resumes the rows' studies (jaxquad.app.comparison).
+    checks = {"overwrite": args.overwrite, "resume": True, "progress": run_dir.PROGRESS["compare"]}
+    try:  # before JAX: the directory and the settings given
+        given, given_as = _given(args)
+        if (out := files.output_dir({"compare": given}, "compare")) is not None:
+            run_dir.check(out, option, "compare", _settings(given, args.x64), **checks)
+    except (ScenarioError, run_dir.RunDirError) as err:
+        return error("compare", err)
     from jaxquad.config import compare as compare_config
-    from jaxquad.config import scenario as scenario_lib
 
     try:
-        config = compare_config.settings(*_given(args))
-        settings = {"compare": {k: v for k, v in config.items() if k != "dir"}, "dtype": dtype_name(args.x64)}
-        option = "--out" if args.out else "compare.dir"
-        # A rerun of the same settings resumes the rows' studies (jaxquad.app.comparison).
-        run_dir.prepare(
-            config["dir"], option, "compare", settings, overwrite=args.overwrite, resume=True, progress=("studies",)
-        )
-    except (compare_config.CompareError, scenario_lib.ScenarioError, run_dir.RunDirError) as err:
+        config = compare_config.settings(given, given_as)
+        run_dir.prepare(config["dir"], option, "compare", _settings(config, args.x64), **checks)
+    except (compare_config.CompareError, ScenarioError, run_dir.RunDirError) as err:
         return error("compare", err)
 
     import jax

@@ -104,10 +104,20 @@ def montecarlo(args) -> int:
     if (message := _processes_error(args)) is not None:
         return error("montecarlo", message)
     from jaxquad.app import run_dir
-    from jaxquad.config import scenario as scenario_lib
+    from jaxquad.config import files
+    from jaxquad.config.keys import ScenarioError
 
     settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
     overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
+    checks = {"overwrite": args.overwrite, "resume": True, "progress": run_dir.PROGRESS["montecarlo"]}
+    try:  # before JAX: the directory and the scenario's settings (the platform's need JAX)
+        given = files.merged(args.config, overrides)
+        if (out := args.out or files.output_dir(given, "montecarlo")) is not None:
+            run_dir.check(out, "--out", "montecarlo", run_dir.settings_of(given, dtype_name(args.x64)), **checks)
+    except (ScenarioError, run_dir.RunDirError) as err:
+        return error("montecarlo", err)
+    from jaxquad.config import scenario as scenario_lib
+
     try:
         doc = scenario_lib.load(args.config, overrides)
         out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
@@ -116,9 +126,7 @@ def montecarlo(args) -> int:
         _join_processes(args)  # before study_dir.platform() starts JAX's backend
         # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
         run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
-        run_dir.prepare(
-            out_dir, "--out", "montecarlo", run_settings, overwrite=args.overwrite, resume=True, progress=("chunks",)
-        )
+        run_dir.prepare(out_dir, "--out", "montecarlo", run_settings, **checks)
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
 

@@ -151,9 +151,30 @@ def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
     return written
 
 
+def _check_output(args) -> None:
+    """The output directory's checks that need neither JAX nor a validated scenario (``run_dir.check``)."""
+    from jaxquad.app import run_dir
+    from jaxquad.config import files
+
+    if args.study is not None:
+        out, settings = (args.out or args.study / f"sample_{args.sample}"), None
+    else:
+        doc = files.merged(args.config, args.set, args.gains)
+        out, settings = (args.out or files.output_dir(doc, "output")), run_dir.settings_of(doc, dtype_name(args.x64))
+    if out is not None and (args.study is None or args.sample is not None):
+        run_dir.check(out, "--out", "simulate", settings, overwrite=args.overwrite)
+
+
 def simulate(args) -> int:
     """Run ``jaxquad simulate`` (``jaxquad.app.cli``); returns the exit code."""
-    from jaxquad.app import run_dir, study_dir
+    from jaxquad.app import run_dir
+    from jaxquad.config.keys import ScenarioError
+
+    try:
+        _check_output(args)
+    except (ScenarioError, run_dir.RunDirError) as err:
+        return error("simulate", err)
+    from jaxquad.app import study_dir
     from jaxquad.config import scenario as scenario_lib
 
     try:

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
 
 __all__ = ["add_parser", "tune"]
 
@@ -81,13 +81,24 @@ def _report_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+_AGAIN = "pass --resume to continue it or --overwrite to start again"
+
+
 def tune(args) -> int:
     """Run ``jaxquad tune`` (``jaxquad.app.cli``); returns the exit code."""
-    from jaxquad.config import scenario as scenario_lib
+    from jaxquad.app import run_dir
+    from jaxquad.config import files
+    from jaxquad.config.keys import ScenarioError
 
-    try:
+    checks = {"overwrite": args.overwrite, "resume": args.resume, "progress": run_dir.PROGRESS["tune"], "again": _AGAIN}
+    try:  # before JAX: the directory and the settings as given
+        given = files.merged(args.config, args.set)
+        if (out := args.out or files.output_dir(given, "tune")) is not None:
+            run_dir.check(out, "--out", "tune", run_dir.settings_of(given, dtype_name(args.x64)), **checks)
+        from jaxquad.config import scenario as scenario_lib
+
         doc = scenario_lib.load(args.config, args.set)
-    except scenario_lib.ScenarioError as err:
+    except (ScenarioError, run_dir.RunDirError) as err:
         return error("tune", err)
 
     import jax
@@ -95,23 +106,14 @@ def tune(args) -> int:
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
-    from jaxquad.app import run_dir, tune_study
+    from jaxquad.app import tune_study
     from jaxquad.studies import tuning as tune
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     try:
         tune_study.check(doc)
-        run_dir.prepare(
-            out_dir,
-            "--out",
-            "tune",
-            run_dir.settings_of(doc, jnp.dtype(dtype).name),
-            overwrite=args.overwrite,
-            resume=args.resume,
-            progress=(tune_study.CHECKPOINT,),
-            again="pass --resume to continue it or --overwrite to start again",
-        )
+        run_dir.prepare(out_dir, "--out", "tune", run_dir.settings_of(doc, jnp.dtype(dtype).name), **checks)
     except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
     iterations = scenario_lib.values(doc, "tune")["iterations"]
