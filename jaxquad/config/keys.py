@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from jaxquad.studies.seeds import SEED_MAX
+
 __all__ = [
     "INF",
     "SEED_MAX",
@@ -26,9 +28,6 @@ __all__ = [
 ]
 
 INF = math.inf
-# The largest PRNG seed: JAX keeps only the low 32 bits of a seed without x64, so a larger one would
-# give the same samples as another seed in a float32 run.
-SEED_MAX = 2**32 - 1
 
 _NUMBERS = {
     "float": "a finite number",

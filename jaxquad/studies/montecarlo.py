@@ -36,7 +36,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.rollout import SimConfig, rollout
 from jaxquad.sim.setup import Setup
-from jaxquad.studies import sampling, statistics
+from jaxquad.studies import sampling, seeds, statistics
 
 __all__ = [
     "SERIES",
@@ -121,9 +121,14 @@ def record_steps(config: SimConfig, record_every: float) -> int:
     return int(round(steps))
 
 
+def _check_seed(seed) -> None:
+    if (problem := seeds.problem("seed", seed)) is not None:
+        raise StudyError(problem)
+
+
 def _check(dispersions: tuple, seed: int, rank_by: str, worst: int) -> None:
     """StudyError for a seed, ranking or dispersion list that is not accepted."""
-    _integer("seed", seed, 0)
+    _check_seed(seed)
     _integer("worst", worst, 1)
     ranked = metrics_lib.scalar_fields()
     if rank_by not in ranked:
@@ -143,6 +148,7 @@ def _everywhere(held: bool) -> bool:
 
 def sample_setup(setup: Setup, dispersions: tuple, seed: int, index: int) -> Setup:
     """``setup`` with the gains, plant and x0 of sample ``index`` of the study (``seed``, ``dispersions``)."""
+    _check_seed(seed)
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
     batch, _ = sampling.draw(jax.random.key(seed), dispersions, nominal, np.asarray([index]), setup.config.duration)
     one = jax.tree.map(lambda leaf: leaf[0], batch)
@@ -218,7 +224,8 @@ def montecarlo(
         setup: the nominal closed loop; its ``config.log_every`` is replaced by the record interval.
         dispersions: tuple of ``sampling.Dispersion`` (distinct names).
         samples: number of samples N.
-        seed: PRNG seed; sample i is drawn from ``fold_in(key(seed), i)``.
+        seed: PRNG seed, an integer in [0, 2**32 - 1] (``seeds``); sample i is drawn from
+            ``fold_in(key(seed), i)``.
         chunk_size: samples per compiled batch, a multiple of ``jax.device_count()`` (``chunk_size_for``).
         record_every: interval of the error series [s] (``record_steps``).
         rank_by: the metric that ranks the ``worst`` samples of the summary (a vector one by its norm).
