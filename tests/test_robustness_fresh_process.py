@@ -86,3 +86,11 @@ def test_a_fresh_process_refuses_an_output_location_before_importing_jax(tmp_pat
         assert (code, lines, jax_imported) == (2, [f"jaxquad {command}: error: --out = {str(out)!r}: {problem}"], False)
     print(f"{command}: seconds of each refusal, new process included: {json.dumps(seconds)}")  # not asserted
     assert (tmp_path / "file").read_text() == "mine"
+
+
+def test_scenario_files_merge_before_validation_as_the_schema_does():
+    """``config.files`` merges without the schema: the tables whose ``kind`` is a key are the schema's."""
+    from jaxquad.config import files, schema
+
+    assert set(files.KIND_IS_A_KEY) == {path for path, keys in schema.SECTIONS.items() if "kind" in keys}
+    assert not set(files.KIND_IS_A_KEY) & set(schema.KINDED)

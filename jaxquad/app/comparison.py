@@ -49,9 +49,9 @@ def markdown_table(rows: list) -> str:
     return "\n".join(lines)
 
 
-def _row(entry: compare_config.RowDocument, dtype, out_dir: Path) -> tuple:
+def _row(entry: compare_config.RowDocument, resolved: tuple, dtype, out_dir: Path) -> tuple:
     """``(Row, doc, store)`` of one table row: its typed row, resolved scenario and study directory."""
-    doc, setup, mc = study_dir.resolved(entry.doc, dtype)
+    doc, setup, mc = resolved
     row = compare_lib.Row(
         entry.scenario,
         entry.controller,
@@ -83,11 +83,19 @@ def _figures(trajectories: dict, out_dir: Path) -> None:
             )
 
 
-def run(config: dict, dtype=jnp.float32, progress: Callable | None = None) -> compare_lib.Comparison:
+def run(
+    config: dict, dtype=jnp.float32, progress: Callable | None = None, samples_as: str = "compare.samples"
+) -> compare_lib.Comparison:
     """Fly every row of checked settings ``config`` (``config.compare.settings``) and write the files
-    of the module docstring; ``progress(i, n, row)`` is called before row i of n."""
+    of the module docstring; ``progress(i, n, row)`` is called before row i of n. Every row's study is
+    resolved before anything is written: a study whose results would not fit in memory is a
+    TooLargeError (``app.memory``) naming ``samples_as`` (how the user gave the sample count)."""
     out_dir = Path(config["dir"])
-    rows, docs, stores = zip(*(_row(entry, dtype, out_dir) for entry in compare_config.documents(config)))
+    entries = compare_config.documents(config)
+    resolved = [
+        study_dir.resolved(e.doc, dtype, (samples_as, f"integration.duration (of {e.scenario!r})")) for e in entries
+    ]
+    rows, docs, stores = zip(*(_row(e, r, dtype, out_dir) for e, r in zip(entries, resolved)))
     result = compare_lib.compare(
         rows, config["samples"], log_every=config["log_every"], stores=stores, progress=progress
     )

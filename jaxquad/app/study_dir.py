@@ -229,10 +229,11 @@ def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: 
         plotting.save_study_figures(columns, study.t, worst, out_dir, title)
 
 
-def resolved(doc: dict, dtype) -> tuple:
+def resolved(doc: dict, dtype, sized_by: tuple = ("montecarlo.samples", "integration.duration")) -> tuple:
     """``(doc, setup, settings)``: the validated scenario with its effective chunk size, its Setup
     and its ``[montecarlo]`` values; a study argument not accepted is a ScenarioError naming its key,
-    a study whose results would not fit in memory a TooLargeError (``app.memory``)."""
+    a study whose results would not fit in memory a TooLargeError (``app.memory``) naming the keys
+    ``sized_by`` (the sample count's and the duration's, as the user gives them) that reduce it."""
     scenario_lib.validate(doc)
     doc = copy.deepcopy(doc)
     settings = scenario_lib.values(doc, "montecarlo")
@@ -246,8 +247,8 @@ def resolved(doc: dict, dtype) -> tuple:
     memory.check_fits(
         f"the error series of the study ({settings['samples']} samples x {records} records)",
         settings["samples"] * records * len(montecarlo.SERIES) * jnp.dtype(dtype).itemsize,
-        f"use fewer montecarlo.samples, a larger montecarlo.record_every (now {settings['record_every']!r}) or a "
-        "shorter integration.duration",
+        f"use fewer {sized_by[0]}, a larger montecarlo.record_every (now {settings['record_every']!r}) or a "
+        f"shorter {sized_by[1]}",
     )
     doc.setdefault("montecarlo", {})["chunk_size"] = settings["chunk_size"]
     return doc, setup, settings

@@ -88,10 +88,14 @@ def setup_of(doc: dict, dtype) -> dict:
     return json.loads(json.dumps(settings_of(doc, jnp.dtype(dtype).name)))
 
 
-def check(doc: dict) -> None:
+def check(doc: dict, dtype=jnp.float32, evaluate: bool = True) -> None:
     """Raise ScenarioError or TuneError, naming the key, at the first ``[tune]`` setting that is not
-    accepted (``config.tuning.check``; nothing is compiled)."""
+    accepted (``config.tuning.check``), and TooLargeError (``app.memory``) when the validation
+    studies' results (``evaluate``) would not fit in memory; nothing is compiled."""
     tune_config.check(doc)
+    if evaluate:
+        sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
+        study_dir.resolved(tune_config.validation_document(doc), dtype, sized_by)
 
 
 def run(

@@ -58,8 +58,13 @@ def _settings(config: dict, x64: bool) -> dict:
     return {"compare": table, "dtype": dtype_name(x64)} if table else {"dtype": dtype_name(x64)}
 
 
-def _progress(tic: float):
+def _progress(tic: float, header: str):
+    """A ``progress(i, n, row)`` callback: ``header`` before the first row (every row's study is
+    resolved then), then one line per row."""
+
     def report(i, n, row):
+        if i == 0:
+            print(header, file=sys.stderr)
         elapsed = time.perf_counter() - tic
         eta = f", ETA {elapsed / i * (n - i):.0f} s" if i else ""
         print(
@@ -101,13 +106,16 @@ def compare(args) -> int:
     from jaxquad.app import comparison
 
     dtype = jnp.float64 if args.x64 else jnp.float32
-    print(
+    header = (
         f"jaxquad compare: {len(config['scenarios'])} scenarios x {len(config['controllers'])} controllers, "
-        f"{config['samples']} samples each, {jnp.dtype(dtype).name}, into {config['dir']}",
-        file=sys.stderr,
+        f"{config['samples']} samples each, {jnp.dtype(dtype).name}, into {config['dir']}"
     )
     tic = time.perf_counter()
-    result = comparison.run(config, dtype=dtype, progress=_progress(tic))
+    samples_as = given_as.get("samples", "compare.samples")
+    try:
+        result = comparison.run(config, dtype=dtype, progress=_progress(tic, header), samples_as=samples_as)
+    except ScenarioError as err:  # a TooLargeError, before anything is compiled
+        return error("compare", err)
     run_dir.finished(config["dir"])
     print(comparison.markdown_table(result.rows))
     print(

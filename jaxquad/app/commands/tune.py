@@ -112,7 +112,7 @@ def tune(args) -> int:
     dtype = jnp.float64 if args.x64 else jnp.float32
     out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     try:
-        tune_study.check(doc)
+        tune_study.check(doc, dtype, evaluate=not args.no_evaluate)
         run_dir.prepare(out_dir, "--out", "tune", run_dir.settings_of(doc, jnp.dtype(dtype).name), **checks)
     except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
