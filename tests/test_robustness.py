@@ -15,27 +15,13 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from cli_helpers import SETS, SHORT, _float64_after_each_command  # noqa: F401 (an autouse fixture)
 
 from jaxquad import __version__
 from jaxquad.app import cli, run_dir, study_dir
 from jaxquad.config import scenario
 
-SHORT = [
-    "integration.duration=0.5",
-    "metrics.window=0.5",
-    "metrics.settle_time=0.25",
-    "montecarlo.record_every=0.25",
-    "output.figures=false",
-]
-SETS = [item for override in SHORT for item in ("--set", override)]
 STUDY = ["--x64", "--samples", "6", "--chunk-size", "2", *SETS]  # three chunks of two samples
-
-
-@pytest.fixture(autouse=True)
-def _float64_after_each_command():
-    """A command without --x64 turns x64 off for the process; the other tests run in float64."""
-    yield
-    jax.config.update("jax_enable_x64", True)
 
 
 def _main(capsys, *args) -> tuple:

@@ -10,18 +10,12 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_helpers import SETS, SHORT
 
 from jaxquad.app import run_dir
 from jaxquad.config import scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT = [
-    "integration.duration=0.5",
-    "metrics.window=0.5",
-    "metrics.settle_time=0.25",
-    "montecarlo.record_every=0.25",
-    "output.figures=false",
-]
 # jaxquad ARGV in a new process; prints whether JAX was imported by the time it returned.
 SCRIPT = "import sys; from jaxquad.app import cli; code = cli.main(sys.argv[1:]); print('jax' in sys.modules, code)"
 
@@ -50,8 +44,8 @@ def _scenario_settings(*overrides) -> dict:
 
 
 ARGS = {  # the settings each command is run with
-    "simulate": [item for override in SHORT for item in ("--set", override)],
-    "montecarlo": [item for override in SHORT for item in ("--set", override)],
+    "simulate": SETS,
+    "montecarlo": SETS,
     "tune": [item for override in [*SHORT, "tune.bounds.mu1=[1.0, 50.0]"] for item in ("--set", override)],
     "compare": ["--samples", "3", "--scenarios", "paper"],
 }

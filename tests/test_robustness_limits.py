@@ -4,22 +4,12 @@
 import json
 import re
 
-import jax
 import numpy as np
 import pytest
+from cli_helpers import SETS, SHORT, _float64_after_each_command  # noqa: F401 (an autouse fixture)
 
 from jaxquad.app import cli
 from jaxquad.studies import montecarlo
-
-SHORT = ["integration.duration=0.5", "metrics.window=0.5", "metrics.settle_time=0.25", "output.figures=false"]
-SETS = [item for override in SHORT for item in ("--set", override)]
-
-
-@pytest.fixture(autouse=True)
-def _float64_after_each_command():
-    """A command without --x64 turns x64 off for the process; the other tests run in float64."""
-    yield
-    jax.config.update("jax_enable_x64", True)
 
 
 def _main(capsys, *args) -> tuple:
