@@ -15,7 +15,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from cli_helpers import SETS, SHORT, _float64_after_each_command  # noqa: F401 (an autouse fixture)
+from cli_helpers import SETS, SHORT, TUNING, _float64_after_each_command, tune_process, tuned  # noqa: F401 (an autouse fixture)
 
 from jaxquad import __version__
 from jaxquad.app import cli, run_dir, study_dir
@@ -635,24 +635,6 @@ def test_a_study_is_not_resumed_on_another_device_count(whole, tmp_path, capsys)
     )
 
 
-TUNING = [
-    "--x64",
-    "--no-evaluate",
-    *SETS,
-    *("--set", "tune.iterations=30", "--set", "tune.checkpoint_every=1", "--set", "tune.validate_every=10"),
-    *("--set", "tune.train.samples=2", "--set", "tune.validation.samples=2", "--set", "tune.train.duration=0.5"),
-    *("--set", "tune.bounds.mu1=[1.0, 50.0]", "--set", "tune.gradient=forward"),
-]
-
-
-def _tune(folder, *extra):
-    return subprocess.Popen(
-        [sys.executable, "-m", "jaxquad.app.cli", "tune", *TUNING, "--out", str(folder), *extra],
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
 def _after_a_checkpoint(proc, folder, since: int = 0) -> None:
     """Wait until the tuning run in ``folder`` writes a checkpoint after ``since`` (ns)."""
     path = folder / "checkpoint.npz"
@@ -662,17 +644,11 @@ def _after_a_checkpoint(proc, folder, since: int = 0) -> None:
         time.sleep(0.01)
 
 
-def _tuned(folder) -> tuple:
-    """What a tuning run leaves: its gains file and its history without the times."""
-    history = json.loads((folder / "history.json").read_text())
-    return (folder / "gains.toml").read_text(), [{k: v for k, v in r.items() if k != "seconds"} for r in history]
-
-
 @pytest.mark.slow  # about 8 minutes: four tuning runs, each compiling its gradient
 def test_tuning_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_gains(tmp_path):
-    whole = _tune(tmp_path / "whole")  # beside the interrupted ones
+    whole = tune_process(tmp_path / "whole")  # beside the interrupted ones
     folder = tmp_path / "tuned"
-    proc = _tune(folder)
+    proc = tune_process(folder)
     _after_a_checkpoint(proc, folder)
     proc.send_signal(signal.SIGINT)
     tic = time.monotonic()
@@ -684,14 +660,14 @@ def test_tuning_interrupted_by_sigint_then_killed_resumes_to_the_uninterrupted_g
         == f"jaxquad tune: interrupted (it continues from its last checkpoint); resume with: {again}"
     )
 
-    proc = _tune(folder, "--resume")
+    proc = tune_process(folder, "--resume")
     _after_a_checkpoint(proc, folder, (folder / "checkpoint.npz").stat().st_mtime_ns)
     proc.kill()
     proc.communicate(timeout=60)
     assert not (folder / "history.json").exists()  # killed before its end
     assert json.loads((folder / "run.json").read_text())["complete"] is False
 
-    for run in (_tune(folder, "--resume"), whole):
+    for run in (tune_process(folder, "--resume"), whole):
         err = run.communicate(timeout=900)[1]
         assert run.returncode == 0, err
-    assert _tuned(folder) == _tuned(tmp_path / "whole")
+    assert tuned(folder) == tuned(tmp_path / "whole")
