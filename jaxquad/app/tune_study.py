@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad.app import io, plotting, study_dir, tune_warnings
-from jaxquad.app.run_dir import settings_of
+from jaxquad.app.run_dir import PROGRESS, settings_of
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
@@ -39,7 +39,7 @@ from jaxquad.studies import tuning as tune
 
 __all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of"]
 
-CHECKPOINT = "checkpoint.npz"  # the checkpoint file in the output directory
+CHECKPOINT = PROGRESS["tune"][0]  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
 REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
 
@@ -88,10 +88,14 @@ def setup_of(doc: dict, dtype) -> dict:
     return json.loads(json.dumps(settings_of(doc, jnp.dtype(dtype).name)))
 
 
-def check(doc: dict) -> None:
+def check(doc: dict, dtype=jnp.float32, evaluate: bool = True) -> None:
     """Raise ScenarioError or TuneError, naming the key, at the first ``[tune]`` setting that is not
-    accepted (``config.tuning.check``; nothing is compiled)."""
+    accepted (``config.tuning.check``), and TooLargeError (``app.memory``) when the validation
+    studies' results (``evaluate``) would not fit in memory; nothing is compiled."""
     tune_config.check(doc)
+    if evaluate:
+        sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
+        study_dir.resolved(tune_config.validation_document(doc), dtype, sized_by)
 
 
 def run(
