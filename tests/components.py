@@ -24,3 +24,26 @@ def arrays(tree):
         tree,
         is_leaf=lambda v: isinstance(v, (Vector3, Quaternion)),
     )
+
+
+def interrupted_and_resumed(tune, problem, settings, store, at: int = 3):
+    """The TuningResult of a ``tune.tune`` run that is killed during iteration ``at`` (its last
+    checkpoint being an earlier iteration's) and then resumed from ``store``, and the iterations the
+    resumed run did."""
+    import pytest
+
+    def interrupt(record):
+        if record["iteration"] == at:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune.tune(problem, settings, checkpoints=store, progress=interrupt)
+    iterations = []
+    resumed = tune.tune(
+        problem,
+        settings,
+        checkpoints=store,
+        resume=True,
+        progress=lambda record: iterations.append(record["iteration"]),
+    )
+    return resumed, iterations

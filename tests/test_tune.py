@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from components import arrays
+from components import arrays, interrupted_and_resumed
 from jax.flatten_util import ravel_pytree
 
 from jaxquad.app.tune_study import NpzCheckpoints
@@ -134,13 +134,22 @@ def test_phi_is_annealed_geometrically_to_the_flown_value():
 def test_safeguard_takes_back_a_step_that_makes_a_sample_diverge():
     start = tune.StepPoint({"u": jnp.asarray(0.5)}, (), {"u": jnp.asarray(1.0)}, jnp.asarray(2.0), jnp.asarray(1))
     worse = tune.StepPoint({"u": jnp.asarray(0.9)}, (), {"u": jnp.asarray(3.0)}, jnp.asarray(9.0), jnp.asarray(2))
+    same = lambda a, b: (
+        jax.tree.structure(a) == jax.tree.structure(b)
+        and all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    )
     point, scale, rejected = tune.safeguard(start, worse, jnp.asarray(0.5))
-    assert rejected and point is start and float(scale) == 0.25
+    assert rejected and same(point, start) and float(scale) == 0.25
     fine = worse._replace(diverged=jnp.asarray(1))  # a higher loss alone is not a rejection
     point, scale, rejected = tune.safeguard(start, fine, jnp.asarray(0.5))
-    assert not rejected and point is fine and float(scale) == 0.5
+    assert not rejected and same(point, fine) and float(scale) == 0.5
     point, scale, rejected = tune.safeguard(start, worse, jnp.asarray(0.5), enabled=False)
-    assert not rejected and point is worse
+    assert not rejected and same(point, worse)
+    # Start by start: of two starts (a leading axis), only the first takes its step back.
+    pair = lambda a, b: jax.tree.map(lambda x, y: jnp.stack([x, y]), a, b)
+    point, scale, rejected = tune.safeguard(pair(start, start), pair(worse, fine), jnp.asarray([0.5, 0.5]))
+    assert rejected.tolist() == [True, False] and scale.tolist() == [0.25, 0.5]
+    assert same(point, pair(start, fine))
 
 
 @pytest.mark.slow  # about 2 minutes: compiles both gradient modes
@@ -169,16 +178,8 @@ def test_resumed_run_ends_with_the_same_gains(problem, tmp_path):
     task = tune.Problem(setup.controller, config, setup.gains, bounds, setup.reference, batch, validation=batch)
     whole = tune.tune(task, settings, checkpoints=NpzCheckpoints(tmp_path / "whole.npz"))
 
-    def interrupt(record):
-        if record["iteration"] == 3:  # killed during iteration 3: the last checkpoint is iteration 2's
-            raise KeyboardInterrupt
-
-    part = NpzCheckpoints(tmp_path / "part.npz")
-    with pytest.raises(KeyboardInterrupt):
-        tune.tune(task, settings, checkpoints=part, progress=interrupt)
-    iterations = []
-    record_iteration = lambda record: iterations.append(record["iteration"])
-    resumed = tune.tune(task, settings, checkpoints=part, resume=True, progress=record_iteration)
+    # Killed during iteration 3: the last checkpoint is iteration 2's.
+    resumed, iterations = interrupted_and_resumed(tune, task, settings, NpzCheckpoints(tmp_path / "part.npz"))
     assert iterations == [3, 4]  # it continued from the checkpoint of iteration 2
     for a, b in zip(jax.tree.leaves(whole.final.params), jax.tree.leaves(resumed.final.params)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -54,6 +54,16 @@ def _doc(*overrides):
             r"integration.dt = 0.007: must divide integration.duration",
         ),
         (["tune.gradient='central'"], scenario.ScenarioError, r"^tune.gradient = 'central': expected one of 'auto', "),
+        (
+            ["tune.method='newton'"],
+            scenario.ScenarioError,
+            r"^tune.method = 'newton': expected one of 'adam', 'lbfgs', 'line_search', 'cmaes', 'random', 'hybrid'$",
+        ),
+        (
+            ["tune.method='cmaes'", "tune.starts=3"],
+            tune.TuneError,
+            r"^tune.starts = 3: expected 1 with a population method$",
+        ),
     ],
 )
 def test_bad_tuning_settings_name_the_key(overrides, error, message):
@@ -88,7 +98,8 @@ def test_checkpoint_file_gives_back_the_loop_state_bit_for_bit(tmp_path):
     optimizer = tune.make_optimizer(tune.Settings())
     params = {"attitude.mu1": jnp.asarray(0.3, jnp.float32), "position.theta": jnp.asarray([1e-7, -2.5, 3.0])}
     start = tune.StepPoint(params, optimizer.init(params), params, jnp.asarray(np.inf), jnp.asarray(7, jnp.int32))
-    state = tune.LoopState(params, start.opt_state, params, start, jnp.asarray(0.25))
+    strategy = np.frombuffer(b"a pickled strategy \x00\xff", np.uint8)  # a population method's state
+    state = tune.LoopState(jnp.asarray([[0.5, -1.0]]), jnp.asarray([0.5, -1.0]), (start, strategy))
     store = tune_study.NpzCheckpoints(tmp_path / "checkpoint.npz")
     assert store.load(state) is None
     history = [{"iteration": 1, "loss": 0.1 + 0.2, "gains": {"attitude.mu1": [1.0, 2.0]}}]

@@ -26,7 +26,7 @@ def _diverging_best(history: list) -> str | None:
 def _zero_gradient(history: list) -> str | None:
     run = start = 0
     for record in history:
-        if record["grad_norm"] == 0.0:
+        if record.get("grad_norm") == 0.0:
             run, start = run + 1, start if run else record["iteration"]
             if run >= ZERO_GRADIENT_ITERATIONS:
                 return (

@@ -28,7 +28,16 @@ def _weight(name: str, unit: str, doc: str) -> Key:
 
 
 _TUNE = {
-    "iterations": _count(_SETTINGS["iterations"], "optimiser iterations"),
+    "method": Key(
+        "choice",
+        _SETTINGS["method"],
+        "-",
+        "adam; line_search (gradient from gradient_samples, step sizes scored on every training sample in one "
+        "batched call); lbfgs (L-BFGS direction, the same line search); cmaes; random (search); hybrid (CMA-ES "
+        "for cmaes_fraction of the run, then line_search)",
+        choices=tuning.METHODS,
+    ),
+    "iterations": _count(_SETTINGS["iterations"], "optimiser iterations (population methods: generations)"),
     "learning_rate": positive(
         _SETTINGS["learning_rate"], "-", "Adam's initial learning rate (in the unconstrained space), cosine-decayed"
     ),
@@ -44,7 +53,8 @@ _TUNE = {
         "choice",
         _SETTINGS["gradient"],
         "-",
-        "gradient mode: forward (one jvp per tuned component), reverse, or forward for at most 8 components",
+        f"gradient mode: forward (one jvp per tuned component), reverse, or forward for at most "
+        f"{tuning.FORWARD_MAX} components",
         choices=("auto", "forward", "reverse"),
     ),
     "switching": Key(
@@ -67,6 +77,38 @@ _TUNE = {
         "-",
         "take back a step after which more training samples diverge, and halve "
         "the step size (stalls at a sample on the edge of divergence)",
+    ),
+    "starts": _count(
+        _SETTINGS["starts"],
+        "starting points optimised together in one batched call (gradient methods): the scenario's gains and "
+        "starts - 1 draws around them, spread sigma in the unconstrained space; the best validated wins",
+    ),
+    "seed": seed(_SETTINGS["seed"], "PRNG seed of the extra starts and of the population methods' draws"),
+    "sigma": positive(
+        _SETTINGS["sigma"], "-", "spread of the extra starts and CMA-ES's initial step size, in the unconstrained space"
+    ),
+    "gradient_samples": _count(
+        _SETTINGS["gradient_samples"],
+        "line_search: training samples of each gradient, rotating through the batch (at least tune.train.samples: all)",
+    ),
+    "candidates": _count(
+        _SETTINGS["candidates"], "line search: step sizes per iteration (powers of two of the last step), besides 0"
+    ),
+    "population": Key(
+        "int",
+        _SETTINGS["population"],
+        "-",
+        "cmaes, random: candidates per generation (default 4 + floor(3 ln n), n tuned components)",
+        low=2,
+        open_low=False,
+    ),
+    "cmaes_fraction": Key(
+        "float",
+        _SETTINGS["cmaes_fraction"],
+        "-",
+        "hybrid: fraction of the iterations (and of a time limit) spent on CMA-ES",
+        low=0.0,
+        high=0.99,
     ),
     "validate_every": _count(_SETTINGS["validate_every"], "iterations between two validations (and the last one)"),
     "checkpoint_every": _count(_SETTINGS["checkpoint_every"], "iterations between two checkpoints (and the last one)"),

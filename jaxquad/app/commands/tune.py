@@ -42,9 +42,11 @@ def _tune_printer(iterations: int, stream=sys.stderr):
         # The first iteration of a run also compiles; later ones give the rate.
         rate = seconds / (done - 1) if done > 1 else float("nan")
         eta = rate * (iterations - record["iteration"])
+        # A gradient step shows the gradient's norm, a population's generation the best cost so far.
+        shown = f"|grad| {record['grad_norm']:.3g}" if "grad_norm" in record else f"best {record['best_so_far']:.5g}"
         line = (
             f"  iteration {record['iteration']:4d}/{iterations}  loss {record['loss']:.5g}  "
-            f"|grad| {record['grad_norm']:.3g}  {record['seconds']:7.1f} s  ETA {eta:6.0f} s"
+            f"{shown}  {record['seconds']:7.1f} s  ETA {eta:6.0f} s"
         )
         if "validation" in record:
             val = record["validation"]

@@ -3,10 +3,13 @@
 * ``bounds``: the tuned gains (Bound, addressed by gain path) and their bounded parametrisation;
 * ``objective``: a sample's cost (Objective), its mean or CVaR over the samples, the batched loss;
 * ``gradient``: the loss's gradient in reverse or forward mode;
-* ``optimizer``: Settings, clipped Adam on a cosine schedule, φ annealing and the safeguard;
+* ``optimizer``: Settings (``METHODS``), clipped Adam on a cosine schedule, φ annealing and the safeguard;
 * ``problem``: Problem (the closed loop, the tuned gains, the objective, the samples) and Batch;
+* ``candidates``: the losses at flat vectors, many in one batched call, and their gradients;
+* ``method``: the interface of a tuning method; ``descent`` (Adam), ``line_search`` (the batched
+  line search, L-BFGS), ``population`` (CMA-ES, random search) and ``hybrid`` implement it;
 * ``checkpoint``: the loop's state and the CheckpointStore protocol;
-* ``loop``: ``tune``.
+* ``loop``: ``tune``, for every method.
 
 A problem is built in Python, or from a scenario file's ``[tune]`` sections by ``jaxquad.config.tuning``::
 
@@ -21,6 +24,8 @@ from jaxquad.studies.tuning.gradient import FORWARD_MAX, make_gradient
 from jaxquad.studies.tuning.loop import Iterate, TuningResult, mean_metrics, tune
 from jaxquad.studies.tuning.objective import Objective, aggregate, check_objective, make_loss, sample_costs
 from jaxquad.studies.tuning.optimizer import (
+    GRADIENT_METHODS,
+    METHODS,
     Settings,
     StepPoint,
     check_settings,
@@ -32,6 +37,8 @@ from jaxquad.studies.tuning.problem import Batch, Problem, check
 
 __all__ = [
     "FORWARD_MAX",
+    "GRADIENT_METHODS",
+    "METHODS",
     "Batch",
     "Bound",
     "Checkpoint",

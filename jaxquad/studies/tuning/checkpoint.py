@@ -10,21 +10,18 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple, Protocol
 
-from jaxquad.studies.tuning.optimizer import StepPoint
-
 __all__ = ["Checkpoint", "CheckpointStore", "LoopState"]
 
 
 class LoopState(NamedTuple):
-    """Everything the loop carries from one iteration to the next: the unconstrained ``params``, the
-    optimiser state ``opt_state``, ``best`` the best validated params, ``start`` the StepPoint the
-    safeguard may return to, and ``scale`` () the step-size factor."""
+    """Everything the loop carries from one iteration to the next: ``params`` (K, n) the current
+    flat unconstrained iterate of each of K starts (a population method: its best candidate so
+    far, K = 1), ``best`` (n,) the best validated one, and ``method`` the method's own state (a
+    pytree of arrays: optimiser states, step sizes, a pickled CMA-ES strategy as bytes)."""
 
     params: Any
-    opt_state: Any
     best: Any
-    start: StepPoint
-    scale: Any
+    method: Any
 
 
 class Checkpoint(NamedTuple):

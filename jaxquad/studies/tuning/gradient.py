@@ -13,7 +13,9 @@ from jax.flatten_util import ravel_pytree
 
 __all__ = ["FORWARD_MAX", "make_gradient"]
 
-FORWARD_MAX = 8
+# benchmarks/results/gradients.json, 15 components (64 samples × 30 s, float32, one core): forward mode
+# ran in 13.4 s after a 67 s compile, reverse mode in 15.5 s after 132 s.
+FORWARD_MAX = 16
 
 
 def make_gradient(loss, params, mode: str):

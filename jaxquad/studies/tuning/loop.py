@@ -1,16 +1,19 @@
-"""``tune``: gradient descent on the objective over the training samples, validated on held-out ones.
+"""``tune``: minimise the objective over the training samples by ``Settings.method``, validated on
+held-out ones.
 
-Each iteration takes the gradient at the current parameters (with φ annealed, ``phi_schedule``),
-lets the safeguard take the last step back (``safeguard``), steps the optimiser, and every
-``Settings.validate_every`` iterations scores the new parameters on the validation samples with the
-flown law; the best validated iterate is kept next to the last one. A CheckpointStore, when given,
-keeps the loop's state every ``Settings.checkpoint_every`` iterations, and a resumed run ends with
-the same gains as an uninterrupted one.
+The loop is the same for every method (``method.Method``): each iteration anneals φ
+(``phi_schedule``) and lets the method step its K iterates; every ``Settings.validate_every``
+iterations the iterates are scored on the validation samples with the flown law, in one batched
+call, and the best validated one so far is kept. A CheckpointStore, when given, keeps the loop's
+state every ``Settings.checkpoint_every`` iterations, and a resumed run ends with the same gains,
+bit for bit, as an uninterrupted one.
+
+Methods (``optimizer.METHODS``): ``adam`` (``descent``), ``line_search`` and ``lbfgs``
+(``line_search``), ``cmaes`` and ``random`` (``population``), ``hybrid`` (``hybrid``).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -19,19 +22,22 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jax.flatten_util import ravel_pytree
 
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.studies import statistics
 from jaxquad.studies.tuning.bounds import to_gains, to_unconstrained
+from jaxquad.studies.tuning.candidates import many, validation_loss
 from jaxquad.studies.tuning.checkpoint import Checkpoint, CheckpointStore, LoopState
-from jaxquad.studies.tuning.gradient import make_gradient
-from jaxquad.studies.tuning.objective import make_loss
-from jaxquad.studies.tuning.optimizer import Settings, StepPoint, make_optimizer, phi_schedule, safeguard
+from jaxquad.studies.tuning.descent import adam
+from jaxquad.studies.tuning.hybrid import hybrid
+from jaxquad.studies.tuning.line_search import line_search
+from jaxquad.studies.tuning.method import Method
+from jaxquad.studies.tuning.optimizer import Settings, phi_schedule
+from jaxquad.studies.tuning.population import population
 from jaxquad.studies.tuning.problem import Problem, check
 
-__all__ = ["Iterate", "TuningResult", "mean_metrics", "tune"]
+__all__ = ["Iterate", "TuningResult", "make_method", "mean_metrics", "tune"]
 
 
 class Iterate(NamedTuple):
@@ -43,11 +49,13 @@ class Iterate(NamedTuple):
 
 
 class TuningResult(NamedTuple):
-    """What ``tune`` returns: the ``final`` Iterate, the ``best`` validated one (the final one
-    without validation) and the ``history``, one record (a dict) per iteration: ``iteration``,
-    ``loss`` and ``diverged`` (training samples) at its start, ``phi``, ``rejected`` when the
-    safeguard took the last step back, ``grad_norm``, ``step_scale``, ``gains`` by name after its
-    step, ``seconds`` since the start, and ``validation`` (the loss and ``mean_metrics``) where validated."""
+    """What ``tune`` returns: the ``final`` Iterate (of the start with the lowest last training
+    loss), the ``best`` validated one (the final one without validation) and the ``history``, one
+    record (a dict) per iteration: ``method.Method``'s record (``loss``, ``start``, ``diverged``,
+    ``gradient``, and a method's own fields: ``grad_norm``, ``step_scale``, ``rejected`` when
+    the safeguard took the last step back, ``best_so_far``, ``losses`` of every start), and
+    ``iteration``, ``phi``, ``gains`` by name after its step (of the record's start), ``seconds``
+    since the start, and ``validation`` (the loss, ``start`` and ``mean_metrics``) where validated."""
 
     final: Iterate
     best: Iterate
@@ -63,46 +71,15 @@ def mean_metrics(metrics) -> dict:
     return statistics.nondiverged_means(metrics, REPORTED_MEANS)
 
 
-class _Compiled(NamedTuple):
-    """The jitted pieces of a run: ``value_and_grad`` of the training loss, ``evaluate`` the
-    validation loss (None without validation) and ``apply`` one scaled optimiser step."""
-
-    value_and_grad: Callable
-    evaluate: Callable | None
-    apply: Callable
-
-
-def _compile(problem: Problem, settings: Settings, params, optimizer) -> _Compiled:
-    quiet = dataclasses.replace(problem.config, log_every=0)
-    loss = make_loss(problem.controller, quiet, problem.bounds, problem.objective, problem.reference)
-    evaluate = None
-    if problem.validation is not None:
-        flown = dataclasses.replace(problem.validation_config or problem.config, log_every=0)
-        controller = problem.validation_controller or problem.controller
-        evaluate = jax.jit(make_loss(controller, flown, problem.bounds, problem.objective, problem.reference))
-
-    @jax.jit
-    def apply(grads, opt_state, params, scale):
-        # optax's Adam bias correction raises a Python float to an int32 count, which strict
-        # dtype promotion refuses; the promotion it needs is the standard one.
-        with jax.numpy_dtype_promotion("standard"):
-            updates, opt_state = optimizer.update(grads, opt_state, params)
-            return optax.apply_updates(params, jax.tree.map(lambda u: scale * u, updates)), opt_state
-
-    return _Compiled(jax.jit(make_gradient(loss, params, settings.gradient)), evaluate, apply)
-
-
-def _initial_state(params, optimizer) -> LoopState:
-    dtype = jax.tree.leaves(params)[0].dtype
-    opt_state = optimizer.init(params)
-    start = StepPoint(
-        params,
-        opt_state,
-        jax.tree.map(jnp.zeros_like, params),
-        jnp.asarray(math.inf, dtype),
-        jnp.asarray(np.iinfo(np.int32).max, jnp.int32),
-    )
-    return LoopState(params, opt_state, params, start, jnp.asarray(1.0, dtype))
+def make_method(problem: Problem, settings: Settings, u0, unravel, time_limit: float | None = None) -> Method:
+    """The Method of ``settings.method`` (``method`` module) from the flat start u0 (n,)."""
+    if settings.method == "adam":
+        return adam(problem, settings, u0, unravel)
+    if settings.method in ("line_search", "lbfgs"):
+        return line_search(problem, settings, u0, unravel, lbfgs=settings.method == "lbfgs")
+    if settings.method == "hybrid":
+        return hybrid(problem, settings, u0, unravel, time_limit)
+    return population(problem, settings, u0, unravel, settings.method)
 
 
 def _training_gains(problem: Problem, settings: Settings, iteration: int, dtype):
@@ -113,38 +90,17 @@ def _training_gains(problem: Problem, settings: Settings, iteration: int, dtype)
     return phi, gain_paths.replace(problem.gains, problem.width, jnp.asarray(phi, dtype))
 
 
-def _train_step(problem: Problem, settings: Settings, compiled: _Compiled, state: LoopState, iteration: int):
-    """One gradient step from ``state``: ``(state, record)`` (TuningResult's record, without ``seconds``)."""
-    phi, gains = _training_gains(problem, settings, iteration, jax.tree.leaves(state.params)[0].dtype)
-    (value, metrics), grads = compiled.value_and_grad(state.params, gains, problem.train.plants, problem.train.x0s)
-    diverged = jnp.sum(metrics.diverged.astype(jnp.int32))
-    record = {"iteration": iteration + 1, "loss": float(value), "diverged": int(diverged), "phi": phi}
-    reached = StepPoint(state.params, state.opt_state, grads, value, diverged)
-    start, scale, rejected = safeguard(state.start, reached, state.scale, settings.safeguard)
-    if rejected:
-        record["rejected"] = True
-    params, opt_state = compiled.apply(start.grads, start.opt_state, start.params, scale)
-    flat_grads = ravel_pytree(start.grads)[0]
-    tuned = to_gains(params, problem.gains, problem.bounds)
-    record.update(
-        {
-            "grad_norm": float(jnp.sqrt(flat_grads @ flat_grads)),
-            "step_scale": float(scale),
-            "gains": {b.name: np.asarray(gain_paths.get(tuned, b.path)).tolist() for b in problem.bounds},
-        }
-    )
-    return state._replace(params=params, opt_state=opt_state, start=start, scale=scale), record
-
-
-def _validate(problem: Problem, compiled: _Compiled, state: LoopState, history: list):
-    """``(best params, validation record)`` after scoring ``state.params`` on the validation samples."""
-    assert compiled.evaluate is not None and problem.validation is not None  # called only with validation
-    validation = problem.validation
-    value, metrics = compiled.evaluate(state.params, problem.gains, validation.plants, validation.x0s)
-    value = float(value)
+def _validate(problem: Problem, evaluate: Callable, state: LoopState, history: list):
+    """``(best (n,), validation record)`` after scoring every start of ``state.params`` on the
+    validation samples in one call; the record is the best start's."""
+    assert problem.validation is not None  # called only with validation
+    values, metrics = evaluate(state.params, problem.gains, problem.validation.plants, problem.validation.x0s)
+    values = np.asarray(values, np.float64)
+    k = int(np.argmin(np.where(np.isnan(values), np.inf, values)))
     losses = [r["validation"]["loss"] for r in history if "validation" in r]
-    best = state.params if value < min(losses, default=math.inf) else state.best
-    return best, {"loss": value, **mean_metrics(metrics)}
+    best = state.params[k] if values[k] < min(losses, default=math.inf) else state.best
+    chosen = jax.tree.map(lambda leaf: leaf[k], metrics)
+    return best, {"loss": float(values[k]), "start": k, **mean_metrics(chosen)}
 
 
 def _due(iteration: int, every: int, settings: Settings) -> bool:
@@ -172,21 +128,29 @@ def tune(
             start (compilation included); None runs every iteration.
     """
     check(problem, settings)
-    optimizer = make_optimizer(settings)
-    params = to_unconstrained(problem.gains, problem.bounds)
-    compiled = _compile(problem, settings, params, optimizer)
-    state, start, history = _initial_state(params, optimizer), 0, []
+    u0, unravel = ravel_pytree(to_unconstrained(problem.gains, problem.bounds))
+    method = make_method(problem, settings, u0, unravel, time_limit)
+    evaluate = None if problem.validation is None else jax.jit(many(validation_loss(problem), unravel))
+    params, method_state = method.start()
+    state, start, history = LoopState(params, u0, method_state), 0, []
     saved = checkpoints.load(state) if resume and checkpoints is not None else None
     if saved is not None:
         start, state, history = saved.iteration, saved.state, list(saved.history)
     tic = time.perf_counter()
     for iteration in range(start, settings.iterations):
-        state, record = _train_step(problem, settings, compiled, state, iteration)
+        phi, gains = _training_gains(problem, settings, iteration, u0.dtype)
+        params, method_state, record = method.step(
+            state.params, state.method, iteration, gains, time.perf_counter() - tic
+        )
+        state = state._replace(params=params, method=method_state)
+        tuned = to_gains(unravel(params[record["start"]]), problem.gains, problem.bounds)
+        record = {"iteration": iteration + 1, **record, "phi": phi}
+        record["gains"] = {b.name: np.asarray(gain_paths.get(tuned, b.path)).tolist() for b in problem.bounds}
         record["seconds"] = time.perf_counter() - tic
-        if compiled.evaluate is None:
-            state = state._replace(best=state.params)
+        if evaluate is None:
+            state = state._replace(best=params[record["start"]])
         elif _due(iteration, settings.validate_every, settings):
-            best, record["validation"] = _validate(problem, compiled, state, history)
+            best, record["validation"] = _validate(problem, evaluate, state, history)
             state = state._replace(best=best)
         history.append(record)
         if checkpoints is not None and _due(iteration, settings.checkpoint_every, settings):
@@ -197,9 +161,8 @@ def tune(
             break
     validated = [r for r in history if "validation" in r]
     best_iteration = (min(validated, key=lambda r: r["validation"]["loss"]) if validated else history[-1])["iteration"]
-    gains = lambda params: to_gains(params, problem.gains, problem.bounds)
+    final = state.params[history[-1]["start"]]
+    iterate = lambda iteration, u: Iterate(iteration, unravel(u), to_gains(unravel(u), problem.gains, problem.bounds))
     return TuningResult(
-        final=Iterate(history[-1]["iteration"], state.params, gains(state.params)),
-        best=Iterate(best_iteration, state.best, gains(state.best)),
-        history=history,
+        final=iterate(history[-1]["iteration"], final), best=iterate(best_iteration, state.best), history=history
     )
