@@ -1,266 +1,278 @@
-"""Gradient descent against CMA-ES and random search at the same wall-clock budget.
+"""The tuning methods against each other at the same wall-clock budget (issue 14, item 5).
 
-All three tune the same gains in the same unconstrained parametrisation (``jaxquad.studies.tuning``), on the
-same training samples and objective, and each gets ``--budget`` seconds of wall-clock time from its
-own start, compilation included. Derivative-free candidates are evaluated a population at a time in
-one batched call (``vmap`` over candidates and samples), the fastest way to run them here:
+Each method (``tune.method``: by default the line search, the hybrid, CMA-ES and random search) tunes
+each study (``--config``: by default ``tuning/{paper,crazyflie,lee434}/tune.toml``) for ``--budget``
+seconds of wall-clock time from its own start, compilation included, once per seed (``--seeds``;
+the seed draws the population methods' candidates and the line search's first step is the same).
+Each run is a process of its own on one core (``--parallel`` at a time, pinned with ``taskset``
+where there is one, ``XLA_FLAGS=--xla_force_host_platform_device_count=1``), with the persistent
+compilation cache (``JAX_COMPILATION_CACHE_DIR``, default ``build/jax-cache``). A run keeps its
+best-so-far training iterate at 25 %, 50 % and 100 % of the budget and scores those three on the
+held-out validation samples with the flown law afterwards (not charged to the budget). A method is
+``gradient_based`` when its runs spend at least half the budget on gradient steps (measured: the
+iterations whose record says ``gradient``). Writes::
 
-* gradient: ``jaxquad.studies.tuning.tune`` (Adam, cosine schedule, clipping), its last iterate;
-* CMA-ES: the ``cma`` package from the default gains with step size ``--sigma`` in u, population
-  4 + 3 ln n (n tuned components), the best candidate evaluated;
-* random search: gains uniform within their bounds (the default gains first), the best candidate.
+    OUT/summary.json   {"studies": {NAME: {"budget_s", "objective", "methods": {METHOD: {"gradient_based",
+                        "validation_cost" [per seed], "median", "diverged" [per seed],
+                        "curve" [[t, median cost], ...]}}, "winner"}}}
+    OUT/summary.md     the table;  OUT/NAME.png  median validation cost against wall-clock
+    OUT/runs/NAME-METHOD-SEED.json  each run
 
-Each result is then scored on the held-out validation samples with the flown switching law.
-Writes OUT/comparison.json, OUT/comparison.md (the table) and OUT/comparison.png (best training
-cost against wall-clock time)::
-
-    python tuning/compare_optimizers.py --config tuning/paper/tune.toml --budget 600
+    python tuning/compare_optimizers.py --budget 300 --seeds 3 --parallel 2
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import dataclasses
+import json
+import os
+import shutil
+import statistics
+import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from queue import Queue
 
-import jax
-import jax.numpy as jnp
-import matplotlib
-import numpy as np
-from jax.flatten_util import ravel_pytree
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
-from jaxquad.app import io
-from jaxquad.config import scenario
-from jaxquad.config import tuning as tune_config
-from jaxquad.studies import tuning as tune
-
-METHODS = ("gradient", "cmaes", "random")
+HERE = Path(__file__).resolve().parent
+STUDIES = [HERE / name / "tune.toml" for name in ("paper", "crazyflie", "lee434")]
+METHODS = ("line_search", "hybrid", "cmaes", "random")
+FRACTIONS = (0.25, 0.5, 1.0)  # of the budget: the iterates that are validated
 
 
-class Trace:
-    """Best training cost so far against wall-clock time, the candidate that reached it, and the
-    number of objective evaluations (each over every training sample)."""
+def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64: bool, out: Path) -> None:
+    """One tuning run (module docstring) in this process; writes its JSON to ``out``."""
+    from jaxquad.sim import xla_flags
 
-    def __init__(self):
-        self.start = time.perf_counter()
-        self.times, self.costs, self.best, self.evaluations = [], [], None, 0
+    xla_flags.configure()
+    import jax
 
-    def add(self, costs, candidates):
-        costs = np.asarray(costs, np.float64)
-        self.evaluations += len(costs)
-        i = int(np.nanargmin(np.where(np.isfinite(costs), costs, np.inf)))
-        if self.best is None or costs[i] < self.best[0]:
-            self.best = (float(costs[i]), np.asarray(candidates[i]))
-        self.times.append(time.perf_counter() - self.start)
-        self.costs.append(self.best[0])
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+    jax.config.update("jax_enable_x64", x64)
+    import jax.numpy as jnp
+    import numpy as np
+    from jax.flatten_util import ravel_pytree
 
-    def elapsed(self):
-        return time.perf_counter() - self.start
+    from jaxquad.app import io
+    from jaxquad.config import scenario
+    from jaxquad.config import tuning as tune_config
+    from jaxquad.controllers import gains as gain_paths
+    from jaxquad.studies import tuning as tune
+    from jaxquad.studies.tuning import candidates
 
-
-def population_cost(problem, unravel):
-    """``cost(U (P, n)) -> (P,)``: the objective of P candidates over every training sample at once."""
-    loss = tune.make_loss(problem.controller, problem.config, problem.bounds, problem.objective, problem.reference)
-    one = lambda u: loss(unravel(u), problem.gains, problem.train.plants, problem.train.x0s)[0]
-    return jax.jit(jax.vmap(one))
-
-
-def run_gradient(problem, settings, budget, log):
-    trace = Trace()
+    doc = scenario.load([config], sets)
+    problem = tune_config.problem(doc, jnp.float64 if x64 else jnp.float32)
+    settings = dataclasses.replace(
+        tune_config.settings_of(doc), method=method, seed=seed, iterations=10**6, checkpoint_every=10**6
+    )
+    to_flat = lambda gains: ravel_pytree(tune.to_unconstrained(gains, problem.bounds))[0]
+    u0, unravel = ravel_pytree(tune.to_unconstrained(problem.gains, problem.bounds))
+    trace = {"current": u0, "best": (float("inf"), u0), "points": [], "gradient_s": 0.0, "last_s": 0.0}
 
     def progress(record):
-        trace.times.append(record["seconds"])
-        trace.costs.append(min(record["loss"], trace.costs[-1] if trace.costs else math.inf))
-        trace.evaluations += 1  # one objective value with its gradient
-        log(f"gradient  iteration {record['iteration']:3d}  loss {record['loss']:.5g}  {record['seconds']:6.0f} s")
+        # A gradient record's loss is that of the iterate it started from; a population's best so
+        # far is that of the iterate it ends with.
+        tuned = problem.gains
+        for bound in problem.bounds:
+            tuned = gain_paths.replace(tuned, bound.path, jnp.asarray(record["gains"][bound.name], u0.dtype))
+        after = to_flat(tuned)
+        cost, point = (record["best_so_far"], after) if "best_so_far" in record else (record["loss"], trace["current"])
+        if cost < trace["best"][0]:
+            trace["best"] = (cost, point)
+        trace["current"] = after
+        trace["gradient_s"] += (record["seconds"] - trace["last_s"]) * record["gradient"]
+        trace["last_s"] = record["seconds"]
+        trace["points"].append((record["seconds"], *trace["best"]))
 
-    training = problem._replace(validation=None)  # its last iterate, as the other methods' best
-    result = tune.tune(training, settings, progress=progress, time_limit=budget)
-    flat = ravel_pytree(result.final.params)[0]
-    trace.best = (trace.costs[-1], np.asarray(flat))
-    return trace, {"iterations": len(result.history)}
-
-
-def run_cmaes(problem, budget, u0, unravel, log, sigma, seed):
-    import cma
-
-    cost = population_cost(problem, unravel)
-    trace = Trace()
-    strategy = cma.CMAEvolutionStrategy(np.asarray(u0, np.float64), sigma, {"seed": seed + 1, "verbose": -9})
-    generations = 0
-    while trace.elapsed() < budget and not strategy.stop():
-        candidates = np.asarray(strategy.ask())
-        costs = np.asarray(cost(jnp.asarray(candidates, u0.dtype)), np.float64)
-        strategy.tell(list(candidates), list(np.where(np.isfinite(costs), costs, 1e6)))
-        trace.add(costs, candidates)
-        generations += 1
-        log(f"cmaes     generation {generations:3d}  best {trace.best[0]:.5g}  {trace.elapsed():6.0f} s")
-    return trace, {"generations": generations, "population": int(strategy.popsize)}
-
-
-def run_random(problem, budget, u0, unravel, log, seed, population):
-    cost = population_cost(problem, unravel)
-    trace = Trace()
-    rng = np.random.default_rng(seed)
-    # Gains uniform within finite bounds (u = logit of a uniform fraction); a gain with no upper
-    # bound is drawn log-uniformly within a factor e^3 of its default.
-    params = unravel(u0)
-    finite = np.asarray(
-        ravel_pytree(
-            {
-                b.name: jax.tree.map(lambda x, b=b: jnp.full_like(x, float(math.isfinite(b.high))), params[b.name])
-                for b in problem.bounds
-            }
-        )[0],
-        bool,
-    )
-    rounds = 0
-    while trace.elapsed() < budget:
-        fraction = rng.uniform(1e-6, 1.0 - 1e-6, size=(population, u0.size))
-        candidates = np.where(
-            finite,
-            np.log(fraction) - np.log1p(-fraction),
-            np.asarray(u0) + rng.uniform(-3.0, 3.0, size=(population, u0.size)),
-        )
-        if rounds == 0:
-            candidates[0] = np.asarray(u0)
-        trace.add(np.asarray(cost(jnp.asarray(candidates, u0.dtype)), np.float64), candidates)
-        rounds += 1
-        log(f"random    round {rounds:3d}  best {trace.best[0]:.5g}  {trace.elapsed():6.0f} s")
-    return trace, {"rounds": rounds, "population": population}
-
-
-def validate(problem, flats, unravel, dtype):
-    """Validation loss and mean metrics (flown law) of each flat u."""
-    loss = tune.make_loss(
-        problem.validation_controller, problem.validation_config, problem.bounds, problem.objective, problem.reference
-    )
-    evaluate = jax.jit(loss)
-    out = []
-    for flat in flats:
-        value, metrics = evaluate(
-            unravel(jnp.asarray(flat, dtype)), problem.gains, problem.validation.plants, problem.validation.x0s
-        )
-        out.append({"loss": float(value), **tune.mean_metrics(metrics)})
-    return out
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument(
-        "--config",
-        type=Path,
-        action="append",
-        default=None,
-        help="scenario files with [tune] sections (repeatable; default: tuning/paper/tune.toml)",
-    )
-    parser.add_argument("--budget", type=float, default=600.0, help="wall-clock seconds per method")
-    parser.add_argument("--out", type=Path, default=Path("tuning/results/compare"))
-    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ", ".join(METHODS))
-    parser.add_argument("--sigma", type=float, default=0.5, help="CMA-ES initial step size in u")
-    parser.add_argument("--population", type=int, default=16, help="random-search candidates per batched call")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
-    parser.add_argument("--x64", action="store_true")
-    args = parser.parse_args(argv)
-    methods = args.methods.split(",")
-    unknown = [m for m in methods if m not in METHODS]
-    if unknown or args.budget <= 0:
-        parser.error(
-            f"--methods = {args.methods!r}: expected a subset of {', '.join(METHODS)}"
-            if unknown
-            else f"--budget = {args.budget}: expected a number > 0"
-        )
-    jax.config.update("jax_enable_x64", args.x64)
-    doc = scenario.load(args.config or [Path(__file__).parent / "paper" / "tune.toml"], args.set)
-    try:
-        problem = tune_config.problem(doc, jnp.float64 if args.x64 else jnp.float32)
-        settings = tune_config.settings_of(doc)
-    except (scenario.ScenarioError, tune.TuneError) as err:
-        print(f"compare_optimizers: error: {err}", file=sys.stderr)
-        return 2
-    u0, unravel = ravel_pytree(tune.to_unconstrained(problem.gains, problem.bounds))
-    log = lambda line: print("  " + line, file=sys.stderr, flush=True)
-
-    traces, details = {}, {}
-    for method in methods:
-        log(f"{method}: {args.budget:.0f} s")
-        if method == "gradient":
-            traces[method], details[method] = run_gradient(problem, settings, args.budget, log)
-        elif method == "cmaes":
-            traces[method], details[method] = run_cmaes(problem, args.budget, u0, unravel, log, args.sigma, args.seed)
-        else:
-            traces[method], details[method] = run_random(
-                problem, args.budget, u0, unravel, log, args.seed, args.population
-            )
-    log("validating")
-    default, *scores = validate(problem, [u0] + [traces[m].best[1] for m in methods], unravel, u0.dtype)
-    rows = {"default gains": {"training": None, "validation": default, "evaluations": 0}}
-    for method, score in zip(methods, scores):
-        trace = traces[method]
-        rows[method] = {
-            "training": trace.best[0],
-            "validation": score,
-            "evaluations": trace.evaluations,
-            "seconds": trace.times[-1],
-            **details[method],
-            "gains": tune_config.gains_tables(
-                tune.to_gains(unravel(jnp.asarray(trace.best[1], u0.dtype)), problem.gains, problem.bounds), doc
-            ),
-        }
-    table = _table(rows, args.budget)
-    print(table)
-    args.out.mkdir(parents=True, exist_ok=True)
+    result = tune.tune(problem._replace(validation=None), settings, progress=progress, time_limit=budget)
+    marks = [fraction * budget for fraction in FRACTIONS]
+    chosen = [next((p for p in reversed(trace["points"]) if p[0] <= t), (0.0, None, u0)) for t in marks]
+    evaluate = jax.jit(candidates.many(candidates.validation_loss(problem), unravel))
+    validation = problem.validation
+    values, metrics = evaluate(jnp.stack([p[2] for p in chosen]), problem.gains, validation.plants, validation.x0s)
     io.write_json(
-        args.out / "comparison.json",
+        out,
         {
-            "budget_s": args.budget,
-            "rows": rows,
-            "traces": {m: {"t": t.times, "best": t.costs} for m, t in traces.items()},
+            "objective": dataclasses.asdict(problem.objective),
+            "times": marks,
+            "training_cost": [p[1] for p in chosen],
+            "validation_cost": np.asarray(values, np.float64).tolist(),
+            "diverged": np.sum(np.asarray(metrics.diverged), axis=1).tolist(),
+            "gradient_fraction": trace["gradient_s"] / max(trace["last_s"], 1e-9),
+            "iterations": len(result.history),
+            "seconds": trace["last_s"],
         },
     )
-    with io.atomic_path(args.out / "comparison.md") as tmp:
-        tmp.write_text(table + "\n")
-    _figure(traces, args.budget, args.out / "comparison.png")
-    return 0
 
 
-def _table(rows: dict, budget: float) -> str:
-    lines = [
-        f"Budget {budget:.0f} s of wall-clock per method (compilation included).",
-        "",
-        "| method | objective evaluations | training cost | validation cost | validation position RMS "
-        "(window) [m] | position RMS (run) [m] | thrust RMS [N] | torque RMS [N m] | diverged |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for name, row in rows.items():
-        v = row["validation"]
-        training = "-" if row["training"] is None else f"{row['training']:.4f}"
-        lines.append(
-            f"| {name} | {row['evaluations']} | {training} | {v['loss']:.4f} | {v['pos_rms_window']:.4f} | "
-            f"{v['pos_rms']:.4f} | {v['thrust_rms']:.2f} | {v['torque_rms']:.3f} | {v['diverged']} |"
-        )
+def _launch(args, jobs: list) -> None:
+    """Run ``jobs`` ((config, method, seed, path)) as ``--parallel`` worker processes at a time, one core each."""
+    cores: Queue = Queue()
+    for core in range(args.parallel):
+        cores.put(core % (os.cpu_count() or 1))
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=1").strip()
+    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(HERE.parent / "build" / "jax-cache"))
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(HERE.parent), env.get("PYTHONPATH")]))
+
+    def one(job):
+        config, method, seed, path = job
+        core = cores.get()
+        pin = ["taskset", "-c", str(core)] if shutil.which("taskset") and args.parallel > 1 else []
+        command = [*pin, sys.executable, __file__, "--worker", str(config), method, str(seed), str(path)]
+        command += ["--budget", str(args.budget), *(f"--set={s}" for s in args.set), *(["--x64"] if args.x64 else [])]
+        tic = time.perf_counter()
+        done = subprocess.run(command, env=env, capture_output=True, text=True)
+        cores.put(core)
+        status = "done" if done.returncode == 0 else f"failed: {done.stderr.strip().splitlines()[-1:]}"
+        print(f"  {path.stem}: {status} in {time.perf_counter() - tic:.0f} s", file=sys.stderr, flush=True)
+
+    with ThreadPoolExecutor(args.parallel) as pool:
+        list(pool.map(one, jobs))
+
+
+def summarise(runs: dict, budget: float) -> dict:
+    """summary.json's study entry from ``{method: [run JSON per seed]}`` (module docstring)."""
+    methods = {}
+    for method, seeds in runs.items():
+        final = [run["validation_cost"][-1] for run in seeds]
+        curve = [
+            [t, statistics.median(run["validation_cost"][i] for run in seeds)] for i, t in enumerate(seeds[0]["times"])
+        ]
+        methods[method] = {
+            "gradient_based": statistics.median(run["gradient_fraction"] for run in seeds) >= 0.5,
+            "validation_cost": final,
+            "median": statistics.median(final),
+            "diverged": [run["diverged"][-1] for run in seeds],
+            "curve": curve,
+            "iterations": [run["iterations"] for run in seeds],
+        }
+    objective = next(iter(runs.values()))[0]["objective"]
+    winner = min(methods, key=lambda m: methods[m]["median"])
+    return {"budget_s": budget, "objective": objective, "methods": methods, "winner": winner}
+
+
+def _table(summary: dict) -> str:
+    lines = []
+    for name, study in summary["studies"].items():
+        lines += [
+            f"### {name} ({study['budget_s']:.0f} s per run, compilation included; winner: {study['winner']})",
+            "",
+            "| method | gradient-based | median validation cost | per seed | diverged (validation) | iterations |",
+            "|---|---|---|---|---|---|",
+        ]
+        for method, row in study["methods"].items():
+            seeds = ", ".join(f"{c:.4f}" for c in row["validation_cost"])
+            lines.append(
+                f"| {method} | {'yes' if row['gradient_based'] else 'no'} | {row['median']:.4f} | {seeds} | "
+                f"{', '.join(map(str, row['diverged']))} | {', '.join(map(str, row['iterations']))} |"
+            )
+        lines.append("")
     return "\n".join(lines)
 
 
-def _figure(traces: dict, budget: float, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
-    for method, trace in traces.items():
-        ax.step(trace.times, trace.costs, where="post", label=method)
-    ax.axvline(budget, color="k", lw=0.8, ls=":")
+def _figure(name: str, study: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jaxquad.app import io
+
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    for method, row in study["methods"].items():
+        t, cost = zip(*row["curve"], strict=True)
+        ax.plot(t, cost, "o-", label=method + (" (gradient)" if row["gradient_based"] else ""))
     ax.set_yscale("log")
     ax.set_xlabel("wall-clock time [s] (compilation included)")
-    ax.set_ylabel("best training cost so far")
+    ax.set_ylabel("median validation cost (best training iterate so far)")
+    ax.set_title(f"{name}: {study['budget_s']:.0f} s per run")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     with io.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--config", type=Path, action="append", default=None, help="a study's tune.toml (repeatable)")
+    parser.add_argument("--budget", type=float, default=300.0, help="wall-clock seconds per run")
+    parser.add_argument("--seeds", type=int, default=3, help="runs per method and study (seeds 0 … n-1)")
+    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated tune.method values")
+    parser.add_argument("--parallel", type=int, default=2, help="runs side by side, one core each")
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "compare")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
+    parser.add_argument("--x64", action="store_true")
+    parser.add_argument("--worker", nargs=4, metavar=("CONFIG", "METHOD", "SEED", "JSON"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        config, method, seed, out = args.worker
+        run_one(Path(config), method, int(seed), args.budget, args.set, args.x64, Path(out))
+        return 0
+    from jaxquad.studies.tuning import METHODS as ACCEPTED
+
+    methods = args.methods.split(",")
+    problems = [
+        (
+            f"--methods = {args.methods!r}",
+            f"a comma-separated subset of {', '.join(ACCEPTED)}",
+            set(methods) - set(ACCEPTED),
+        ),
+        (f"--budget = {args.budget}", "a number > 0", args.budget <= 0),
+        (f"--seeds = {args.seeds}", "an integer >= 1", args.seeds < 1),
+        (f"--parallel = {args.parallel}", "an integer >= 1", args.parallel < 1),
+    ]
+    for shown, accepted, bad in problems:
+        if bad:
+            parser.error(f"{shown}: expected {accepted}")
+    configs = args.config or STUDIES
+    _check(configs, args.set, parser)
+    runs_dir = args.out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (config, method, seed, runs_dir / f"{config.parent.name}-{method}-{seed}.json")
+        for config in configs
+        for seed in range(args.seeds)
+        for method in methods
+    ]
+    hours = len(jobs) * (args.budget + 60) / args.parallel / 3600
+    print(f"compare_optimizers: {len(jobs)} runs of {args.budget:.0f} s, about {hours:.1f} h", file=sys.stderr)
+    _launch(args, jobs)
+    summary: dict = {"studies": {}}
+    for config in configs:
+        name = config.parent.name
+        found = {
+            m: [json.loads(p.read_text()) for *_, p in jobs if p.exists() and p.stem.startswith(f"{name}-{m}-")]
+            for m in methods
+        }
+        found = {m: seeds for m, seeds in found.items() if seeds}
+        if found:
+            summary["studies"][name] = summarise(found, args.budget)
+            _figure(name, summary["studies"][name], args.out / f"{name}.png")
+    from jaxquad.app import io
+
+    io.write_json(args.out / "summary.json", summary)
+    table = _table(summary)
+    with io.atomic_path(args.out / "summary.md") as tmp:
+        tmp.write_text(table + "\n")
+    print(table)
+    return 0
+
+
+def _check(configs: list, sets: list, parser) -> None:
+    """Refuse, in one line, a study file that does not load or whose [tune] sections are not accepted."""
+    from jaxquad.config import scenario
+    from jaxquad.config import tuning as tune_config
+    from jaxquad.studies import tuning as tune
+
+    for config in configs:
+        try:
+            tune_config.check(scenario.load([config], sets))
+        except (scenario.ScenarioError, tune.TuneError) as err:
+            parser.error(f"{config}: {err}")
 
 
 if __name__ == "__main__":
