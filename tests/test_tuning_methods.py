@@ -31,7 +31,7 @@ SETS = [
     "tune.objective.window='run'",
 ]
 SETTINGS = tune.Settings(
-    iterations=3, learning_rate=0.2, validate_every=1, checkpoint_every=1, population=4, gradient_samples=2
+    iterations=4, learning_rate=0.2, validate_every=1, checkpoint_every=2, population=4, gradient_samples=2
 )
 
 
@@ -48,7 +48,7 @@ def _flat(tree):
 @pytest.mark.slow  # 20 s to 2 minutes a method, most of it compiling
 @pytest.mark.parametrize("method", tune.METHODS)
 def test_each_method_descends_within_the_bounds_and_resumes_bit_for_bit(problem, method, tmp_path):
-    settings = dataclasses.replace(SETTINGS, method=method, iterations=4 if method == "hybrid" else 3)
+    settings = dataclasses.replace(SETTINGS, method=method)
     whole = tune.tune(problem, settings, checkpoints=NpzCheckpoints(tmp_path / "whole.npz"))
     losses = [r.get("best_so_far", r["loss"]) for r in whole.history]
     assert min(losses[1:]) < losses[0]  # the training loss descends (a population: its best so far)
