@@ -107,6 +107,7 @@ def test_sample_cost_is_the_weighted_sum_of_its_metrics():
         speed_peak=two(30.0, 10.0),
         diverged=jnp.asarray([True, False]),
     )
+    fields.update(att_rms_deg=two(4.0, 1.0))
     objective = tune.Objective(
         position=1.0,
         attitude=2.0,
@@ -114,13 +115,28 @@ def test_sample_cost_is_the_weighted_sum_of_its_metrics():
         effort=0.5,
         chattering=0.25,
         limits=4.0,
+        barrier=3.0,
+        barrier_onset=0.5,
         divergence=10.0,
         rate_limit=10.0,
         speed_limit=20.0,
+        window="final",
     )
     costs = tune.sample_costs(Metrics(**fields), objective)
-    first = 0.3 + 2 * 0.5 + 0.1 * 2.0 + 0.5 * 5.0 + 0.25 * 2.0 + 4 * (0.25 + 0.5 + 0.5) + 10.0
-    np.testing.assert_allclose(costs, [first, 0.1 + 0.1 * 1.0], rtol=1e-14)  # no limit crossed in the second
+    # The diverged first sample is scored on its whole run (2.0 m, 4°), whatever the window; the ratios
+    # 1.5 (rate) and 1.5 (speed) give B = (1.5 − 0.5)² / 0.5² = 4 each; the second's 0.5 and 0.5, B = 0.
+    first = 2.0 + 2 * 4.0 + 0.1 * 2.0 + 0.5 * 5.0 + 0.25 * 2.0 + 4 * 0.25 + 3 * (4.0 + 4.0) + 10.0
+    np.testing.assert_allclose(costs, [first, 0.1 + 0.1 * 1.0], rtol=1e-14)
+    whole_run = tune.sample_costs(Metrics(**fields), dataclasses.replace(objective, window="run"))
+    np.testing.assert_allclose(whole_run, [first, 1.0 + 2 * 1.0 + 0.1 * 1.0], rtol=1e-14)
+
+
+def test_the_barrier_is_zero_below_its_onset_c1_at_it_and_one_at_the_bound():
+    ratios = jnp.linspace(0.0, 0.7, 8)
+    np.testing.assert_array_equal(tune.barrier(ratios, 0.7), 0.0)
+    assert float(tune.barrier(jnp.asarray(1.0), 0.7)) == pytest.approx(1.0)
+    slope = jax.grad(lambda r: tune.barrier(r, 0.7))
+    assert float(slope(jnp.asarray(0.7))) == 0.0 and float(slope(jnp.asarray(0.7 + 1e-9))) < 1e-7
 
 
 def test_phi_is_annealed_geometrically_to_the_flown_value():

@@ -41,7 +41,16 @@ __all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of
 
 CHECKPOINT = PROGRESS["tune"][0]  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
-REPORTED = ("pos_rms_window", "pos_rms", "att_rms_window_deg", "thrust_rms", "torque_rms", "diverged")
+REPORTED = (
+    "pos_rms",
+    "pos_rms_window",
+    "att_rms_deg",
+    "att_rms_window_deg",
+    "rate_peak",
+    "thrust_rms",
+    "torque_rms",
+    "diverged",
+)
 
 
 @dataclass(frozen=True)

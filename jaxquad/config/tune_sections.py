@@ -169,17 +169,36 @@ _OBJECTIVE_KEYS = {
     "effort": _weight("effort", "1/(N m)", "weight of the torque RMS norm"),
     "chattering": _weight("chattering", "s/(N m)", "weight of the torque total variation per second"),
     "limits": _weight(
-        "limits",
-        "-",
-        "weight of the limit violations: the fractions of time the guard and an actuator "
-        "limit acted, plus the peak body rate and the peak speed past rate_limit and speed_limit, "
-        "relative to them",
+        "limits", "-", "weight of the fractions of time the guard and an actuator limit acted (counts: they jump)"
     ),
-    "rate_limit": positive(_OBJECTIVE["rate_limit"], "rad/s", "body rate that the limits term starts to penalise"),
-    "speed_limit": positive(_OBJECTIVE["speed_limit"], "m/s", "speed that the limits term starts to penalise"),
+    "barrier": _weight(
+        "barrier",
+        "-",
+        "weight of the smooth barriers relu(r - onset)^2/(1 - onset)^2 on the peak body rate and "
+        "speed as fractions r of rate_limit and speed_limit (1 at the limit)",
+    ),
+    "barrier_onset": Key(
+        "float",
+        _OBJECTIVE["barrier_onset"],
+        "-",
+        "fraction of a limit where its barrier starts",
+        low=0.0,
+        open_low=False,
+        high=0.99,
+    ),
+    "rate_limit": positive(
+        _OBJECTIVE["rate_limit"], "rad/s", "body rate of the barrier's value 1 (default: the divergence bound)"
+    ),
+    "speed_limit": positive(
+        _OBJECTIVE["speed_limit"], "m/s", "speed of the barrier's value 1 (default: the divergence bound)"
+    ),
     "divergence": _weight("divergence", "-", "cost added by a diverged sample"),
     "window": Key(
-        "choice", _OBJECTIVE["window"], "-", "score the final metrics window or the whole run", choices=("final", "run")
+        "choice",
+        _OBJECTIVE["window"],
+        "-",
+        "score the whole run (a diverged sample always so) or only the final metrics window",
+        choices=("run", "final"),
     ),
     "aggregate": Key(
         "choice",

@@ -51,7 +51,8 @@ def _tune_printer(iterations: int, stream=sys.stderr):
         if "validation" in record:
             val = record["validation"]
             line += (
-                f"\n    validation: loss {val['loss']:.5g}  position RMS (window) {val['pos_rms_window']:.4g} m  "
+                f"\n    validation: loss {val['loss']:.5g}  position RMS run {val['pos_rms']:.4g} m, "
+                f"final window {val['pos_rms_window']:.4g} m  peak rate {val['rate_peak']:.3g} rad/s  "
                 f"diverged {val['diverged']}"
             )
         history.append(record)

@@ -22,7 +22,7 @@ from jaxquad.studies.tuning.checkpoint import Checkpoint, CheckpointStore, LoopS
 from jaxquad.studies.tuning.errors import TuneError
 from jaxquad.studies.tuning.gradient import FORWARD_MAX, make_gradient
 from jaxquad.studies.tuning.loop import Iterate, TuningResult, mean_metrics, tune
-from jaxquad.studies.tuning.objective import Objective, aggregate, check_objective, make_loss, sample_costs
+from jaxquad.studies.tuning.objective import Objective, aggregate, barrier, check_objective, make_loss, sample_costs
 from jaxquad.studies.tuning.optimizer import (
     GRADIENT_METHODS,
     METHODS,
@@ -52,6 +52,7 @@ __all__ = [
     "TuneError",
     "TuningResult",
     "aggregate",
+    "barrier",
     "check",
     "check_bounds",
     "check_objective",

@@ -63,7 +63,15 @@ class TuningResult(NamedTuple):
 
 
 # The metrics a tuning run reports, as means over the non-diverged samples.
-REPORTED_MEANS = ("pos_rms", "pos_rms_window", "att_rms_deg", "att_rms_window_deg", "thrust_rms", "torque_rms")
+REPORTED_MEANS = (
+    "pos_rms",
+    "pos_rms_window",
+    "att_rms_deg",
+    "att_rms_window_deg",
+    "thrust_rms",
+    "torque_rms",
+    "rate_peak",
+)
 
 
 def mean_metrics(metrics) -> dict:

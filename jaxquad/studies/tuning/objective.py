@@ -14,7 +14,7 @@ from jaxquad.sim.rollout import rollout
 from jaxquad.studies.tuning.bounds import to_gains
 from jaxquad.studies.tuning.errors import TuneError
 
-__all__ = ["Objective", "aggregate", "check_objective", "make_loss", "sample_costs"]
+__all__ = ["Objective", "aggregate", "barrier", "check_objective", "make_loss", "sample_costs"]
 
 
 @dataclass(frozen=True)
@@ -23,30 +23,35 @@ class Objective:
 
     cost = position · pos_rms [m] + attitude · att_rms [deg] + transient · pos_rms_run [m]
            + effort · ‖τ_rms‖ [N m] + chattering · ‖TV(τ)/s‖ [N m/s]
-           + limits · (guard fraction + saturation fraction
-                       + relu(ω_peak/rate_limit − 1) + relu(v_peak/speed_limit − 1))
-           + divergence · diverged
+           + limits · (guard fraction + saturation fraction)
+           + barrier · (B(ω_peak/rate_limit) + B(v_peak/speed_limit))
+    B(r) = relu(r − onset)² / (1 − onset)²     (0 below ``barrier_onset`` of a bound, 1 at it; C¹)
 
-    ``window``: ``"final"`` scores position and attitude over the final metrics window, ``"run"``
-    over the whole run; ``transient`` weighs the whole run's position RMS in either case (so that a
-    final-window objective does not buy its accuracy with a slower transient). Effort, chattering
-    and the limits are whole-run metrics; the peaks ‖ω‖ [rad/s] and ‖v‖ [m/s] are what the
-    divergence bounds test, so their hinges give the gradient a push away from divergence before it
-    happens. A diverged sample's metrics stop at the divergence, so its cost (with the finite
-    ``divergence`` penalty) and gradient stay finite. ``aggregate``: ``"mean"`` or ``"cvar"``, the
-    mean of the worst ``ceil((1 − alpha) N)`` of N samples.
+    ``window``: ``"run"`` (the default) scores position and attitude over the whole run, ``"final"``
+    over the final metrics window only, which a loop can game by a violent transient; ``transient``
+    weighs the whole run's position RMS in either case. Effort, chattering and the limits are
+    whole-run metrics; the peaks ‖ω‖ [rad/s] and ‖v‖ [m/s] are what the divergence bounds test
+    (``SimConfig.max_rate``, ``max_speed``: the default limits), so the barrier grows smoothly before a
+    sample diverges instead of a penalty that jumps when it does. The guard and saturation fractions
+    count steps, so their term jumps; it is off by default. A diverged sample is scored
+    pessimistically: its whole-run terms (up to the divergence) whatever ``window`` says, the
+    barrier, and the ``divergence`` penalty; never less than that penalty, and finite with a finite
+    gradient. ``aggregate``: ``"mean"`` or ``"cvar"``, the mean of the worst ``ceil((1 − alpha) N)``
+    of N samples.
     """
 
     position: float = 1.0
-    attitude: float = 0.0
+    attitude: float = 0.01
     transient: float = 0.0
-    effort: float = 0.0
+    effort: float = 0.02
     chattering: float = 0.0
     limits: float = 0.0
+    barrier: float = 1.0
+    barrier_onset: float = 0.7
     divergence: float = 10.0
-    rate_limit: float = 10.0
-    speed_limit: float = 20.0
-    window: str = "final"
+    rate_limit: float = 15.0
+    speed_limit: float = 30.0
+    window: str = "run"
     aggregate: str = "mean"
     alpha: float = 0.9
 
@@ -57,21 +62,29 @@ def check_objective(objective: Objective) -> None:
         ("aggregate", objective.aggregate in ("mean", "cvar"), "one of 'mean', 'cvar'"),
         ("alpha", 0.0 <= objective.alpha < 1.0, "a number in [0, 1)"),
         ("window", objective.window in ("run", "final"), "one of 'run', 'final'"),
+        ("barrier_onset", 0.0 <= objective.barrier_onset < 1.0, "a number in [0, 1)"),
     ]
     for name, ok, accepted in checks:
         if not ok:
             raise TuneError(f"tune.objective.{name} = {getattr(objective, name)!r}: expected {accepted}")
 
 
+def barrier(ratio, onset):
+    """``B(r) = relu(r − onset)² / (1 − onset)²`` of a peak's ratio ``r`` to its bound (Objective); any shape."""
+    return jnp.square(jax.nn.relu(ratio - onset)) / (1.0 - onset) ** 2
+
+
 def sample_costs(metrics, objective: Objective):
     """Per-sample cost (``Objective``) from batched Metrics (every field with a leading (N,) axis); (N,)."""
+    diverged = metrics.diverged
     final = objective.window == "final"
-    position = metrics.pos_rms_window if final else metrics.pos_rms
-    attitude = metrics.att_rms_window_deg if final else metrics.att_rms_deg
+    position = jnp.where(diverged, metrics.pos_rms, metrics.pos_rms_window) if final else metrics.pos_rms
+    attitude = jnp.where(diverged, metrics.att_rms_deg, metrics.att_rms_window_deg) if final else metrics.att_rms_deg
     torque = norm(Vector3.from_array(metrics.torque_rms))
     variation = norm(Vector3.from_array(metrics.torque_variation_rate))
-    excess = jax.nn.relu(metrics.rate_peak / objective.rate_limit - 1.0) + jax.nn.relu(
-        metrics.speed_peak / objective.speed_limit - 1.0
+    onset = objective.barrier_onset
+    barriers = barrier(metrics.rate_peak / objective.rate_limit, onset) + barrier(
+        metrics.speed_peak / objective.speed_limit, onset
     )
     cost = (
         objective.position * position
@@ -79,9 +92,10 @@ def sample_costs(metrics, objective: Objective):
         + objective.transient * metrics.pos_rms
         + objective.effort * torque
         + objective.chattering * variation
-        + objective.limits * (metrics.guard_fraction + metrics.saturation_fraction + excess)
+        + objective.limits * (metrics.guard_fraction + metrics.saturation_fraction)
+        + objective.barrier * barriers
     )
-    return cost + objective.divergence * metrics.diverged.astype(cost.dtype)
+    return cost + objective.divergence * diverged.astype(cost.dtype)
 
 
 def aggregate(costs, objective: Objective):
