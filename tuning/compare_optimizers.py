@@ -42,6 +42,16 @@ METHODS = ("line_search", "hybrid", "cmaes", "random")
 FRACTIONS = (0.25, 0.5, 1.0)  # of the budget: the iterates that are validated
 
 
+def layers(config: Path) -> list:
+    """The scenario files of a study: its tune.toml laid over the library scenario its directory is
+    named after (``tuning/crazyflie/tune.toml`` over ``crazyflie``), as ``jaxquad tune --config NAME
+    --config FILE`` does; the file alone where no such scenario exists."""
+    from jaxquad.config import files
+
+    name = config.parent.name
+    return [name, config] if name in files.builtin_names() else [config]
+
+
 def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64: bool, out: Path) -> None:
     """One tuning run (module docstring) in this process; writes its JSON to ``out``."""
     from jaxquad.sim import xla_flags
@@ -62,7 +72,7 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
     from jaxquad.studies import tuning as tune
     from jaxquad.studies.tuning import candidates
 
-    doc = scenario.load([config], sets)
+    doc = scenario.load(layers(config), sets)
     problem = tune_config.problem(doc, jnp.float64 if x64 else jnp.float32)
     settings = dataclasses.replace(
         tune_config.settings_of(doc), method=method, seed=seed, iterations=10**6, checkpoint_every=10**6
@@ -270,7 +280,7 @@ def _check(configs: list, sets: list, parser) -> None:
 
     for config in configs:
         try:
-            tune_config.check(scenario.load([config], sets))
+            tune_config.check(scenario.load(layers(config), sets))
         except (scenario.ScenarioError, tune.TuneError) as err:
             parser.error(f"{config}: {err}")
 
