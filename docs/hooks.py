@@ -74,6 +74,7 @@ API = {
         "Batched studies: typed objects in, results out.",
         [
             "sampling",
+            "seeds",
             "montecarlo",
             "statistics",
             "compare",
@@ -88,6 +89,7 @@ API = {
             "tuning.line_search",
             "tuning.population",
             "tuning.hybrid",
+            "tuning.diagnostics",
             "tuning.checkpoint",
             "tuning.loop",
             "tuning.errors",

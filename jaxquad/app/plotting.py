@@ -217,6 +217,29 @@ def save_study_figures(columns: dict, t, worst_rows, out_dir, title: str = "") -
 # Gain tuning -------------------------------------------------------------------------------------
 
 
+def landscape_figure(found, title: str = ""):
+    """``tune.diagnose``: the training loss along the first gradient (a studies.tuning.Landscape),
+    with the steps where training samples diverge marked, and the per-sample gradients' cosines to it."""
+    fig, (scan, spread) = _subplots(1, 2, figsize=(11, 4.2))
+    scan.plot(found.steps, found.losses, "C0.-", lw=1.0)
+    diverging = found.diverged > 0
+    if diverging.any():
+        scan.plot(found.steps[diverging], found.losses[diverging], "C3x", label="training samples diverge")
+        scan.legend(loc="upper left")
+    scan.axvline(0.0, color="0.6", lw=0.8)
+    scan.set_xlabel("step along -grad/|grad| [unconstrained units]")
+    scan.set_ylabel("training loss")
+    scan.set_title(f"line scan (largest step {found.jump_ratio:.3g}x the median)")
+    spread.hist(found.cosines, bins=np.linspace(-1.0, 1.0, 41), color="C1")
+    spread.set_xlabel("cosine of a sample's gradient to the batch gradient")
+    spread.set_ylabel("samples")
+    spread.set_title(f"per-sample gradients (halves agree at {found.half_cosine:.3f})")
+    for ax in (scan, spread):
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Tuning landscape at the starting gains {title}".strip())
+    return fig
+
+
 def loss_figure(history: list, title: str = ""):
     """Training loss per iteration and the validation loss where validated (log scale)."""
     fig, ax = _subplots(figsize=(8, 4.5))

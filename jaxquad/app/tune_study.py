@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import json
+import sys
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -117,6 +118,7 @@ def run(
     doc = copy.deepcopy(doc)
     problem, settings = tune_config.problem(doc, dtype), tune_config.settings_of(doc)
     out_dir = Path(out_dir)
+    diagnosis = _diagnose(problem, settings, out_dir) if scenario_lib.values(doc, "tune")["diagnose"] else None
     checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, setup_of(doc, dtype))
     result = tune.tune(problem, settings, checkpoints=checkpoints, resume=resume, progress=progress)
     io.write_json(out_dir / "history.json", result.history)
@@ -136,10 +138,37 @@ def run(
         "gains": tables,
         "seconds": result.history[-1]["seconds"] if result.history else 0.0,
     }
+    if diagnosis is not None:
+        report["diagnostics"] = diagnosis
     if evaluate:
         report.update(_evaluate(doc, tables, dtype, out_dir, result.history))
     io.write_json(out_dir / "report.json", report)
     return report
+
+
+# The line scan of ``tune.diagnose``: 33 steps within ±4 learning rates of the starting gains.
+SCAN = np.linspace(-4.0, 4.0, 33)
+
+
+def _diagnose(problem: tune.Problem, settings: tune.Settings, out_dir: Path) -> dict:
+    """``tune.diagnose``: the landscape at the starting gains (``studies.tuning.diagnostics``), written
+    to ``diagnostics.json`` and ``diagnostics.png`` and summarised on stderr; returns the summary."""
+    found = tune.landscape(problem, settings.learning_rate * SCAN)
+    io.write_json(out_dir / "diagnostics.json", found.summary())
+    plotting.save_figure(plotting.landscape_figure(found), out_dir / "diagnostics.png")
+    summary = {
+        "gradient_norm": found.gradient_norm,
+        "median_cosine": float(np.median(found.cosines)),
+        "half_cosine": found.half_cosine,
+        "jump_ratio": found.jump_ratio,
+    }
+    print(
+        f"  diagnostics: |grad| {found.gradient_norm:.3g}; per-sample gradients agree with it at a median "
+        f"cosine {summary['median_cosine']:.3f} (halves {found.half_cosine:.3f}); the line scan's largest "
+        f"step is {found.jump_ratio:.3g}x its median (a jump when far above ~3); wrote {out_dir}/diagnostics.png",
+        file=sys.stderr,
+    )
+    return summary
 
 
 def _scenario_trajectory(doc: dict, dtype) -> dict:

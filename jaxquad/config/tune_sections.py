@@ -123,6 +123,13 @@ _TUNE = {
     "validate_every": _count(_SETTINGS["validate_every"], "iterations between two validations (and the last one)"),
     "checkpoint_every": _count(_SETTINGS["checkpoint_every"], "iterations between two checkpoints (and the last one)"),
     "dir": Key("str", OUTPUT_DIRS["tune"], "-", "output directory of `jaxquad tune`"),
+    "diagnose": Key(
+        "bool",
+        False,
+        "-",
+        "before tuning, write diagnostics.json and diagnostics.png: the training loss along the first "
+        "gradient and how well the per-sample gradients agree (studies.tuning.diagnostics)",
+    ),
 }
 
 _BOUNDS = {

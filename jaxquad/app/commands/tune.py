@@ -125,7 +125,7 @@ def tune(args) -> int:
         + (" (resuming)" if args.resume else ""),
         file=sys.stderr,
     )
-    print("  compiling the gradient (the first iteration includes it) ...", file=sys.stderr)
+    print("  compiling (the first iteration includes it) ...", file=sys.stderr)
     tic = time.perf_counter()
     resumed = args.argv + ([] if args.resume else ["--resume"])
     failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")

@@ -19,6 +19,7 @@ A problem is built in Python, or from a scenario file's ``[tune]`` sections by `
 
 from jaxquad.studies.tuning.bounds import Bound, check_bounds, resolve, to_gains, to_unconstrained
 from jaxquad.studies.tuning.checkpoint import Checkpoint, CheckpointStore, LoopState
+from jaxquad.studies.tuning.diagnostics import Landscape, landscape
 from jaxquad.studies.tuning.errors import TuneError
 from jaxquad.studies.tuning.gradient import FORWARD_MAX, make_gradient
 from jaxquad.studies.tuning.loop import Iterate, TuningResult, mean_metrics, tune
@@ -44,6 +45,7 @@ __all__ = [
     "Checkpoint",
     "CheckpointStore",
     "Iterate",
+    "Landscape",
     "LoopState",
     "Objective",
     "Problem",
@@ -57,6 +59,7 @@ __all__ = [
     "check_bounds",
     "check_objective",
     "check_settings",
+    "landscape",
     "make_gradient",
     "make_loss",
     "make_optimizer",
