@@ -226,7 +226,7 @@ def test_record_interval_must_fit_the_run():
     "kwargs, message",
     [
         (dict(samples=0), "samples = 0: expected an integer >= 1"),
-        (dict(seed=-1), "seed = -1: expected an integer >= 0"),
+        (dict(seed=-1), "seed = -1: expected an integer in [0, 4294967295]"),
         (dict(chunk_size=2.5), "chunk_size = 2.5: expected an integer >= 1"),
         (dict(record_every=0.3), "record_every = 0.3: expected a multiple of the step 0.001 s"),
         (dict(rank_by="pos"), "rank_by = 'pos': expected one of pos_rms, "),

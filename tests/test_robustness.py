@@ -470,7 +470,7 @@ def test_results_that_would_not_fit_in_memory_are_refused_before_compiling(tmp_p
     long_run = ["--set", "integration.duration=100000", "--set", "metrics.window=1", "--out", tmp_path / "sim"]
     _refused(
         capsys,
-        "the logged trajectory (100000000 records) would take about 17.6 GB, more than half of this machine's 16 GB "
+        "the logged trajectory (100000000 records) would take about 18 GB, more than half of this machine's 16 GB "
         "of memory; raise output.log_every (now 1) or shorten integration.duration",
         "simulate",
         *long_run,
