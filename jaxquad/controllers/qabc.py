@@ -37,7 +37,7 @@ from jaxquad.controllers import feedforward as feedforward_methods
 from jaxquad.math import quaternion as quat
 from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.smooth import safe_sqrt, soft_cap
-from jaxquad.math.vector import Vector3
+from jaxquad.math.vector import Vector3, dot
 from jaxquad.plant.dynamics import translational_acceleration
 
 __all__ = [
@@ -228,13 +228,18 @@ def nominal_rates(vehicle, gains: PositionGains, y, thrust, vel_err, omega_dot=N
 MASS_RANGE = (0.5, 2.0)  # the projection's bounds on m̂, as multiples of m0
 
 
+def _mass_bounds(nominal_mass):
+    """``MASS_RANGE`` · m0 [kg]: the projection's bounds on m̂."""
+    return MASS_RANGE[0] * nominal_mass, MASS_RANGE[1] * nominal_mass
+
+
 def believed_vehicle(options: PositionOptions, vehicle, mass_hat):
     """The Vehicle the position loop makes its thrust for: m0 replaced by m̂ () [kg], clipped to
     ``MASS_RANGE`` · m0 (an RK4 stage may overstep the bound by O(dt)), where ``options.adapt_mass``;
     else ``vehicle`` itself."""
     if not options.adapt_mass:
         return vehicle
-    low, high = MASS_RANGE[0] * vehicle.mass, MASS_RANGE[1] * vehicle.mass
+    low, high = _mass_bounds(vehicle.mass)
     return vehicle._replace(mass=jnp.clip(mass_hat, low, high))
 
 
@@ -251,8 +256,8 @@ def mass_hat_rate(options: PositionOptions, gains: PositionGains, mass_hat, nomi
     if not options.adapt_mass:
         return jnp.zeros_like(mass_hat)
     down = quat.thrust_direction(q)  # R(Q) e3 in {I}
-    rate = gains.gamma_m * specific_thrust * (vel_err.x * down.x + vel_err.y * down.y + vel_err.z * down.z)
-    low, high = MASS_RANGE[0] * nominal_mass, MASS_RANGE[1] * nominal_mass
+    rate = gains.gamma_m * specific_thrust * dot(vel_err, down)
+    low, high = _mass_bounds(nominal_mass)
     outward = jnp.logical_or(
         jnp.logical_and(mass_hat >= high, rate > 0.0), jnp.logical_and(mass_hat <= low, rate < 0.0)
     )

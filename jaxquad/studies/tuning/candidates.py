@@ -22,6 +22,7 @@ from jaxquad.studies.tuning.optimizer import Settings
 from jaxquad.studies.tuning.problem import Batch, Problem
 
 __all__ = [
+    "descent_direction",
     "flat_loss",
     "gradient_of_starts",
     "many",
@@ -36,6 +37,12 @@ __all__ = [
 def flat_loss(loss: Callable, unravel: Callable) -> Callable:
     """``loss(u (n,), base_gains, plants, x0s)`` of a ``make_loss`` loss, at the flat vector u."""
     return lambda u, base_gains, plants, x0s: loss(unravel(u), base_gains, plants, x0s)
+
+
+def descent_direction(grads):
+    """``−g/‖g‖`` along the last axis of ``grads`` (n,) or (K, n); 0 where g = 0."""
+    norm = jnp.linalg.norm(grads, axis=-1, keepdims=True)
+    return -grads / jnp.where(norm > 0, norm, 1)
 
 
 def many(loss: Callable, unravel: Callable) -> Callable:

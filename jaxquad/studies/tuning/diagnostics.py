@@ -26,7 +26,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from jaxquad.studies.tuning.bounds import to_unconstrained
-from jaxquad.studies.tuning.candidates import flat_loss, many, training_loss
+from jaxquad.studies.tuning.candidates import descent_direction, flat_loss, many, training_loss
 from jaxquad.studies.tuning.objective import sample_costs
 from jaxquad.studies.tuning.problem import Problem
 
@@ -79,7 +79,7 @@ def landscape(problem: Problem, steps) -> Landscape:
         return value, sample_costs(metrics, problem.objective)
 
     grad, per_sample = jax.jit(jax.jacfwd(costs))(u0)  # (n,), (N, n)
-    direction = -grad / jnp.where(jnp.linalg.norm(grad) > 0, jnp.linalg.norm(grad), 1)
+    direction = descent_direction(grad)
     steps = jnp.asarray(steps, u0.dtype)
     scan = jax.jit(many(training_loss(problem), unravel))
     losses, metrics = scan(u0[None, :] + steps[:, None] * direction[None, :], problem.gains, plants, x0s)

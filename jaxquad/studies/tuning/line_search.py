@@ -26,7 +26,15 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from jaxquad.studies.tuning.candidates import gradient_of_starts, many, rotation, starting_points, subset, training_loss
+from jaxquad.studies.tuning.candidates import (
+    descent_direction,
+    gradient_of_starts,
+    many,
+    rotation,
+    starting_points,
+    subset,
+    training_loss,
+)
 from jaxquad.studies.tuning.method import Method, best_start
 from jaxquad.studies.tuning.optimizer import Settings
 from jaxquad.studies.tuning.problem import Batch, Problem
@@ -59,8 +67,7 @@ def line_search(problem: Problem, settings: Settings, u0, unravel, lbfgs: bool =
 
     def direction(grads, state, params):
         if memory is None:
-            norm = jnp.linalg.norm(grads, axis=-1, keepdims=True)
-            return -grads / jnp.where(norm > 0, norm, 1), state
+            return descent_direction(grads), state
         precondition = lambda g, s, u: memory.update(g, s, u)
         with jax.numpy_dtype_promotion("standard"):  # optax's L-BFGS mixes int32 counts and floats
             updates, state = jax.vmap(precondition)(grads, state, params)
