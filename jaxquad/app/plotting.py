@@ -113,8 +113,9 @@ def adaptation_figure(traj: dict, title: str = ""):
     for ax, key in zip(axes, names):
         label = key.removeprefix("estimates.")
         values = np.reshape(traj[key], (len(traj["t"]), -1))
+        held = " (constant: not adapted)" if np.all(values == values[:1]) else ""  # e.g. m̂ with γm = 0
         for i in range(values.shape[1]):
-            ax.plot(traj["t"], values[:, i], label=f"{label}_{i + 1}" if values.shape[1] > 1 else label)
+            ax.plot(traj["t"], values[:, i], label=(f"{label}_{i + 1}" if values.shape[1] > 1 else label) + held)
         ax.set_ylabel(label)
         ax.legend(loc="lower right")
     if not names:
