@@ -6,6 +6,9 @@
 * ``api/<layer>.md``: the API reference, one page per layer, from the module table ``API`` below;
   a module of the package missing from it, or listed but gone, is a warning (an error under
   ``mkdocs build --strict``).
+* ``tuning/results/**.png``: the result figures that the README or a page links to, published at
+  the same path; a page's link ``../tuning/results/...`` (right on GitHub) is made relative to the
+  site.
 * ``notebooks/*.ipynb``: the notebooks as executed by ``tests/test_notebooks.py``, which writes
   them to ``build/notebooks/``. A notebook that was not executed, or was edited since, is a warning
   and the site shows its stored copy, without outputs.
@@ -164,6 +167,24 @@ def _notebook_page(config, stored: Path) -> File:
     return File(f"notebooks/{shown.name}", str(source_folder), config.site_dir, config.use_directory_urls)
 
 
+RESULT_FIGURE_LINK = re.compile(r"\]\((?:\.\./)?(tuning/results/[^)\s]+\.png)\)")
+
+
+def _result_figures(config) -> list:
+    """The figures under tuning/results/ that the README or a page of docs/ links to."""
+    texts = [(ROOT / "README.md").read_text()] + [page.read_text() for page in (ROOT / "docs").glob("*.md")]
+    linked = sorted({match for text in texts for match in RESULT_FIGURE_LINK.findall(text)})
+    missing = [path for path in linked if not (ROOT / path).is_file()]
+    for path in missing:
+        log.warning(f"{path} is linked from the documentation but does not exist")
+    return [File(path, str(ROOT), config.site_dir, config.use_directory_urls) for path in linked if path not in missing]
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    """A page's links to result figures, written from docs/ for GitHub, made relative to the site."""
+    return markdown.replace("](../tuning/results/", "](tuning/results/")
+
+
 def _readme_as_index(config) -> File:
     readme = (ROOT / "README.md").read_text()
     return File.generated(config, "index.md", content=re.sub(r"\]\(docs/", "](", readme))
@@ -174,6 +195,7 @@ def on_files(files: Files, config) -> Files:
     reference = "# Scenario-file reference\n\n" + scenario_reference()
     pages = [_readme_as_index(config), File.generated(config, "scenario-reference.md", content=reference)]
     pages += _api_pages(config)
+    pages += _result_figures(config)
     pages += [_notebook_page(config, stored) for stored in sorted(NOTEBOOKS.glob("*.ipynb"))]
     for page in pages:
         files.append(page)
