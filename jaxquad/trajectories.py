@@ -12,6 +12,10 @@ vocabulary of RotorPy (``x, x_dot, x_ddot, ...``), or in closed form:
 
     p_d^(k)(t) = A ∘ Ω^k ∘ sin(Ω t + Φ + kπ/2) + [k = 1] r,    k ≥ 1
     ψ_d'(t) = ψ̇ + a_ψ ω_ψ cos(ω_ψ t + φ_ψ),   ψ_d''(t) = −a_ψ ω_ψ² sin(ω_ψ t + φ_ψ)
+
+``rebased(ref, t0)`` is the same curve on a clock that starts at t0: its value at τ is ``ref``'s at
+t0 + τ. A float32 run evaluates the reference that way (``jaxquad.sim.time_loop``), so that the phase
+``Ω τ + Φ'`` stays small and accurate instead of rounding ``Ω t`` at the resolution of a large t.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ __all__ = [
     "paper_reference",
     "position",
     "position_derivatives",
+    "rebased",
     "setpoint",
     "time_derivatives",
     "yaw",
@@ -107,6 +112,22 @@ def yaw_derivatives(ref: Reference, t) -> tuple:
     phase = c.frequency * t + c.phase
     swing = c.amplitude * c.frequency
     return yaw(ref, t), c.rate + swing * jnp.cos(phase), -swing * c.frequency * jnp.sin(phase)
+
+
+def rebased(ref: Reference, start) -> Reference:
+    """The reference on a clock that starts at ``start`` () [s]: ``p_d`` and ``ψ_d`` of the result at τ are
+    those of ``ref`` at ``start + τ``, with the phases reduced to [0, 2π):
+
+        c' = c + r t0,   Φ' = (Ω t0 + Φ) mod 2π,   ψ0' = ψ0 + ψ̇ t0,   φ_ψ' = (ω_ψ t0 + φ_ψ) mod 2π
+    """
+    turn = jnp.asarray(2.0 * jnp.pi, start.dtype)
+    advanced = lambda frequency, phase: jnp.mod(frequency * start + phase, turn)
+    c = ref.yaw
+    return ref._replace(
+        center=ref.center + ref.velocity * start,
+        phase=Vector3(*(advanced(w, phi) for w, phi in zip(ref.frequency, ref.phase, strict=True))),
+        yaw=c._replace(initial=c.initial + c.rate * start, phase=advanced(c.frequency, c.phase)),
+    )
 
 
 def time_derivatives(fn, t, order):

@@ -66,13 +66,19 @@ class Plant(NamedTuple):
 @dataclass(frozen=True)
 class ClosedLoop:
     """What stays fixed over a run: the ``controller`` (Controller), its ``gains`` pytree, the ``plant``
-    (Plant), the reference pytree ``ref`` (trajectories.Reference) and the ``config`` (SimConfig)."""
+    (Plant), the reference pytree ``ref`` (trajectories.Reference) and the ``config`` (SimConfig).
+
+    ``epoch`` () [s], where set, is the start of the clock that the fields' time arguments count from:
+    ``ref`` is then ``trajectories.rebased`` to it and the plant runs at ``epoch + t``
+    (``time_loop``'s float32 clock). None: the time arguments are the run's time.
+    """
 
     controller: Any
     config: SimConfig
     gains: Any
     plant: Plant
     ref: Any
+    epoch: Any = None
 
 
 class LoopState(NamedTuple):
@@ -105,10 +111,11 @@ def actuate(loop: ClosedLoop, x: PlantState, command: Command):
 
 
 def plant_field(loop: ClosedLoop, x: PlantState, command: Command, t):
-    """The true plant's ``ẋ`` (PlantState of rates) under ``command`` at time ``t`` [s], with the
-    actuation ``(applied Command, saturation flag ())`` as aux: the true m(t), J(t), J̇(t), the
-    disturbance's force and torque, and the rotor speeds' rate."""
+    """The true plant's ``ẋ`` (PlantState of rates) under ``command`` at time ``t`` [s] of the loop's
+    clock (the run's time ``epoch + t``), with the actuation ``(applied Command, saturation flag ())``
+    as aux: the true m(t), J(t), J̇(t), the disturbance's force and torque, and the rotor speeds' rate."""
     vehicle = loop.plant.vehicle
+    t = t if loop.epoch is None else loop.epoch + t
     applied, rotor_rate, saturated = actuate(loop, x, command)
     mass, inertia, inertia_rate = true_parameters(loop.plant.truth, vehicle.mass, vehicle.inertia, t)
     external = None if loop.plant.disturbance is None else disturbances.at(loop.plant.disturbance, t)

@@ -4,6 +4,13 @@ the per-step record, the metrics sample and the divergence check.
 A step is one control period (= dt in continuous mode). Values are logged at the start of each
 step. The quaternion is renormalised after each step.
 
+Clock: step k starts at t = k·step. A float64 run hands its fields that time. Below float64, t
+near 100 s has a resolution of 8 µs, and the reference's phase Ω t rounds at that resolution afresh
+in every step: a jitter that the attitude loop's switching term turns into chattering. There the
+fields run on a clock that restarts every ``EPOCH_SECONDS``, the reference rebased to the epoch's
+start (``trajectories.rebased``) and the plant at epoch + τ, so the time the controller sees is
+τ = (k − k_epoch)·step, small and accurate, and its phase rounds only once per epoch.
+
 Divergence: a sample whose next state is non-finite, or whose logged values leave the bounds of
 ``SimConfig`` (position error, speed, body rate), is flagged with the time of that step. From then
 on its state is frozen, its integrator is fed the initial state (so no NaN can arise, not even in
@@ -12,6 +19,7 @@ a gradient), its metrics stop accumulating and its logged values are NaN.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import NamedTuple
@@ -19,6 +27,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad import trajectories
 from jaxquad.math import quaternion as quat
 from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.vector import Vector3, norm, where
@@ -28,7 +37,9 @@ from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.closed_loop import ClosedLoop, LoopState, Plant, control_step, initial_state
 from jaxquad.sim.config import SimConfig
 
-__all__ = ["Result", "Trajectory", "rollout"]
+__all__ = ["EPOCH_SECONDS", "Result", "Trajectory", "clock", "rollout"]
+
+EPOCH_SECONDS = 1.0  # below float64, the fields' clock restarts at every multiple of this (module docstring)
 
 
 class Trajectory(NamedTuple):
@@ -137,12 +148,28 @@ def _record(k, t, y: LoopState, actuation, diag):
     return sample, record
 
 
+def clock(loop: ClosedLoop, k, dtype):
+    """``(loop, τ)``: the ClosedLoop on the clock of step ``k`` (an int32 index) and the step's start τ [s]
+    on it: the run's own in float64, else one restarted at the step's epoch (module docstring). What
+    the rollout hands ``closed_loop.control_step``; an analysis that evaluates the controller along a
+    trajectory uses it to see the times the rollout's controller saw."""
+    step = loop.config.step
+    if jnp.dtype(dtype) == jnp.float64:
+        return loop, k.astype(dtype) * step
+    per_epoch = max(1, round(EPOCH_SECONDS / step))
+    index = k // per_epoch
+    epoch = index.astype(dtype) * (per_epoch * step)  # exact where the epoch's length is (1 s)
+    rebased = dataclasses.replace(loop, ref=trajectories.rebased(loop.ref, epoch), epoch=epoch)
+    return rebased, (k - index * per_epoch).astype(dtype) * step
+
+
 def _step(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
     """One step of the scan: ``(next carry, record (Trajectory, component form), valid () bool)``."""
     t = k.astype(y0.plant.pos.x.dtype) * loop.config.step
     y_in = where(carry.diverged, y0, carry.y)
     errors = None if loop.plant.sensors is None else sensors.draw(loop.plant.sensors, k, t.dtype)
-    y_next, (actuation, diag) = control_step(loop, errors, y_in, t)
+    on_clock, tau = clock(loop, k, t.dtype)
+    y_next, (actuation, diag) = control_step(on_clock, errors, y_in, tau)
     y_next = _renormalize(y_next)
     sample, record = _record(k, t, y_in, actuation, diag)
     bad = _diverging(loop.config, y_next, sample.pos_err)
