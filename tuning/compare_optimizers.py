@@ -10,7 +10,13 @@ compilation cache (``JAX_COMPILATION_CACHE_DIR``, default ``build/jax-cache``). 
 best-so-far training iterate at 25 %, 50 % and 100 % of the budget and scores those three on the
 held-out validation samples with the flown law afterwards (not charged to the budget). A method is
 ``gradient_based`` when its runs spend at least half the budget on gradient steps (measured: the
-iterations whose record says ``gradient``). Writes::
+iterations whose record says ``gradient``).
+
+Where a gradient method stopped, its last iterate is the stall point: there the run also records the
+landscape of ``tune.diagnose`` (``studies.tuning.landscape``: a line scan along −g over ±4 learning
+rates, its jump ratio, the per-sample gradients' cosines) and the loss at tiny steps along −g
+(``STALL_STEPS`` learning rates), which tells a slow descent (the loss still falls along −g) from a
+stuck one (it rises even for tiny steps: a staircase), also not charged to the budget. Writes::
 
     OUT/summary.json   {"studies": {NAME: {"budget_s", "objective", "methods": {METHOD: {"gradient_based",
                         "validation_cost" [per seed], "median", "diverged" [per seed],
@@ -40,6 +46,16 @@ HERE = Path(__file__).resolve().parent
 STUDIES = [HERE / name / "tune.toml" for name in ("paper", "crazyflie", "lee434")]
 METHODS = ("line_search", "hybrid", "cmaes", "random")
 FRACTIONS = (0.25, 0.5, 1.0)  # of the budget: the iterates that are validated
+SCAN = tuple(i / 4 for i in range(-16, 17))  # the stall point's line scan [learning rates], as tune.diagnose's
+STALL_STEPS = (1e-4, 1e-3, 1e-2)  # tiny steps along −g at the stall point [learning rates]
+STALL_SUMMARY = (
+    "jump_ratio",
+    "median_cosine",
+    "half_cosine",
+    "gradient_norm",
+    "falls_along_gradient",
+    "scan_minimum_step",
+)
 
 
 def layers(config: Path) -> list:
@@ -102,9 +118,13 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
     evaluate = jax.jit(candidates.many(candidates.validation_loss(problem), unravel))
     validation = problem.validation
     values, metrics = evaluate(jnp.stack([p[2] for p in chosen]), problem.gains, validation.plants, validation.x0s)
+    stall = None
+    if method in (*tune.GRADIENT_METHODS, "hybrid"):
+        stall = _stall(problem, unravel, trace["current"], settings.learning_rate)
     io.write_json(
         out,
         {
+            "stall": stall,
             "objective": dataclasses.asdict(problem.objective),
             "times": marks,
             "training_cost": [p[1] for p in chosen],
@@ -115,6 +135,33 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
             "seconds": trace["last_s"],
         },
     )
+
+
+def _stall(problem, unravel, u, learning_rate: float) -> dict:
+    """The landscape at the last iterate ``u`` (flat, unconstrained) of a gradient method (module docstring)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxquad.studies import tuning as tune
+    from jaxquad.studies.tuning import candidates
+
+    at_stall = problem._replace(gains=tune.to_gains(unravel(u), problem.gains, problem.bounds))
+    found = tune.landscape(at_stall, learning_rate * np.asarray(SCAN))
+    direction = candidates.descent_direction(jnp.asarray(found.gradient))
+    tiny = learning_rate * jnp.asarray(STALL_STEPS, u.dtype)
+    scan = jax.jit(candidates.many(candidates.training_loss(at_stall), unravel))
+    losses, _ = scan(u[None, :] + tiny[:, None] * direction[None, :], at_stall.gains, *at_stall.train)
+    at_zero = float(found.losses[len(SCAN) // 2])
+    return {
+        **found.summary(),
+        "median_cosine": float(np.median(found.cosines)),
+        "loss": at_zero,
+        "tiny_steps": np.asarray(tiny).tolist(),
+        "tiny_losses": np.asarray(losses, np.float64).tolist(),
+        "falls_along_gradient": bool(np.all(np.asarray(losses) < at_zero)),
+        "scan_minimum_step": float(found.steps[int(np.argmin(found.losses))]),
+    }
 
 
 def _launch(args, jobs: list) -> None:
@@ -158,6 +205,7 @@ def summarise(runs: dict, budget: float) -> dict:
             "diverged": [run["diverged"][-1] for run in seeds],
             "curve": curve,
             "iterations": [run["iterations"] for run in seeds],
+            "stall": [{key: run["stall"][key] for key in STALL_SUMMARY} for run in seeds if run.get("stall")],
         }
     objective = next(iter(runs.values()))[0]["objective"]
     winner = min(methods, key=lambda m: methods[m]["median"])
@@ -179,6 +227,22 @@ def _table(summary: dict) -> str:
                 f"| {method} | {'yes' if row['gradient_based'] else 'no'} | {row['median']:.4f} | {seeds} | "
                 f"{', '.join(map(str, row['diverged']))} | {', '.join(map(str, row['iterations']))} |"
             )
+        stalls = [(method, stall) for method, row in study["methods"].items() for stall in row["stall"]]
+        if stalls:
+            lines += [
+                "",
+                "At the stall point (last iterate) of each gradient run:",
+                "",
+                "| method | scan's jump ratio | median cosine | halves' cosine | ‖g‖ | falls for tiny steps | "
+                "scan minimum at α |",
+                "|---|---|---|---|---|---|---|",
+            ]
+            lines += [
+                f"| {method} | {st['jump_ratio']:.3g} | {st['median_cosine']:.3f} | {st['half_cosine']:.3f} | "
+                f"{st['gradient_norm']:.3g} | {'yes' if st['falls_along_gradient'] else 'no'} | "
+                f"{st['scan_minimum_step']:.3g} |"
+                for method, st in stalls
+            ]
         lines.append("")
     return "\n".join(lines)
 
