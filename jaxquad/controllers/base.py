@@ -9,6 +9,11 @@ true ``m(t)``, ``J(t)``) and returns ``Controller(init, step)``:
 * ``step(gains, state, plant_state, reference, t) -> (command, state_rate, diagnostics)``: the
   command to apply, the time derivative of the internal state (continuous-time adaptation laws),
   and a ``Diagnostics`` record of what the controller computed.
+
+``t`` [s] is the time on the reference's clock, and a law uses it only through the reference: in
+float64 it is the run's time; below float64 the rollout hands the time since the current epoch
+with the reference rebased to it (``jaxquad.sim.time_loop``), which is the same curve at the same
+instant.
 """
 
 from __future__ import annotations
