@@ -25,6 +25,9 @@ stuck one (it rises even for tiny steps: a staircase), also not charged to the b
     OUT/runs/NAME-METHOD-SEED.json  each run
 
     python tuning/compare_optimizers.py --budget 300 --seeds 3 --parallel 2
+
+``--summary-only`` runs nothing and rebuilds the summary and figures from the runs in ``OUT/runs``
+(those of the same studies, methods and seeds).
 """
 
 from __future__ import annotations
@@ -48,14 +51,6 @@ METHODS = ("line_search", "hybrid", "cmaes", "random")
 FRACTIONS = (0.25, 0.5, 1.0)  # of the budget: the iterates that are validated
 SCAN = tuple(i / 4 for i in range(-16, 17))  # the stall point's line scan [learning rates], as tune.diagnose's
 STALL_STEPS = (1e-4, 1e-3, 1e-2)  # tiny steps along −g at the stall point [learning rates]
-STALL_SUMMARY = (
-    "jump_ratio",
-    "median_cosine",
-    "half_cosine",
-    "gradient_norm",
-    "falls_along_gradient",
-    "scan_minimum_step",
-)
 
 
 def layers(config: Path) -> list:
@@ -152,15 +147,37 @@ def _stall(problem, unravel, u, learning_rate: float) -> dict:
     tiny = learning_rate * jnp.asarray(STALL_STEPS, u.dtype)
     scan = jax.jit(candidates.many(candidates.training_loss(at_stall), unravel))
     losses, _ = scan(u[None, :] + tiny[:, None] * direction[None, :], at_stall.gains, *at_stall.train)
-    at_zero = float(found.losses[len(SCAN) // 2])
+    return {**found.summary(), "tiny_steps": np.asarray(tiny).tolist(), "tiny_losses": np.asarray(losses).tolist()}
+
+
+def stall_summary(stall: dict) -> dict:
+    """What a stall point's landscape (``_stall``) says, in scalars: along −g (α ≥ 0) the scan's
+    largest |ΔL| over its median (``descent_jump_ratio``: a jump when far above ~3), the most training
+    samples diverged there, the drop of the loss at each tiny step over the drop ‖g‖ α that the
+    gradient predicts (``tiny_drop_ratios``: 1 where the loss is smooth at that scale, ≤ 0 on a
+    staircase or below the loss's round-off), and the step of the scan's minimum; the whole scan's
+    jump ratio (uphill too); the per-sample gradients' median cosine to g, the halves' cosine, ‖g‖
+    and the largest sample's share of Σ‖G_i‖ (few samples steer when large)."""
+    import numpy as np
+
+    steps, losses = np.asarray(stall["steps"]), np.asarray(stall["losses"], np.float64)
+    descent = steps >= 0.0
+    differences = np.abs(np.diff(losses[descent]))
+    norms = np.linalg.norm(np.asarray(stall["sample_gradients"]), axis=1)
+    at_zero = float(losses[steps == 0.0][0])
     return {
-        **found.summary(),
-        "median_cosine": float(np.median(found.cosines)),
-        "loss": at_zero,
-        "tiny_steps": np.asarray(tiny).tolist(),
-        "tiny_losses": np.asarray(losses, np.float64).tolist(),
-        "falls_along_gradient": bool(np.all(np.asarray(losses) < at_zero)),
-        "scan_minimum_step": float(found.steps[int(np.argmin(found.losses))]),
+        "descent_jump_ratio": float(differences.max() / max(np.median(differences), 1e-300)),
+        "descent_diverged": int(np.max(np.asarray(stall["diverged"])[descent])),
+        "tiny_drop_ratios": [
+            (at_zero - loss) / (stall["gradient_norm"] * step)
+            for step, loss in zip(stall["tiny_steps"], stall["tiny_losses"], strict=True)
+        ],
+        "scan_minimum_step": float(steps[int(np.argmin(losses))]),
+        "jump_ratio": float(stall["jump_ratio"]),
+        "median_cosine": float(np.median(stall["cosines"])),
+        "half_cosine": float(stall["half_cosine"]),
+        "gradient_norm": float(stall["gradient_norm"]),
+        "largest_sample_share": float(norms.max() / max(norms.sum(), 1e-300)),
     }
 
 
@@ -205,7 +222,7 @@ def summarise(runs: dict, budget: float) -> dict:
             "diverged": [run["diverged"][-1] for run in seeds],
             "curve": curve,
             "iterations": [run["iterations"] for run in seeds],
-            "stall": [{key: run["stall"][key] for key in STALL_SUMMARY} for run in seeds if run.get("stall")],
+            "stall": [stall_summary(run["stall"]) for run in seeds if run.get("stall")],
         }
     objective = next(iter(runs.values()))[0]["objective"]
     winner = min(methods, key=lambda m: methods[m]["median"])
@@ -233,14 +250,15 @@ def _table(summary: dict) -> str:
                 "",
                 "At the stall point (last iterate) of each gradient run:",
                 "",
-                "| method | scan's jump ratio | median cosine | halves' cosine | ‖g‖ | falls for tiny steps | "
-                "scan minimum at α |",
-                "|---|---|---|---|---|---|---|",
+                "| method | jump ratio along −g | diverged along −g | drop / ‖g‖α at tiny α | scan minimum at α | "
+                "jump ratio, whole scan | median cosine | halves' cosine | ‖g‖ | largest sample's share |",
+                "|---|---|---|---|---|---|---|---|---|---|",
             ]
             lines += [
-                f"| {method} | {st['jump_ratio']:.3g} | {st['median_cosine']:.3f} | {st['half_cosine']:.3f} | "
-                f"{st['gradient_norm']:.3g} | {'yes' if st['falls_along_gradient'] else 'no'} | "
-                f"{st['scan_minimum_step']:.3g} |"
+                f"| {method} | {st['descent_jump_ratio']:.3g} | {st['descent_diverged']} | "
+                f"{', '.join(f'{r:.2f}' for r in st['tiny_drop_ratios'])} | {st['scan_minimum_step']:.3g} | "
+                f"{st['jump_ratio']:.3g} | {st['median_cosine']:.3f} | {st['half_cosine']:.3f} | "
+                f"{st['gradient_norm']:.3g} | {st['largest_sample_share']:.2f} |"
                 for method, st in stalls
             ]
         lines.append("")
@@ -280,6 +298,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=HERE / "results" / "compare")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     parser.add_argument("--x64", action="store_true")
+    parser.add_argument(
+        "--summary-only", action="store_true", help="run nothing: rebuild the summary and figures from OUT/runs"
+    )
     parser.add_argument("--worker", nargs=4, metavar=("CONFIG", "METHOD", "SEED", "JSON"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -312,9 +333,10 @@ def main(argv=None) -> int:
         for seed in range(args.seeds)
         for method in methods
     ]
-    hours = len(jobs) * (args.budget + 60) / args.parallel / 3600
-    print(f"compare_optimizers: {len(jobs)} runs of {args.budget:.0f} s, about {hours:.1f} h", file=sys.stderr)
-    _launch(args, jobs)
+    if not args.summary_only:
+        hours = len(jobs) * (args.budget + 60) / args.parallel / 3600
+        print(f"compare_optimizers: {len(jobs)} runs of {args.budget:.0f} s, about {hours:.1f} h", file=sys.stderr)
+        _launch(args, jobs)
     summary: dict = {"studies": {}}
     for config in configs:
         name = config.parent.name
