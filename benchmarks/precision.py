@@ -74,7 +74,8 @@ def _states(trajectory, steps, controller_state0, dtype, rounded: bool):
 def law_along(setup, trajectory, steps, dtype, rounded: bool, epoch_clock: bool = True):
     """``(torque (N, 3) [N m], s̄ (N, 3) [rad/s])`` of ``setup``'s law (built in ``dtype``) evaluated at
     the states that ``trajectory`` (logged at every step) holds at ``steps`` (N,), at the times the
-    rollout's controller sees (``time_loop.clock``; ``epoch_clock=False``: t = k·step as is)."""
+    rollout's controller sees (``time_loop.clock``; ``epoch_clock=False``: t = k·step as is). The
+    torque is the command, before the vehicle's limits (the default scenario never reaches them)."""
     import jax
     import jax.numpy as jnp
 
