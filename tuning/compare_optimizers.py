@@ -22,7 +22,7 @@ stuck one (it rises even for tiny steps: a staircase), also not charged to the b
                         "validation_cost" [per seed], "median", "diverged" [per seed],
                         "curve" [[t, median cost], ...]}}, "winner"}}}
     OUT/summary.md     the table;  OUT/NAME.png  median validation cost against wall-clock
-    OUT/runs/NAME-METHOD-SEED.json  each run
+    OUT/runs/NAME-METHOD-SEED.json  each run (its marks, costs, stall landscape and last iterate's gains)
 
     python tuning/compare_optimizers.py --budget 300 --seeds 3 --parallel 2
 
@@ -90,7 +90,7 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
     )
     to_flat = lambda gains: ravel_pytree(tune.to_unconstrained(gains, problem.bounds))[0]
     u0, unravel = ravel_pytree(tune.to_unconstrained(problem.gains, problem.bounds))
-    trace = {"current": u0, "best": (float("inf"), u0), "points": [], "gradient_s": 0.0, "last_s": 0.0}
+    trace = {"current": u0, "best": (float("inf"), u0), "points": [], "gradient_s": 0.0, "last_s": 0.0, "gains": {}}
 
     def progress(record):
         # A gradient record's loss is that of the iterate it started from; a population's best so
@@ -102,7 +102,7 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
         cost, point = (record["best_so_far"], after) if "best_so_far" in record else (record["loss"], trace["current"])
         if cost < trace["best"][0]:
             trace["best"] = (cost, point)
-        trace["current"] = after
+        trace["current"], trace["gains"] = after, record["gains"]
         trace["gradient_s"] += (record["seconds"] - trace["last_s"]) * record["gradient"]
         trace["last_s"] = record["seconds"]
         trace["points"].append((record["seconds"], *trace["best"]))
@@ -120,6 +120,7 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
         out,
         {
             "stall": stall,
+            "last_gains": trace["gains"],
             "objective": dataclasses.asdict(problem.objective),
             "times": marks,
             "training_cost": [p[1] for p in chosen],
