@@ -74,6 +74,19 @@ def _join_processes(args) -> None:
     jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
 
 
+def _ready_together() -> None:
+    """With several processes, wait until all arrive: process 0 alone prepares the output directory
+    (clearing it, removing orphaned temporary files, marking it), and no process reads the study's
+    chunks there before it has. Two processes preparing it at once delete each other's temporary
+    files."""
+    import jax
+
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices("jaxquad montecarlo: output directory ready")
+
+
 def _study_table(summary: dict) -> str:
     """Failure rate and, for the main metrics, median / p95 / max over the non-diverged samples."""
     from jaxquad.app import io
@@ -126,11 +139,12 @@ def montecarlo(args) -> int:
         _join_processes(args)  # before study_dir.platform() starts JAX's backend
         # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
         run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
-        run_dir.prepare(out_dir, "--out", "montecarlo", run_settings, **checks)
+        import jax
+
+        if jax.process_index() == 0:  # one process makes the shared directory ready (_ready_together)
+            run_dir.prepare(out_dir, "--out", "montecarlo", run_settings, **checks)
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
-
-    import jax
 
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
@@ -156,6 +170,7 @@ def montecarlo(args) -> int:
         failures.note(f"after chunk {done.chunk + 1} of {done.chunks}; {again}")
 
     failures.note(f"before its first chunk; {again}")
+    _ready_together()
     try:
         study = study_dir.run(doc, out_dir, dtype, progress=progress)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
