@@ -49,7 +49,6 @@ HERE = Path(__file__).resolve().parent
 STUDIES = [HERE / name / "tune.toml" for name in ("paper", "crazyflie", "lee434")]
 METHODS = ("line_search", "hybrid", "cmaes", "random")
 FRACTIONS = (0.25, 0.5, 1.0)  # of the budget: the iterates that are validated
-SCAN = tuple(i / 4 for i in range(-16, 17))  # the stall point's line scan [learning rates], as tune.diagnose's
 STALL_STEPS = (1e-4, 1e-3, 1e-2)  # tiny steps along −g at the stall point [learning rates]
 
 
@@ -143,7 +142,7 @@ def _stall(problem, unravel, u, learning_rate: float) -> dict:
     from jaxquad.studies.tuning import candidates
 
     at_stall = problem._replace(gains=tune.to_gains(unravel(u), problem.gains, problem.bounds))
-    found = tune.landscape(at_stall, learning_rate * np.asarray(SCAN))
+    found = tune.landscape(at_stall, learning_rate * tune.SCAN)
     direction = candidates.descent_direction(jnp.asarray(found.gradient))
     tiny = learning_rate * jnp.asarray(STALL_STEPS, u.dtype)
     scan = jax.jit(candidates.many(candidates.training_loss(at_stall), unravel))

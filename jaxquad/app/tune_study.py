@@ -146,14 +146,10 @@ def run(
     return report
 
 
-# The line scan of ``tune.diagnose``: 33 steps within ±4 learning rates of the starting gains.
-SCAN = np.linspace(-4.0, 4.0, 33)
-
-
 def _diagnose(problem: tune.Problem, settings: tune.Settings, out_dir: Path) -> dict:
     """``tune.diagnose``: the landscape at the starting gains (``studies.tuning.diagnostics``), written
     to ``diagnostics.json`` and ``diagnostics.png`` and summarised on stderr; returns the summary."""
-    found = tune.landscape(problem, settings.learning_rate * SCAN)
+    found = tune.landscape(problem, settings.learning_rate * tune.SCAN)
     io.write_json(out_dir / "diagnostics.json", found.summary())
     plotting.save_figure(plotting.landscape_figure(found), out_dir / "diagnostics.png")
     summary = {

@@ -19,7 +19,7 @@ A problem is built in Python, or from a scenario file's ``[tune]`` sections by `
 
 from jaxquad.studies.tuning.bounds import Bound, check_bounds, resolve, to_gains, to_unconstrained
 from jaxquad.studies.tuning.checkpoint import Checkpoint, CheckpointStore, LoopState
-from jaxquad.studies.tuning.diagnostics import Landscape, landscape
+from jaxquad.studies.tuning.diagnostics import SCAN, Landscape, landscape
 from jaxquad.studies.tuning.errors import TuneError
 from jaxquad.studies.tuning.gradient import FORWARD_MAX, make_gradient
 from jaxquad.studies.tuning.loop import Iterate, TuningResult, mean_metrics, tune
@@ -40,6 +40,7 @@ __all__ = [
     "FORWARD_MAX",
     "GRADIENT_METHODS",
     "METHODS",
+    "SCAN",
     "Batch",
     "Bound",
     "Checkpoint",

@@ -30,7 +30,11 @@ from jaxquad.studies.tuning.candidates import descent_direction, flat_loss, many
 from jaxquad.studies.tuning.objective import sample_costs
 from jaxquad.studies.tuning.problem import Problem
 
-__all__ = ["Landscape", "landscape"]
+__all__ = ["SCAN", "Landscape", "landscape"]
+
+# The line scan of ``tune.diagnose`` and of a stall point's diagnosis: 33 steps within ±4 learning
+# rates (multiply by the learning rate for ``landscape``'s steps).
+SCAN = np.linspace(-4.0, 4.0, 33)
 
 
 class Landscape(NamedTuple):
