@@ -9,14 +9,15 @@ import pytest
 
 from jaxquad.config import scenario
 from jaxquad.math.vector import Vector3
+from jaxquad.sim import time_loop
 from jaxquad.sim.rollout import rollout
 
 HORIZON = 10.0  # [s]; the loss is the position RMS over the last 10 s, i.e. the whole run
 
 
-def _loss_of(setup):
+def _loss_of(setup, horizon=HORIZON):
     """Loss as a function of a flat vector (θ_x, θ_y, θ_z, γ1, μ1, λ, η) [η on every axis]."""
-    config = dataclasses.replace(setup.config, duration=HORIZON, metrics_window=HORIZON, settle_time=0.0, log_every=0)
+    config = dataclasses.replace(setup.config, duration=horizon, metrics_window=horizon, settle_time=0.0, log_every=0)
 
     def loss(params):
         gains = setup.gains
@@ -55,3 +56,19 @@ def test_reverse_and_forward_gradients_match_central_differences(switching):
     np.testing.assert_allclose(float(tangent), fd_dir, rtol=1e-4)
     np.testing.assert_allclose(float(tangent), float(jnp.dot(grad, direction)), rtol=1e-8)
     assert np.all(np.isfinite(values)) and float(value) > 0.0
+
+
+def test_reverse_mode_keeps_every_carry_or_recomputes_each_chunk_to_the_same_gradient(monkeypatch):
+    """Within ``STORED_CARRIES_BYTES`` the time loop has one checkpoint (the step's); beyond it the
+    chunks are checkpointed too. Both give the same gradient, to round-off."""
+    setup = scenario.build(scenario.load(), jnp.float64)
+    loss, params = _loss_of(setup, horizon=2.0)
+    checkpoints, grads = {}, {}
+    for budget in (0, 2**40):
+        monkeypatch.setattr(time_loop, "STORED_CARRIES_BYTES", budget)
+        jax.clear_caches()  # the time loop's traces are cached, and the budget is read when tracing
+        checkpoints[budget] = str(jax.make_jaxpr(loss)(params)).count("remat2[")
+        grads[budget] = np.asarray(jax.jit(jax.grad(loss))(params))
+    assert checkpoints == {0: 2, 2**40: 1}
+    assert np.all(np.isfinite(grads[0])) and np.all(grads[0] != 0.0)
+    np.testing.assert_allclose(grads[2**40], grads[0], rtol=1e-12, atol=0.0)

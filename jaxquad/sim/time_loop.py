@@ -37,9 +37,12 @@ from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.closed_loop import ClosedLoop, LoopState, Plant, control_step, initial_state
 from jaxquad.sim.config import SimConfig
 
-__all__ = ["EPOCH_SECONDS", "Result", "Trajectory", "clock", "rollout"]
+__all__ = ["EPOCH_SECONDS", "STORED_CARRIES_BYTES", "Result", "Trajectory", "clock", "rollout"]
 
 EPOCH_SECONDS = 1.0  # below float64, the fields' clock restarts at every multiple of this (module docstring)
+# per sample, what reverse mode may keep of the carries of all steps (``_scan``): the paper study's
+# 3000 steps of 225 B fit; 100 s at 10 ms (2.25 MB) do not
+STORED_CARRIES_BYTES = 2**20
 
 
 class Trajectory(NamedTuple):
@@ -213,16 +216,26 @@ def _chunk(step, config: SimConfig, per_chunk: int, progress, carry, chunk):
     return _unlogged(step, carry, records), None
 
 
+def _carry_bytes(carry) -> int:
+    """Bytes of one sample's carry (the shapes seen inside a vmap are one sample's)."""
+    return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(carry))
+
+
 def _scan(step, config: SimConfig, carry, progress):
     """The whole run: ``(final carry, rows (R, leaves) or None)``.
 
     Time is split into chunks (progress is reported once per chunk) of records (one logged step
     followed by ``log_every − 1`` unlogged ones); without logging a chunk is a plain scan.
+
+    Reverse mode keeps the carry of every step (each step is recomputed once, from its carry) while
+    they take at most ``STORED_CARRIES_BYTES`` per sample; beyond that it keeps one carry per chunk
+    and recomputes each chunk's steps first, which costs one more forward pass.
     """
     n_records = config.n_steps // max(config.log_every, 1)
     n_chunks = _divisor_at_most(n_records, 100)
-    # and per chunk: reverse mode keeps one carry per chunk plus one chunk's steps
-    chunk = jax.checkpoint(functools.partial(_chunk, step, config, n_records // n_chunks, progress))
+    chunk: Callable = functools.partial(_chunk, step, config, n_records // n_chunks, progress)
+    if config.n_steps * _carry_bytes(carry) > STORED_CARRIES_BYTES:
+        chunk = jax.checkpoint(chunk)
     carry, rows = jax.lax.scan(chunk, carry, jnp.arange(n_chunks))
     return carry, None if rows is None else rows.reshape((n_records, -1))
 
