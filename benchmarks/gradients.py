@@ -8,7 +8,8 @@ subprocess (this script re-invoked with ``--worker``), so that its peak resident
 (``ru_maxrss``, compilation included) is its own. Per case:
 
 * ``loss``: the objective alone (one batched forward simulation), the unit of the ratios;
-* ``reverse``: ``jax.value_and_grad`` through the checkpointed scan;
+* ``reverse``: ``jax.value_and_grad`` through the checkpointed scan, of the loss with a copy of the
+  gains per sample (``tune.make_loss(..., gains_per_sample=True)``, as the tuning methods take it);
 * ``forward``: one ``jax.jvp`` per tuned component, vmapped (``tune.make_gradient(..., "forward")``);
 * ``forward_k3``: the same over three of the gains (``gamma1``, ``mu1``, ``lambda``: 3 components);
 
@@ -63,7 +64,9 @@ def worker(case: str, quick: bool) -> dict:
     if kept is not None:
         doc["tune"]["bounds"] = {key: doc["tune"]["bounds"][key] for key in kept}
     problem = tune_config.problem(doc, jnp.float32)
-    loss = tune.make_loss(problem.controller, problem.config, problem.bounds, problem.objective, problem.reference)
+    loss = tune.make_loss(
+        problem.controller, problem.config, problem.bounds, problem.objective, problem.reference, mode == "reverse"
+    )
     params = tune.to_unconstrained(problem.gains, problem.bounds)
     fn = loss if mode is None else tune.make_gradient(loss, params, mode)
     args = (params, problem.gains, problem.train.plants, problem.train.x0s)

@@ -173,18 +173,23 @@ def test_forward_and_reverse_gradients_agree_with_finite_differences(problem):
     setup, config, batch, bounds = problem
     objective = tune.Objective(attitude=0.1, aggregate="cvar", alpha=0.5)
     loss = tune.make_loss(setup.controller, config, bounds, objective, setup.reference)
+    copies = tune.make_loss(setup.controller, config, bounds, objective, setup.reference, gains_per_sample=True)
     params = tune.to_unconstrained(setup.gains, bounds)
+    args = (params, setup.gains, batch.plants, batch.x0s)
     grads = {
-        mode: jax.jit(tune.make_gradient(loss, params, mode))(params, setup.gains, batch.plants, batch.x0s)[1]
+        (mode, f is copies): jax.jit(tune.make_gradient(f, params, mode))(*args)[1]
         for mode in ("forward", "reverse")
+        for f in (loss, copies)
     }
     flat = lambda tree: ravel_pytree(tree)[0]
-    np.testing.assert_allclose(flat(grads["forward"]), flat(grads["reverse"]), rtol=1e-9, atol=1e-12)
+    for other in (("forward", False), ("forward", True), ("reverse", False)):
+        np.testing.assert_allclose(flat(grads[other]), flat(grads["reverse", True]), rtol=1e-9, atol=1e-12)
+    assert jax.jit(copies)(*args)[0] == jax.jit(loss)(*args)[0]  # the same runs, bit for bit
     vector, unravel = ravel_pytree(params)
     value = jax.jit(lambda v: loss(unravel(v), setup.gains, batch.plants, batch.x0s)[0])
     h = 1e-5
     central = np.array([(value(vector + h * e) - value(vector - h * e)) / (2 * h) for e in np.eye(vector.size)])
-    np.testing.assert_allclose(flat(grads["reverse"]), central, rtol=1e-4, atol=1e-8)
+    np.testing.assert_allclose(flat(grads["reverse", True]), central, rtol=1e-4, atol=1e-8)
 
 
 @pytest.mark.slow  # about 3 minutes: three tuning runs

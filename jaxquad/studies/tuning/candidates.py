@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.studies.tuning.gradient import make_gradient
+from jaxquad.studies.tuning.gradient import make_gradient, resolved_mode
 from jaxquad.studies.tuning.objective import make_loss
 from jaxquad.studies.tuning.optimizer import Settings
 from jaxquad.studies.tuning.problem import Batch, Problem
@@ -62,10 +62,10 @@ def subset(batch: Batch, indices) -> Batch:
     return jax.tree.map(lambda leaf: jnp.take(leaf, indices, axis=0), batch)
 
 
-def training_loss(problem: Problem) -> Callable:
+def training_loss(problem: Problem, gains_per_sample: bool = False) -> Callable:
     """The ``make_loss`` loss of the training runs (their SimConfig with ``log_every = 0``)."""
     quiet = dataclasses.replace(problem.config, log_every=0)
-    return make_loss(problem.controller, quiet, problem.bounds, problem.objective, problem.reference)
+    return make_loss(problem.controller, quiet, problem.bounds, problem.objective, problem.reference, gains_per_sample)
 
 
 def validation_loss(problem: Problem) -> Callable:
@@ -76,10 +76,13 @@ def validation_loss(problem: Problem) -> Callable:
     return make_loss(controller, flown, problem.bounds, problem.objective, problem.reference)
 
 
-def gradient_of_starts(loss: Callable, unravel: Callable, u0, mode: str) -> Callable:
+def gradient_of_starts(problem: Problem, unravel: Callable, u0, mode: str) -> Callable:
     """``value_and_grad(U (K, n), base_gains, plants, x0s) -> ((costs (K,), Metrics (K, N, ...)),
-    grads (K, n))``: ``gradient.make_gradient`` in ``mode`` at each of K starts, batched (not jitted)."""
-    return jax.vmap(make_gradient(flat_loss(loss, unravel), u0, mode), in_axes=(0, None, None, None))
+    grads (K, n))``: ``gradient.make_gradient`` of the training loss in ``mode`` at each of K starts,
+    batched (not jitted)."""
+    mode = resolved_mode(mode, u0.shape[0])
+    loss = flat_loss(training_loss(problem, gains_per_sample=mode == "reverse"), unravel)
+    return jax.vmap(make_gradient(loss, u0, mode), in_axes=(0, None, None, None))
 
 
 def starting_points(u0, settings: Settings):

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.studies.tuning.candidates import gradient_of_starts, starting_points, training_loss
+from jaxquad.studies.tuning.candidates import gradient_of_starts, starting_points
 from jaxquad.studies.tuning.method import Method, best_start
 from jaxquad.studies.tuning.optimizer import Settings, StepPoint, make_optimizer, safeguard
 from jaxquad.studies.tuning.problem import Problem
@@ -34,7 +34,7 @@ class AdamState(NamedTuple):
 def adam(problem: Problem, settings: Settings, u0, unravel) -> Method:
     """The Method of clipped Adam on a cosine schedule (module docstring)."""
     optimizer = make_optimizer(settings)
-    value_and_grad = jax.jit(gradient_of_starts(training_loss(problem), unravel, u0, settings.gradient))
+    value_and_grad = jax.jit(gradient_of_starts(problem, unravel, u0, settings.gradient))
 
     @jax.jit
     def apply(grads, opt_state, params, scale):

@@ -1,8 +1,9 @@
 """The gradient of the loss with respect to the unconstrained parameters, in reverse or forward mode.
 
-Reverse mode is ``jax.value_and_grad`` through the checkpointed scan (memory grows with the number
-of chunks, not of steps); forward mode is one ``jax.jvp`` per tuned component, vmapped (as DiffTune
-does); ``"auto"`` takes forward mode for at most ``FORWARD_MAX`` components.
+Reverse mode is ``jax.value_and_grad`` through the checkpointed scan (every step's carry is kept
+up to ``sim.time_loop.STORED_CARRIES_BYTES`` per sample, one carry per chunk beyond); forward mode
+is one ``jax.jvp`` per tuned component, vmapped (as DiffTune does); ``"auto"`` takes forward mode
+for at most ``FORWARD_MAX`` components.
 """
 
 from __future__ import annotations
@@ -11,20 +12,26 @@ import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-__all__ = ["FORWARD_MAX", "make_gradient"]
+__all__ = ["FORWARD_MAX", "make_gradient", "resolved_mode"]
 
 # benchmarks/results/gradients.json, 15 components (64 samples × 30 s, float32, one core): forward mode
-# ran in 13.4 s after a 67 s compile, reverse mode in 15.5 s after 132 s.
+# ran in 1.48 s after a 12.6 s compile, reverse mode in 1.40 s after 20.2 s: about even at 15
 FORWARD_MAX = 16
+
+
+def resolved_mode(mode: str, size: int) -> str:
+    """``"reverse"`` or ``"forward"``: ``mode`` with ``"auto"`` resolved for ``size`` tuned components."""
+    if mode == "auto":
+        return "forward" if size <= FORWARD_MAX else "reverse"
+    return mode
 
 
 def make_gradient(loss, params, mode: str):
     """``value_and_grad(params, base_gains, plants, x0s) -> ((cost, metrics), grads)`` of a
     ``make_loss`` loss in ``mode`` (``"auto"``, ``"reverse"`` or ``"forward"``); ``params`` gives the
-    parameters' structure."""
-    size = sum(leaf.size for leaf in jax.tree.leaves(params))
-    if mode == "auto":
-        mode = "forward" if size <= FORWARD_MAX else "reverse"
+    parameters' structure. Reverse mode runs faster on a loss made with ``gains_per_sample``, forward
+    mode on one made without (``make_loss``)."""
+    mode = resolved_mode(mode, sum(leaf.size for leaf in jax.tree.leaves(params)))
     if mode == "reverse":
         return jax.value_and_grad(loss, has_aux=True)
 

@@ -58,7 +58,7 @@ def step_factors(candidates: int, dtype):
 
 def line_search(problem: Problem, settings: Settings, u0, unravel, lbfgs: bool = False) -> Method:
     """The Method of a direction (−g/‖g‖, or L-BFGS's with ``lbfgs``) and the batched line search."""
-    value_and_grad = gradient_of_starts(training_loss(problem), unravel, u0, settings.gradient)
+    value_and_grad = gradient_of_starts(problem, unravel, u0, settings.gradient)
     score = many(training_loss(problem), unravel)
     memory = optax.scale_by_lbfgs() if lbfgs else None
     total = jax.tree.leaves(problem.train)[0].shape[0]

@@ -106,15 +106,25 @@ def aggregate(costs, objective: Objective):
     return jnp.mean(jax.lax.top_k(costs, worst)[0])
 
 
-def make_loss(controller, config, bounds, objective: Objective, reference):
+def make_loss(controller, config, bounds, objective: Objective, reference, gains_per_sample: bool = False):
     """``loss(params, base_gains, plants, x0s) -> (aggregate cost, batched Metrics)`` over a batch of
     samples (``plants``, ``x0s`` with a leading sample axis); ``base_gains`` gives every gain that is
-    not tuned (an argument, so that changing one, as the φ annealing does, compiles nothing)."""
+    not tuned (an argument, so that changing one, as the φ annealing does, compiles nothing).
+
+    ``gains_per_sample`` hands each sample its own copy of the gains, which is what reverse mode
+    wants: a gain's cotangents then add up per sample and are summed over the samples once, after
+    the time loop, instead of in every step (64 samples × 30 s: 1.44 s against 1.53 s). Forward mode
+    wants the shared gains: with copies its tangents are per sample too (15 tangents: 2.62 s
+    against 1.72 s).
+    """
 
     def loss(params, base_gains, plants, x0s):
         gains = to_gains(params, base_gains, bounds)
-        run = lambda plant, x0: rollout(controller, config, gains, plant, reference, x0).metrics
-        metrics = jax.vmap(run)(plants, x0s)
+        if gains_per_sample:
+            n_samples = jax.tree.leaves(x0s)[0].shape[0]
+            gains = jax.tree.map(lambda g: jnp.broadcast_to(g, (n_samples, *jnp.shape(g))), gains)
+        run = lambda g, plant, x0: rollout(controller, config, g, plant, reference, x0).metrics
+        metrics = jax.vmap(run, in_axes=(0 if gains_per_sample else None, 0, 0))(gains, plants, x0s)
         return aggregate(sample_costs(metrics, objective), objective), metrics
 
     return loss
