@@ -222,3 +222,19 @@ def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((flown / "summary.json").read_text())
     assert summary["config"]["controller"]["attitude"]["mu1"] == mu1
+
+
+def test_the_progress_line_gives_the_eta_once_a_compiled_iteration_has_run():
+    """The first iteration also compiles, so its line promises an ETA (no NaN); the next ones
+    extrapolate the seconds per iteration since the first."""
+    from io import StringIO
+
+    from jaxquad.app.commands import tune as tune_command
+
+    stream = StringIO()
+    report = tune_command._tune_printer(3, stream)
+    for iteration, seconds in ((1, 40.0), (2, 41.5), (3, 43.0)):
+        report({"iteration": iteration, "loss": 1.0, "grad_norm": 0.5, "seconds": seconds})
+    lines = stream.getvalue().splitlines()
+    assert lines[0].endswith("ETA after the next iteration")
+    assert lines[1].endswith("ETA      2 s") and lines[2].endswith("ETA      0 s")

@@ -40,13 +40,16 @@ def _tune_printer(iterations: int, stream=sys.stderr):
         first.setdefault("start", (record["iteration"] - 1, record["seconds"]))
         done, seconds = record["iteration"] - first["start"][0], record["seconds"] - first["start"][1]
         # The first iteration of a run also compiles; later ones give the rate.
-        rate = seconds / (done - 1) if done > 1 else float("nan")
-        eta = rate * (iterations - record["iteration"])
+        left = iterations - record["iteration"]
+        if left > 0 and done == 1:
+            eta = "ETA after the next iteration"
+        else:
+            eta = f"ETA {seconds / (done - 1) * left if left else 0.0:6.0f} s"
         # A gradient step shows the gradient's norm, a population's generation the best cost so far.
         shown = f"|grad| {record['grad_norm']:.3g}" if "grad_norm" in record else f"best {record['best_so_far']:.5g}"
         line = (
             f"  iteration {record['iteration']:4d}/{iterations}  loss {record['loss']:.5g}  "
-            f"{shown}  {record['seconds']:7.1f} s  ETA {eta:6.0f} s"
+            f"{shown}  {record['seconds']:7.1f} s  {eta}"
         )
         if "validation" in record:
             val = record["validation"]
