@@ -311,12 +311,10 @@ def _worker_environment(variant: str) -> dict:
     from jaxquad.sim import xla_flags
 
     env = dict(os.environ)
-    extra = "--xla_backend_extra_options="
-    kept = [f for f in env.get("XLA_FLAGS", "").split() if not f.startswith(extra)]
     keys = VARIANTS[variant][0]
     keys = xla_flags.BACKEND_OPTIONS if keys is None else keys
-    options = ",".join(f"{key}={xla_flags.BACKEND_OPTIONS[key]}" for key in keys)
-    env["XLA_FLAGS"] = " ".join(kept + ([extra + options] if options else []))
+    options = {key: xla_flags.BACKEND_OPTIONS[key] for key in keys}
+    env["XLA_FLAGS"] = xla_flags.replaced_options(env.get("XLA_FLAGS", ""), options)
     return env
 
 

@@ -45,9 +45,9 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import MutableMapping
+from collections.abc import Mapping, MutableMapping
 
-__all__ = ["BACKEND_OPTIONS", "BackendStartedError", "configure", "in_force", "options"]
+__all__ = ["BACKEND_OPTIONS", "BackendStartedError", "configure", "in_force", "options", "replaced_options"]
 
 BACKEND_OPTIONS = {"xla_cpu_small_while_loop_byte_threshold": str(2**18), "xla_cpu_use_multi_output_fusion": "true"}
 _EXTRA = "--xla_backend_extra_options="
@@ -74,13 +74,18 @@ def _extra_options(flags: str) -> dict[str, str]:
     return {key: value for key, _, value in pairs}
 
 
+def replaced_options(flags: str, options: Mapping[str, str]) -> str:
+    """``flags`` (an ``XLA_FLAGS`` value) with its backend extra options replaced by ``options``
+    (the flag left out when ``options`` is empty)."""
+    kept = [f for f in flags.split() if not f.startswith(_EXTRA)]
+    pairs = ",".join(f"{key}={value}" for key, value in options.items())
+    return " ".join([*kept, _EXTRA + pairs] if pairs else kept)
+
+
 def with_options(flags: str) -> str:
     """``flags`` (an ``XLA_FLAGS`` value) with ``BACKEND_OPTIONS`` merged into its backend extra options;
     an option that ``flags`` sets already keeps its value."""
-    options = {**BACKEND_OPTIONS, **_extra_options(flags)}
-    kept = [f for f in flags.split() if not f.startswith(_EXTRA)]
-    merged = _EXTRA + ",".join(f"{key}={value}" for key, value in options.items())
-    return " ".join([*kept, merged])
+    return replaced_options(flags, {**BACKEND_OPTIONS, **_extra_options(flags)})
 
 
 def configure(environ: MutableMapping[str, str] = os.environ) -> None:
