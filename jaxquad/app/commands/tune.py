@@ -41,10 +41,12 @@ def _tune_printer(iterations: int, stream=sys.stderr):
         done, seconds = record["iteration"] - first["start"][0], record["seconds"] - first["start"][1]
         # The first iteration of a run also compiles; later ones give the rate.
         left = iterations - record["iteration"]
-        if left > 0 and done == 1:
-            eta = "ETA after the next iteration"
+        if left == 0:
+            eta = f"ETA {0:6d} s"
+        elif done > 1:
+            eta = f"ETA {seconds / (done - 1) * left:6.0f} s"
         else:
-            eta = f"ETA {seconds / (done - 1) * left if left else 0.0:6.0f} s"
+            eta = "ETA after the next iteration"
         # A gradient step shows the gradient's norm, a population's generation the best cost so far.
         shown = f"|grad| {record['grad_norm']:.3g}" if "grad_norm" in record else f"best {record['best_so_far']:.5g}"
         line = (
