@@ -64,9 +64,8 @@ def worker(case: str, quick: bool) -> dict:
     if kept is not None:
         doc["tune"]["bounds"] = {key: doc["tune"]["bounds"][key] for key in kept}
     problem = tune_config.problem(doc, jnp.float32)
-    loss = tune.make_loss(
-        problem.controller, problem.config, problem.bounds, problem.objective, problem.reference, mode == "reverse"
-    )
+    built = (problem.controller, problem.config, problem.bounds, problem.objective, problem.reference)
+    loss = tune.make_loss(*built, gains_per_sample=mode == "reverse")
     params = tune.to_unconstrained(problem.gains, problem.bounds)
     fn = loss if mode is None else tune.make_gradient(loss, params, mode)
     args = (params, problem.gains, problem.train.plants, problem.train.x0s)
