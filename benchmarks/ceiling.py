@@ -12,7 +12,8 @@ yaw). Attitude PD on the quaternion error ``q_e = q_d* ⊗ q`` (shortest way): `
 
 It is written for speed and nothing else: structure of arrays (every state component one (batch,)
 array, so every operation is element-wise over the batch), RK4, one ``lax.scan`` over steps, no
-logging, no divergence checks, one online metric (the running sum of ‖p − p_d‖²). With
+logging, no divergence checks, one online metric (the running sum of ‖p − p_d‖²), each device's share
+of the batch run as blocks of lanes as in jaxquad's Monte Carlo chunks (``simulate``). With
 ``control_every_stage`` the controller is evaluated at each RK4 stage (jaxquad's continuous mode),
 otherwise once per step and held over it (sampled mode, zero-order hold). The batch axis is sharded
 over all devices as in ``jaxquad.studies.montecarlo``. Per sample, mass and initial position are
@@ -28,6 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from jaxquad.studies.montecarlo import block_lanes, in_blocks
 
 __all__ = [
     "PARAMS",
@@ -167,12 +170,8 @@ def rk4_step(s: State, mass, t, dt, control_every_stage: bool) -> State:
     return _normalized(_axpy(s, increment, dt / 6.0))
 
 
-@functools.partial(jax.jit, static_argnames=("dt", "n_steps", "control_every_stage"))
-def simulate(s0: State, mass, dt, n_steps: int, control_every_stage: bool = True):
-    """``n_steps`` RK4 steps of ``dt`` [s] from ``s0`` at t = 0 with per-sample ``mass`` [kg] (batch,).
-
-    Returns ``(final State, sum over steps of ‖p − p_d‖² at the start of each step (batch,) [m²])``.
-    """
+def _run(s0: State, mass, dt, n_steps: int, control_every_stage: bool):
+    """``simulate`` of one block."""
 
     def step(carry, k):
         s, squared = carry
@@ -183,6 +182,21 @@ def simulate(s0: State, mass, dt, n_steps: int, control_every_stage: bool = True
 
     (s, squared), _ = jax.lax.scan(step, (s0, jnp.zeros_like(s0.px)), jnp.arange(n_steps))
     return s, squared
+
+
+@functools.partial(jax.jit, static_argnames=("dt", "n_steps", "control_every_stage", "devices"))
+def simulate(s0: State, mass, dt, n_steps: int, control_every_stage: bool = True, devices: int = 1):
+    """``n_steps`` RK4 steps of ``dt`` [s] from ``s0`` at t = 0 with per-sample ``mass`` [kg] (batch,).
+
+    The batch is ``devices`` equal shares (sharded over that many devices, ``sharded_batch``), each run
+    as a ``lax.map`` over blocks of ``block_lanes`` lanes (``jaxquad.studies.montecarlo.in_blocks``), as
+    jaxquad's Monte Carlo chunks are: timed in turn, blocks of 512 lanes ran the held loop 1.3x and the
+    every-stage loop 1.04-1.09x as fast as one vmap over a device's 2048 or 8192 lanes.
+
+    Returns ``(final State, sum over steps of ‖p − p_d‖² at the start of each step (batch,) [m²])``.
+    """
+    run = lambda b: _run(*b, dt, n_steps, control_every_stage)
+    return in_blocks(run, devices, block_lanes(mass.shape[0] // devices), (s0, mass))
 
 
 def batch(size: int, dtype, seed: int = 0):

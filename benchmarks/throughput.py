@@ -77,7 +77,7 @@ def measure_ceiling(batch: int, steps: int, control_every_stage: bool) -> dict:
     import numpy as np
 
     s0, mass = ceiling.sharded_batch(batch, np.float32)
-    call = lambda: jax.block_until_ready(ceiling.simulate(s0, mass, DT, steps, control_every_stage))
+    call = lambda: jax.block_until_ready(ceiling.simulate(s0, mass, DT, steps, control_every_stage, jax.device_count()))
     tic = time.perf_counter()
     call()
     first = time.perf_counter() - tic

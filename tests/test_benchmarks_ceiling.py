@@ -11,6 +11,8 @@ from scipy.integrate import solve_ivp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ceiling
 
+from jaxquad.studies import montecarlo
+
 DT = 1e-3
 
 
@@ -60,3 +62,14 @@ def test_held_command_differs_from_every_stage_by_order_dt():
     held, _ = ceiling.simulate(s0, mass, DT, 1000, control_every_stage=False)
     gap = max(np.abs(a - b).max() for a, b in zip(every, held))
     assert 1e-4 < gap < 2e-2, gap
+
+
+def test_blocks_of_lanes_equal_one_vmap_to_rounding(monkeypatch):
+    # Two devices' shares of 4 lanes as one block each, then as 2 blocks of 2 lanes.
+    s0, mass = ceiling.batch(8, np.float64, seed=3)
+    whole = ceiling.simulate(s0, mass, DT, 500, devices=2)
+    monkeypatch.setattr(montecarlo, "LANES_PER_BLOCK", 2)
+    ceiling.simulate.clear_cache()  # the block is read when the function is traced
+    blocked = ceiling.simulate(s0, mass, DT, 500, devices=2)
+    for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(blocked)):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=0)
