@@ -59,7 +59,7 @@ __all__ = [
 SERIES = ("pos_err_series", "att_err_deg_series")
 # The most lanes of one block (module docstring). Timed in turn in one process (float32, the default
 # scenario, 2 devices, docs/performance.md): blocks of 512 ran a device's 2048 lanes 1.14-1.17x and
-# its 8192 lanes 1.41-1.58x as fast as one vmap over them, with the same bits; 256 and 1024 gained less.
+# its 8192 lanes 1.41-1.58x as fast as one vmap over them (the same bits there); 256 and 1024 gained less.
 LANES_PER_BLOCK = 512
 
 
