@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxquad.studies.montecarlo import block_lanes, in_blocks
+from jaxquad.sim.blocks import block_lanes, in_blocks
 
 __all__ = [
     "PARAMS",
@@ -189,14 +189,14 @@ def simulate(s0: State, mass, dt, n_steps: int, control_every_stage: bool = True
     """``n_steps`` RK4 steps of ``dt`` [s] from ``s0`` at t = 0 with per-sample ``mass`` [kg] (batch,).
 
     The batch is ``devices`` equal shares (sharded over that many devices, ``sharded_batch``), each run
-    as a ``lax.map`` over blocks of ``block_lanes`` lanes (``jaxquad.studies.montecarlo.in_blocks``), as
+    as a ``lax.map`` over blocks of ``block_lanes`` lanes (``jaxquad.sim.blocks.in_blocks``), as
     jaxquad's Monte Carlo chunks are: timed in turn, blocks of 512 lanes ran the held loop 1.3x and the
     every-stage loop 1.04-1.09x as fast as one vmap over a device's 2048 or 8192 lanes.
 
     Returns ``(final State, sum over steps of ‖p − p_d‖² at the start of each step (batch,) [m²])``.
     """
     run = lambda b: _run(*b, dt, n_steps, control_every_stage)
-    return in_blocks(run, devices, block_lanes(mass.shape[0] // devices), (s0, mass))
+    return in_blocks(run, (s0, mass), block_lanes(mass.shape[0] // devices), devices)
 
 
 def batch(size: int, dtype, seed: int = 0):

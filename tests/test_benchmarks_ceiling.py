@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ceiling
 
-from jaxquad.studies import montecarlo
+from jaxquad.sim import blocks
 
 DT = 1e-3
 
@@ -68,7 +68,7 @@ def test_blocks_of_lanes_equal_one_vmap_to_rounding(monkeypatch):
     # Two devices' shares of 4 lanes as one block each, then as 2 blocks of 2 lanes.
     s0, mass = ceiling.batch(8, np.float64, seed=3)
     whole = ceiling.simulate(s0, mass, DT, 500, devices=2)
-    monkeypatch.setattr(montecarlo, "LANES_PER_BLOCK", 2)
+    monkeypatch.setattr(blocks, "LANES_PER_BLOCK", 2)
     ceiling.simulate.clear_cache()  # the block is read when the function is traced
     blocked = ceiling.simulate(s0, mass, DT, 500, devices=2)
     for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(blocked)):

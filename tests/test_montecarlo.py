@@ -17,6 +17,7 @@ from scipy import stats
 
 from jaxquad.app import study_dir
 from jaxquad.config import dispersion, scenario, schema
+from jaxquad.sim import blocks
 from jaxquad.sim.metrics import Metrics, named_arrays
 from jaxquad.sim.rollout import Simulator
 from jaxquad.studies import montecarlo, sampling, statistics
@@ -153,21 +154,13 @@ def test_blocks_of_lanes_equal_one_vmap_to_rounding(setup, monkeypatch):
     """A device's share run as a ``lax.map`` over blocks (here 2 blocks of 2 lanes) gives the one-vmap
     chunk's draws bitwise and its simulated values to rounding (the vector width differs)."""
     whole = _typed(setup)
-    monkeypatch.setattr(montecarlo, "LANES_PER_BLOCK", 2)
-    assert montecarlo.block_lanes(CHUNK) == 2
+    monkeypatch.setattr(blocks, "LANES_PER_BLOCK", 2)
+    assert blocks.block_lanes(CHUNK) == 2
     blocked = _typed(setup)
     for name in blocked.summary["parameters"] + ["initial.attitude_axis", "index"]:
         np.testing.assert_array_equal(blocked.columns[name], whole.columns[name])
     _same_columns(blocked.columns, whole.columns, rtol=1e-12)
     assert blocked.summary["diverged"]["count"] == whole.summary["diverged"]["count"] > 0
-
-
-@pytest.mark.parametrize(
-    "lanes, block",
-    [(1, 1), (512, 512), (1024, 512), (2048, 512), (1000, 500), (1536, 512), (1200, 400), (2 * 1031, 2 * 1031)],
-)
-def test_block_lanes_is_the_largest_divisor_up_to_the_limit_or_one_block(lanes, block):
-    assert montecarlo.block_lanes(lanes) == block
 
 
 def test_resumed_equals_uninterrupted(study, tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""Closed-loop rollouts: one ``lax.scan`` over time, one ``vmap`` over samples.
+"""Closed-loop rollouts: one ``lax.scan`` over time, a ``vmap`` over samples (in blocks).
 
 The public face of the simulator; its pieces live in one module each:
 
@@ -8,7 +8,8 @@ The public face of the simulator; its pieces live in one module each:
   one control step in either mode;
 * ``sim.time_loop``: ``rollout``, the scan over steps with its records (``Trajectory``), metrics and
   divergence handling, returning a ``Result``;
-* ``sim.simulator``: ``Simulator``, jitted single and batched rollouts.
+* ``sim.simulator``: ``Simulator``, jitted single and batched rollouts;
+* ``sim.blocks``: batches run as a ``lax.map`` over blocks of lanes, each block one ``vmap``.
 """
 
 from jaxquad.sim.closed_loop import Plant

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 
+from jaxquad.sim import blocks
 from jaxquad.sim.config import SimConfig
 from jaxquad.sim.time_loop import Result, rollout
 
@@ -14,8 +15,9 @@ class Simulator:
     """Jitted rollouts of one controller and one SimConfig, traced once per input structure.
 
     ``run(gains, plant, ref, x0)`` simulates one sample; ``run_batch`` the same with a leading
-    sample axis on the arguments named in ``batch_axes`` (default: ``plant`` and ``x0``), as one
-    ``vmap``. New gains, samples or initial states reuse the compiled code (``compilations``).
+    sample axis on the arguments named in ``batch_axes`` (default: ``plant`` and ``x0``), as a
+    ``lax.map`` over blocks of up to 512 samples, each block one ``vmap`` (``jaxquad.sim.blocks``).
+    New gains, samples or initial states reuse the compiled code (``compilations``).
     """
 
     def __init__(self, controller, config: SimConfig, batch_axes=("plant", "x0")):
@@ -23,15 +25,30 @@ class Simulator:
         self.config = config
         names = ("gains", "plant", "ref", "x0")
         unknown = set(batch_axes) - set(names)
-        if unknown:
-            raise ValueError(f"batch_axes = {sorted(unknown)}: accepted names are {', '.join(names)}")
+        if unknown or not batch_axes:
+            raise ValueError(
+                f"batch_axes = {sorted(unknown or batch_axes)}: expected one or more of {', '.join(names)}"
+            )
         in_axes = tuple(0 if name in batch_axes else None for name in names)
 
         def single(gains, plant, ref, x0):
             return rollout(controller, config, gains, plant, ref, x0)
 
+        mapped = [i for i, axis in enumerate(in_axes) if axis == 0]
+
+        def batch(*args):
+            def block(part):
+                block_args = list(args)
+                for i, arg in zip(mapped, part):
+                    block_args[i] = arg
+                return jax.vmap(single, in_axes=in_axes)(*block_args)
+
+            batched = tuple(args[i] for i in mapped)
+            lanes = jax.tree.leaves(batched)[0].shape[0]
+            return blocks.in_blocks(block, batched, blocks.block_lanes(lanes))
+
         self._single = jax.jit(single)
-        self._batch = jax.jit(jax.vmap(single, in_axes=in_axes))
+        self._batch = jax.jit(batch)
 
     @property
     def compilations(self) -> int:

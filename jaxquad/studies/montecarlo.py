@@ -6,11 +6,9 @@ holds samples ``c·C … c·C + C − 1`` (C = chunk size); the last one is padd
 beyond N, which are simulated and dropped, so every chunk reuses one compiled function and memory
 is bounded for any N. A chunk's sample axis is sharded over a 1-D mesh of all devices
 (``NamedSharding``; C is a multiple of the device count D). Each device runs its C/D samples as a
-``lax.map`` over blocks of B lanes (``block_lanes``), each block one ``vmap`` of the rollout over
-gains, plant and x0: a block's arrays stay in the cache, where one ``vmap`` over thousands of lanes
-would stream them from memory at every kernel (``LANES_PER_BLOCK``). Across hosts, call
-``jax.distributed.initialize()`` first: every process draws the whole chunk and feeds its own
-devices.
+``lax.map`` over blocks of up to 512 lanes, each block one ``vmap`` of the rollout over gains, plant
+and x0 (``jaxquad.sim.blocks``). Across hosts, call ``jax.distributed.initialize()`` first: every
+process draws the whole chunk and feeds its own devices.
 
 Per sample: the drawn parameters, every field of ``metrics.Metrics``, and two series at
 ``t_r = r · record_every``: ``pos_err_series`` ‖p − p_d‖ [m] and ``att_err_deg_series`` the attitude
@@ -19,8 +17,8 @@ error [deg] (NaN after a divergence).
 A ``ChunkStore`` (``load``/``save`` of a chunk's columns) lets a caller keep finished chunks: a
 chunk the store holds is loaded instead of simulated, so a resumed study is bitwise equal to an
 uninterrupted one (``jaxquad.app.study_dir`` keeps them in a directory). The compiled chunk rollout
-is cached by jit on its static arguments, the controller, the ``SimConfig``, D and B: studies of one
-Setup and chunk size with other distributions, seeds or sample counts reuse it.
+is cached by jit on its static arguments, the controller, the ``SimConfig``, D and the block's
+lanes: studies of one Setup and chunk size with other distributions, seeds or sample counts reuse it.
 """
 
 from __future__ import annotations
@@ -36,31 +34,25 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from jaxquad.sim import blocks
 from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.rollout import SimConfig, rollout
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import sampling, seeds, statistics
 
 __all__ = [
-    "LANES_PER_BLOCK",
     "SERIES",
     "ChunkDone",
     "ChunkStore",
     "Study",
     "StudyError",
-    "block_lanes",
     "chunk_size_for",
-    "in_blocks",
     "montecarlo",
     "record_steps",
     "sample_setup",
 ]
 
 SERIES = ("pos_err_series", "att_err_deg_series")
-# The most lanes of one block (module docstring). Timed in turn in one process (float32, the default
-# scenario, 2 devices, docs/performance.md): blocks of 512 ran a device's 2048 lanes 1.14-1.17x and
-# its 8192 lanes 1.41-1.58x as fast as one vmap over them (the same bits there); 256 and 1024 gained less.
-LANES_PER_BLOCK = 512
 
 
 class StudyError(ValueError):
@@ -119,15 +111,6 @@ def chunk_size_for(samples: int, chunk_size: int) -> int:
     return min(chunk_size, -(-_integer("samples", samples, 1) // devices) * devices)
 
 
-def block_lanes(lanes: int) -> int:
-    """Lanes B of one block of a device's ``lanes`` samples: the largest divisor of ``lanes`` that is
-    at most ``LANES_PER_BLOCK``, or ``lanes`` (one block) where that divisor is below half of it."""
-    if lanes <= LANES_PER_BLOCK:
-        return lanes
-    divisor = max(d for d in range(1, LANES_PER_BLOCK + 1) if lanes % d == 0)
-    return divisor if 2 * divisor >= LANES_PER_BLOCK else lanes
-
-
 def record_steps(config: SimConfig, record_every: float) -> int:
     """Steps between two records of the series; StudyError unless ``record_every`` [s] is a multiple
     of the step that divides the duration."""
@@ -174,22 +157,11 @@ def sample_setup(setup: Setup, dispersions: tuple, seed: int, index: int) -> Set
     return setup._replace(gains=one.gains, plant=one.plant, x0=one.x0)
 
 
-def in_blocks(batched: Callable, devices: int, block: int, batch):
-    """``batched(batch)`` evaluated in blocks (module docstring): the leading (sample) axis of every leaf
-    of ``batch`` split into ``devices`` shares (the axis a sharding over that many devices splits),
-    each share a ``lax.map`` of ``batched`` over blocks of ``block`` lanes; ``batched`` maps a pytree
-    with a leading axis of ``block`` to one, and the blocks' results are joined in sample order."""
-    size = jax.tree.leaves(batch)[0].shape[0]
-    split = lambda a: a.reshape((devices, size // (devices * block), block) + a.shape[1:])
-    out = jax.vmap(lambda share: jax.lax.map(batched, share))(jax.tree.map(split, batch))
-    return jax.tree.map(lambda a: a.reshape((size,) + a.shape[3:]), out)
-
-
 def _simulate(controller, config: SimConfig, devices: int, block: int, gains, plant, reference, x0):
-    """A batch's metrics and its two series (module docstring); gains, plant and x0 with a leading axis,
-    run by ``in_blocks``."""
+    """A batch's metrics and its two series (module docstring); gains, plant and x0 with a leading axis
+    split into ``devices`` shares, each run in blocks of ``block`` lanes (``blocks.in_blocks``)."""
     one = lambda g, p, x: rollout(controller, config, g, p, reference, x)
-    result = in_blocks(lambda b: jax.vmap(one)(*b), devices, block, (gains, plant, x0))
+    result = blocks.in_blocks(lambda b: jax.vmap(one)(*b), (gains, plant, x0), block, devices)
     traj = result.trajectory
     assert traj is not None  # config.log_every > 0: the records of the series
     return result.metrics, (jnp.linalg.norm(traj.pos - traj.pos_des, axis=-1), jnp.rad2deg(traj.att_err))
@@ -226,7 +198,7 @@ class _Chunks:
         batch = jax.tree.map(self._global, jax.device_get(batch))
         reference = jax.device_put(self.setup.reference, self.replicated)
         devices = jax.device_count()
-        block = block_lanes(self.size // devices)
+        block = blocks.block_lanes(self.size // devices)
         out = _simulate_jit(
             self.setup.controller, self.config, devices, block, batch.gains, batch.plant, reference, batch.x0
         )
