@@ -138,3 +138,16 @@ def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
         )
     )(broken.gains)
     assert all(np.all(np.isfinite(np.asarray(leaf))) for leaf in jax.tree.leaves(grad))
+
+
+@pytest.mark.parametrize(
+    "axes, line",
+    [
+        (("plant", "bogus"), "batch_axes = ['bogus']: expected one or more of gains, plant, ref, x0"),
+        ((), "batch_axes = []: expected one or more of gains, plant, ref, x0"),
+    ],
+)
+def test_bad_batch_axes_are_one_line_errors_naming_them(paper_setup, axes, line):
+    with pytest.raises(ValueError) as error:
+        Simulator(paper_setup.controller, paper_setup.config, batch_axes=axes)
+    assert str(error.value) == line
