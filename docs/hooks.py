@@ -100,7 +100,18 @@ API = {
     ),
     "sim": (
         "The closed loop over time and its metrics.",
-        ["rollout", "config", "closed_loop", "time_loop", "simulator", "blocks", "integrators", "metrics", "setup", "xla_flags"],
+        [
+            "rollout",
+            "config",
+            "closed_loop",
+            "time_loop",
+            "simulator",
+            "blocks",
+            "integrators",
+            "metrics",
+            "setup",
+            "xla_flags",
+        ],
     ),
     "controllers": (
         "The control laws and their gains.",
