@@ -183,6 +183,8 @@ class _Chunks:
         mesh = Mesh(np.asarray(jax.devices()), ("sample",))
         self.sharded = NamedSharding(mesh, PartitionSpec("sample"))
         self.replicated = NamedSharding(mesh, PartitionSpec())
+        self.devices = mesh.size
+        self.block = blocks.block_lanes(size // mesh.size)  # lanes of a block of a device's share
 
     def _global(self, array):
         """A host array as one global array sharded on its leading (sample) axis; each process
@@ -197,10 +199,8 @@ class _Chunks:
         batch, drawn = sampling.draw_jit(self.key, self.dispersions, self.nominal, indices, duration)
         batch = jax.tree.map(self._global, jax.device_get(batch))
         reference = jax.device_put(self.setup.reference, self.replicated)
-        devices = jax.device_count()
-        block = blocks.block_lanes(self.size // devices)
         out = _simulate_jit(
-            self.setup.controller, self.config, devices, block, batch.gains, batch.plant, reference, batch.x0
+            self.setup.controller, self.config, self.devices, self.block, batch.gains, batch.plant, reference, batch.x0
         )
         metrics, (pos_err, att_err) = multihost_utils.process_allgather(out, tiled=True)
         keep = indices < n_samples
