@@ -75,22 +75,25 @@ def law_along(setup, trajectory, steps, dtype, rounded: bool, epoch_clock: bool 
     """``(torque (N, 3) [N m], s̄ (N, 3) [rad/s])`` of ``setup``'s law (built in ``dtype``) evaluated at
     the states that ``trajectory`` (logged at every step) holds at ``steps`` (N,), at the times the
     rollout's controller sees (``time_loop.clock``; ``epoch_clock=False``: t = k·step as is). The
-    torque is the command, before the vehicle's limits (the default scenario never reaches them)."""
+    torque is the command, before the vehicle's limits (the default scenario never reaches them). The
+    gains and the reference are arguments of the compiled evaluation, as in a rollout: as constants,
+    XLA would fold the reference's frequencies into the time's products and hide the phase's rounding."""
     import jax
     import jax.numpy as jnp
 
     from jaxquad.sim.closed_loop import ClosedLoop
     from jaxquad.sim.time_loop import clock
 
-    loop = ClosedLoop(setup.controller, setup.config, setup.gains, setup.plant, setup.reference)
     x, c = _states(trajectory, steps, setup.controller.init(setup.gains), dtype, rounded)
 
-    def evaluate(x, c, k):
+    def evaluate(gains, ref, x, c, k):
+        loop = ClosedLoop(setup.controller, setup.config, gains, setup.plant, ref)
         on_clock, t = clock(loop, k, dtype) if epoch_clock else (loop, k.astype(dtype) * loop.config.step)
         command, _, diagnostics = setup.controller.step(on_clock.gains, c, x, on_clock.ref, t)
         return command.torque.stack(), diagnostics.surface.stack()
 
-    torque, surface = jax.jit(jax.vmap(evaluate))(x, c, jnp.asarray(steps, jnp.int32))
+    evaluate_all = jax.jit(jax.vmap(evaluate, in_axes=(None, None, 0, 0, 0)))
+    torque, surface = evaluate_all(setup.gains, setup.reference, x, c, jnp.asarray(steps, jnp.int32))
     return np.asarray(torque, np.float64), np.asarray(surface, np.float64)
 
 
