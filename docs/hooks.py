@@ -135,8 +135,8 @@ API = {
     ),
     "trajectories": ("Reference trajectories p_d(t), psi_d(t) with exact derivatives.", []),
     "math": (
-        "Component-form vectors and quaternions, Euler angles, smooth surrogates.",
-        ["vector", "quaternion", "euler", "smooth"],
+        "Component-form vectors and quaternions, Euler angles, smooth surrogates, float32 vector functions.",
+        ["vector", "quaternion", "euler", "smooth", "elementary"],
     ),
 }
 

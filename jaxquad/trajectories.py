@@ -16,6 +16,8 @@ vocabulary of RotorPy (``x, x_dot, x_ddot, ...``), or in closed form:
 ``rebased(ref, t0)`` is the same curve on a clock that starts at t0: its value at τ is ``ref``'s at
 t0 + τ. A float32 run evaluates the reference that way (``jaxquad.sim.time_loop``), so that the phase
 ``Ω τ + Φ'`` stays small and accurate instead of rounding ``Ω t`` at the resolution of a large t.
+Sines and cosines are ``jaxquad.math.elementary``'s: vector polynomials in float32, the library's in
+float64.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad.math import elementary
 from jaxquad.math.vector import Vector3
 
 __all__ = [
@@ -84,19 +87,19 @@ class Reference(NamedTuple):
 
 def position(ref: Reference, t) -> Vector3:
     """``p_d(t)`` in {I} [m]; t: () [s]."""
-    return ref.center + ref.amplitude * (ref.frequency * t + ref.phase).map(jnp.sin) + ref.velocity * t
+    return ref.center + ref.amplitude * (ref.frequency * t + ref.phase).map(elementary.sin) + ref.velocity * t
 
 
 def yaw(ref: Reference, t):
     """``ψ_d(t)``; t: () [s] -> () [rad]."""
     c = ref.yaw
-    return c.initial + c.rate * t + c.amplitude * jnp.sin(c.frequency * t + c.phase)
+    return c.initial + c.rate * t + c.amplitude * elementary.sin(c.frequency * t + c.phase)
 
 
 def position_derivatives(ref: Reference, t, order: int) -> list[Vector3]:
     """``[p_d(t), ṗ_d(t), …, p_d^(order)(t)]`` in closed form (module docstring); Vector3s in {I} [m/s^k]."""
     phase = ref.frequency * t + ref.phase
-    sin, cos = phase.map(jnp.sin), phase.map(jnp.cos)
+    sin, cos = phase.map(elementary.sin), phase.map(elementary.cos)
     cycle = (sin, cos, -sin, -cos)  # sin(θ + kπ/2)
     scale, derivatives = ref.amplitude, [position(ref, t)]
     for k in range(1, order + 1):
@@ -111,7 +114,8 @@ def yaw_derivatives(ref: Reference, t) -> tuple:
     c = ref.yaw
     phase = c.frequency * t + c.phase
     swing = c.amplitude * c.frequency
-    return yaw(ref, t), c.rate + swing * jnp.cos(phase), -swing * c.frequency * jnp.sin(phase)
+    sin, cos = elementary.sincos(phase)
+    return yaw(ref, t), c.rate + swing * cos, -swing * c.frequency * sin
 
 
 def rebased(ref: Reference, start) -> Reference:

@@ -93,7 +93,7 @@ config = dataclasses.replace(setup.config, log_every=0)
 run = jax.jit(lambda g, p, r, x: rollout(setup.controller, config, g, p, r, x))
 lowered = run.lower(setup.gains, setup.plant, setup.reference, setup.x0)
 traced, compiled = lowered.as_text(dialect="hlo"), lowered.compile().as_text()
-for op in ("sine", "multiply"):
+for op in ("add", "multiply"):
     print(compiled.count(f" {op}(") / traced.count(f" {op}("))
 """
 
@@ -103,8 +103,8 @@ def test_multi_output_fusion_computes_each_operation_once(multi_output_fusion):
     """With the option the compiled loop holds each operation of the traced one at most once; without
     it, XLA:CPU duplicates the shared producers into their consumers (the check can fail)."""
     flags = f"--xla_backend_extra_options={OPTIONS if multi_output_fusion else f'{OPTION}={2**18}'}"
-    sines, multiplies = map(float, _python(COUNTS, flags))
+    additions, multiplies = map(float, _python(COUNTS, flags))
     if multi_output_fusion:
-        assert sines <= 1.0 and multiplies <= 1.0
+        assert additions <= 1.0 and multiplies <= 1.0
     else:
-        assert sines > 3.0 and multiplies > 3.0
+        assert additions > 3.0 and multiplies > 3.0

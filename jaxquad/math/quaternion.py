@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 
+from jaxquad.math import elementary
 from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3, cross, dot
 from jaxquad.math.vector import norm as vector_norm
@@ -125,21 +126,21 @@ def normalize(q: Quaternion) -> Quaternion:
 
 def from_axis_angle(axis: Vector3, angle_rad) -> Quaternion:
     """``[cos(α/2), sin(α/2) n]`` for a rotation by ``α`` [rad] about ``n = axis/‖axis‖``."""
-    half = 0.5 * angle_rad
-    return Quaternion.from_parts(jnp.cos(half), (jnp.sin(half) / vector_norm(axis)) * axis)
+    sin, cos = elementary.sincos(0.5 * angle_rad)
+    return Quaternion.from_parts(cos, (sin / vector_norm(axis)) * axis)
 
 
 def about_z(yaw) -> Quaternion:
     """Rotation about ``e3`` by ``yaw`` [rad]: ``[cos ψ/2, 0, 0, sin ψ/2]``."""
-    half = 0.5 * yaw
-    zero = jnp.zeros_like(half)
-    return Quaternion(jnp.cos(half), zero, zero, jnp.sin(half))
+    sin, cos = elementary.sincos(0.5 * yaw)
+    zero = jnp.zeros_like(sin)
+    return Quaternion(cos, zero, zero, sin)
 
 
 def angle(q: Quaternion):
     """Rotation angle ``2 arccos|q0|`` in ``[0, π]`` [rad] of a unit quaternion.
 
-    Written as ``2 atan2(‖q‖, |q0|)``, which equals it for unit quaternions and keeps a finite
-    derivative at the identity, where ``arccos`` has an infinite one.
+    Written as ``2 atan2(‖q‖, |q0|)`` (``elementary.atan2``), which equals it for unit quaternions and
+    keeps a finite derivative at the identity, where ``arccos`` has an infinite one.
     """
-    return 2.0 * jnp.arctan2(vector_norm(q.vector), jnp.abs(q.w))
+    return 2.0 * elementary.atan2(vector_norm(q.vector), jnp.abs(q.w))

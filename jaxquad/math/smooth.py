@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxquad.math import elementary
+
 __all__ = ["SWITCHING_KINDS", "fractional_power", "safe_sqrt", "soft_cap", "switch"]
 
 SWITCHING_KINDS = ("boundary_layer", "tanh", "sign")
@@ -37,7 +39,8 @@ def soft_cap(x, cap, width):
 def fractional_power(x, power, eps, patch="c1"):
     """The fractional surface map ``ϱ(x)`` and its derivative ``ϱ'(x)``, element-wise.
 
-    Outside the threshold (``|x| > ε``), eq32/33: ``ϱ(x) = sign(x)|x|^c`` and ``ϱ'(x) = c|x|^(c−1)``.
+    Outside the threshold (``|x| > ε``), eq32/33: ``ϱ(x) = sign(x)|x|^c`` and ``ϱ'(x) = c|x|^(c−1)``
+    (powers by ``elementary.power``: ``exp(c log x)`` in float32).
     Inside (``|x| ≤ ε``), with ``patch``:
 
     * ``"c1"`` (D19, default): ``ϱ = r1 x + r2 sign(x) x²`` with ``r1 = (2−c) ε^(c−1)``,
@@ -57,12 +60,12 @@ def fractional_power(x, power, eps, patch="c1"):
     magnitude = jnp.abs(x)
     outside = magnitude > eps
     safe_mag = jnp.where(outside, magnitude, 1.0)  # |x|^(c-1) is evaluated only where |x| > ε
-    magnitude_power = safe_mag**power  # one power for both: |x|^(c−1) = |x|^c / |x|
+    magnitude_power = elementary.power(safe_mag, power)  # one power for both: |x|^(c−1) = |x|^c / |x|
     rho_out = jnp.sign(x) * magnitude_power
     drho_out = power * magnitude_power / safe_mag
     if patch == "c1":
-        r1 = (2.0 - power) * eps ** (power - 1.0)
-        r2 = (power - 1.0) * eps ** (power - 2.0)
+        r1 = (2.0 - power) * elementary.power(eps, power - 1.0)
+        r2 = (power - 1.0) * elementary.power(eps, power - 2.0)
         rho_in = r1 * x + r2 * x * magnitude
         drho_in = r1 + 2.0 * r2 * magnitude
     elif patch == "paper":

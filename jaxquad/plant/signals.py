@@ -20,7 +20,8 @@ represents two random processes, drawn from a PRNG key:
 
 Every path is smooth, so an RK4 integrator keeps its order and gradients flow through. Leaves are
 ``()`` arrays (``(B,)`` when batched), the series ``(K,)``; K is 0 without a series, so a signal
-without one costs nothing for it. One pytree covers every kind, so samples of any mix stack.
+without one costs nothing for it. One pytree covers every kind, so samples of any mix stack. The
+sines are ``jaxquad.math.elementary.sin``: a vector polynomial in float32, the library's in float64.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad.math import elementary
 from jaxquad.math.vector import Vector3
 
 __all__ = [
@@ -150,10 +152,12 @@ def _smoothstep(t, start, rise):
 
 def value(signal: Signal, t):
     """``s(t)`` of the module docstring; t: () [s] -> ()."""
-    series = jnp.sum(signal.series_amplitude * jnp.sin(signal.series_frequency * t + signal.series_phase), axis=-1)
+    series = jnp.sum(
+        signal.series_amplitude * elementary.sin(signal.series_frequency * t + signal.series_phase), axis=-1
+    )
     return (
         signal.offset
-        + signal.amplitude * jnp.sin(signal.frequency * t + signal.phase)
+        + signal.amplitude * elementary.sin(signal.frequency * t + signal.phase)
         + signal.step_size * _smoothstep(t, signal.step_time, signal.step_rise)
         + series
     )
