@@ -55,12 +55,25 @@ def test_float32_derivatives_match_the_exact_ones():
     np.testing.assert_allclose(dx, c * x ** (c - 1.0), rtol=2e-6)
     np.testing.assert_allclose(dc, x**c * jnp.log(x), rtol=2e-6)
     phase = jnp.asarray(RNG.uniform(-50.0, 50.0, 1000), jnp.float32)
-    np.testing.assert_allclose(jax.vmap(jax.grad(elementary.sin))(phase), np.cos(phase), rtol=0, atol=4e-7)
-    np.testing.assert_allclose(jax.vmap(jax.grad(elementary.cos))(phase), -np.sin(phase), rtol=0, atol=4e-7)
+    exact = np.asarray(phase, np.float64)
+    atol = elementary.SINCOS_ABS_ERROR_FLOAT32
+    np.testing.assert_allclose(jax.vmap(jax.grad(elementary.sin))(phase), np.cos(exact), rtol=0, atol=atol)
+    np.testing.assert_allclose(jax.vmap(jax.grad(elementary.cos))(phase), -np.sin(exact), rtol=0, atol=atol)
     y, x = (jnp.asarray(RNG.standard_normal(1000), jnp.float32) for _ in range(2))
     dy, dx = jax.vmap(jax.grad(elementary.atan2, argnums=(0, 1)))(y, x)
-    np.testing.assert_allclose(dy, x / (x * x + y * y), rtol=2e-5)
-    np.testing.assert_allclose(dx, -y / (x * x + y * y), rtol=2e-5)
+    np.testing.assert_allclose(dy, x / (x * x + y * y), rtol=1e-6)
+    np.testing.assert_allclose(dx, -y / (x * x + y * y), rtol=1e-6)
+
+
+def test_float32_sine_differentiates_by_its_own_rule_to_any_order():
+    """The fourth derivative of the sine is the sine itself, bit for bit: each order applies the rule
+    d sin = cos dx (not the polynomial's derivative, whose fourth is a cubic far from it)."""
+    phase = jnp.asarray(RNG.uniform(-50.0, 50.0, 1000), jnp.float32)
+    derivative = elementary.sin
+    for _ in range(4):
+        derivative = jax.grad(derivative)
+    fourth, sin = jax.jit(jax.vmap(derivative))(phase), jax.jit(elementary.sin)(phase)
+    np.testing.assert_array_equal(fourth, sin)
 
 
 def test_float64_keeps_the_library_functions_bit_for_bit():

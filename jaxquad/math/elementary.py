@@ -19,14 +19,17 @@ vector code. In a batched float32 rollout those calls took a fifth of the compil
 
 ``tests/test_elementary.py`` measures each bound against float64. In float64 (and in any dtype but
 float32) the functions are ``x ** c``, ``sin``, ``cos`` and ``arctan2``: full accuracy, bit for bit the library's.
-The derivatives are those of the expressions computed, which carry the same relative (power) and
-absolute (sine, cosine, atan2) errors.
+The power's derivatives are those of ``exp(c log x)``. Sine, cosine and atan2 differentiate by their
+own rules (``cos x``, ``−sin x``, ``(x dy − y dx)/(x² + y²)``) evaluated with these functions, so that
+nested jvps (the reference's derivatives in the nested-jvp feed-forward) cost what the library's do
+rather than differentiating the polynomials term by term.
 """
 
 from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 __all__ = [
@@ -75,6 +78,11 @@ def sincos(x):
     the library's ``sin`` and ``cos`` otherwise."""
     if not _vectorised(x):
         return jnp.sin(x), jnp.cos(x)
+    return _sincos_polynomial(x)
+
+
+@jax.custom_jvp
+def _sincos_polynomial(x):
     turns = jnp.round(x * (2.0 / math.pi))
     r = ((x - turns * _HALF_PI[0]) - turns * _HALF_PI[1]) - turns * _HALF_PI[2]  # |r| ≤ π/4
     r2 = r * r
@@ -85,6 +93,13 @@ def sincos(x):
     sin_x = jnp.where(swap, cos_r, sin_r)
     cos_x = jnp.where(swap, sin_r, cos_r)
     return jnp.where(quadrant >= 2, -sin_x, sin_x), jnp.where((quadrant == 1) | (quadrant == 2), -cos_x, cos_x)
+
+
+@_sincos_polynomial.defjvp
+def _sincos_tangent(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    sin_x, cos_x = _sincos_polynomial(x)
+    return (sin_x, cos_x), (cos_x * dx, -sin_x * dx)
 
 
 def sin(x):
@@ -102,6 +117,11 @@ def atan2(y, x):
     docstring in float32, the library's ``arctan2`` otherwise."""
     if not _vectorised(y):
         return jnp.arctan2(y, x)
+    return _atan2_polynomial(y, x)
+
+
+@jax.custom_jvp
+def _atan2_polynomial(y, x):
     ax, ay = jnp.abs(x), jnp.abs(y)
     larger = jnp.maximum(ax, ay)
     ratio = jnp.minimum(ax, ay) / jnp.where(larger > 0.0, larger, 1.0)  # in [0, 1]
@@ -113,3 +133,10 @@ def atan2(y, x):
     first = jnp.where(ay > ax, 0.5 * math.pi - first, first)
     half = jnp.where(x < 0.0, math.pi - first, first)
     return jnp.where(y < 0.0, -half, half)
+
+
+@_atan2_polynomial.defjvp
+def _atan2_tangent(primals, tangents):
+    (y, x), (dy, dx) = primals, tangents
+    squared = x * x + y * y
+    return _atan2_polynomial(y, x), (x * dy - y * dx) / jnp.where(squared > 0.0, squared, 1.0)
