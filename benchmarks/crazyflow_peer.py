@@ -1,9 +1,10 @@
 """crazyflow flying its own controller on a figure-8, for the throughput benchmark (its own venv).
 
-    benchmarks/.venv-crazyflow/bin/python benchmarks/crazyflow_peer.py --batch B --steps N [--dt 1e-3]
+    benchmarks/.venv-crazyflow/bin/python benchmarks/crazyflow_peer.py --batch B --steps N [--dt 1e-3] [--repeats R]
 
 Runs in crazyflow's virtual environment (``throughput.py`` makes it on first use), not jaxquad's: it
-imports only crazyflow, JAX and NumPy, and prints one JSON object on stdout. B worlds of one
+imports only crazyflow, JAX, NumPy and the benchmarks' timing helper (``simulate._best_of``, standard
+library at import), and prints one JSON object on stdout. B worlds of one
 Crazyflie each (crazyflow's default drone, first-principles dynamics with rotor speeds), RK4 at
 ``1/dt`` Hz, crazyflow's Mellinger cascade (state → attitude → force/torque → rotor speeds) at the
 same rate, so the command is computed once per step and held over it. The worlds are sharded over
@@ -14,7 +15,7 @@ only metric is the running sum of ‖p − p_d‖², as in ``ceiling.py``. The i
 reference's start plus a normal(0, 0.5 m) offset per axis; crazyflow's mass is one parameter shared
 by all worlds, so it is not dispersed.
 
-The measurement is the second of two identical calls (the first compiles), ended by
+The measurement is the best of R identical calls after a first that compiles, each ended by
 ``jax.block_until_ready``.
 """
 
@@ -29,6 +30,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from simulate import _best_of
 
 # jaxquad's default reference with z up: p_d = centre + amplitude sin(frequency t), per axis
 CENTER = np.array([0.0, 0.0, 3.0])
@@ -98,16 +100,15 @@ def flight(sim, n_steps: int):
     return fly
 
 
-def measure(batch: int, n_steps: int, dt: float) -> dict:
-    """Build, compile (first call) and time (second call) the flight; the rate and its context."""
+def measure(batch: int, n_steps: int, dt: float, repeats: int) -> dict:
+    """Build, compile (first call) and time (the best of ``repeats`` calls) the flight; the rate and its
+    context."""
     sim = build(batch, dt)
     fly = flight(sim, n_steps)
     tic = time.perf_counter()
     jax.block_until_ready(fly(sim.data))
     first = time.perf_counter() - tic
-    tic = time.perf_counter()
-    data, squared = jax.block_until_ready(fly(sim.data))
-    seconds = time.perf_counter() - tic
+    seconds, runs, (data, squared) = _best_of(lambda: fly(sim.data), repeats)
     return {
         "crazyflow_version": importlib.metadata.version("crazyflow"),
         "jax_version": jax.__version__,
@@ -118,6 +119,7 @@ def measure(batch: int, n_steps: int, dt: float) -> dict:
         "dt_s": 1.0 / sim.freq,
         "first_call_s": first,
         "run_s": seconds,
+        "runs_s": runs,
         "sample_steps_per_s": batch * n_steps / seconds,
         "pos_rms_m": float(np.sqrt(np.mean(np.asarray(squared)) / n_steps)),
         "finite": bool(np.all(np.isfinite(np.asarray(data.states.pos)))),
@@ -129,8 +131,9 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, required=True)
     parser.add_argument("--steps", type=int, required=True)
     parser.add_argument("--dt", type=float, default=1e-3)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
-    sys.stdout.write(json.dumps(measure(args.batch, args.steps, args.dt)) + "\n")
+    sys.stdout.write(json.dumps(measure(args.batch, args.steps, args.dt, args.repeats)) + "\n")
     return 0
 
 

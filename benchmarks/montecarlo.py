@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from simulate import _environment, _loadavg, _log, _source_fingerprint
+from simulate import _best_of, _environment, _loadavg, _log, _source_fingerprint
 
 RESULTS = Path(__file__).resolve().parent / "results"
 PRECISIONS = ("float32", "float64")
@@ -60,10 +60,10 @@ def _steps(batch: int, plan: dict) -> int:
     return int(min(high, max(low, plan["work"] // batch)))
 
 
-def measure_study(precision: str, batch: int, steps: int, overrides=()) -> dict:
+def measure_study(precision: str, batch: int, steps: int, overrides=(), repeats: int = 1) -> dict:
     """Time one Monte Carlo study of the default scenario with ``DISPERSION`` and ``overrides``: ``batch``
-    samples rounded up to the device count, in one chunk, over ``steps`` steps; the second of two
-    identical calls (the first compiles)."""
+    samples rounded up to the device count, in one chunk, over ``steps`` steps; the best of ``repeats``
+    identical calls after a first that compiles."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -90,19 +90,18 @@ def measure_study(precision: str, batch: int, steps: int, overrides=()) -> dict:
     tic = time.perf_counter()
     call()
     first = time.perf_counter() - tic
-    tic = time.perf_counter()
-    study = call()
-    seconds = time.perf_counter() - tic
+    seconds, runs, study = _best_of(call, repeats)
     rate = size * steps / seconds
     _log(
         f"[{precision}, {jax.device_count()} device(s)] batch {size:>7}: {steps} steps, first call {first:.1f} s, "
-        f"run {seconds:.3f} s, {rate:,.0f} sample-steps/s"
+        f"run {seconds:.3f} s (best of {repeats}), {rate:,.0f} sample-steps/s"
     )
     return {
         "batch": size,
         "steps": steps,
         "first_call_s": first,
         "run_s": seconds,
+        "runs_s": runs,
         "sample_steps_per_s": rate,
         "diverged": study.summary["diverged"]["count"],
         "pos_rms_m": float(np.sqrt(np.nanmean(study.columns["pos_rms"] ** 2))),

@@ -19,7 +19,8 @@ over 2 host devices (``--xla_force_host_platform_device_count=2``, with jaxquad'
 * numpy: ``numpy_loop.py`` (jaxquad's laws in plain NumPy) vectorised over the batch, float64, one
   process, fewer steps.
 
-A measurement is the second of two identical calls (the first compiles). The rate is sample-steps per
+A measurement is the best of ``REPEATS`` identical calls after a first that compiles, so that a
+moment's load on this shared machine does not set an entry's rate. The rate is sample-steps per
 second (samples × RK4 steps / seconds). The parent prints a table with each entry's rate and what
 differs from the common work, the ratios of jaxquad to the others, and writes the JSON atomically.
 """
@@ -37,7 +38,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from montecarlo import measure_study, numpy_rate, run_json
-from simulate import _environment, _loadavg, _log
+from simulate import _best_of, _environment, _loadavg, _log
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
@@ -45,6 +46,7 @@ CRAZYFLOW = "crazyflow==0.4.0"
 CRAZYFLOW_VENV = HERE / ".venv-crazyflow"
 DEVICES = 2
 DT = 1e-3
+REPEATS = 3  # timed calls per measurement, after the one that compiles; the best counts
 MODES = {
     "full": dict(batches=(4096, 16384), steps=1000, numpy_steps=20),
     "quick": dict(batches=(4096,), steps=200, numpy_steps=3),
@@ -71,7 +73,8 @@ RATIOS = {
 
 
 def measure_ceiling(batch: int, steps: int, control_every_stage: bool) -> dict:
-    """Time ``ceiling.simulate`` on a sharded float32 batch: the second of two identical calls."""
+    """Time ``ceiling.simulate`` on a sharded float32 batch: the best of ``REPEATS`` identical calls after
+    a first that compiles."""
     import ceiling
     import jax
     import numpy as np
@@ -81,18 +84,17 @@ def measure_ceiling(batch: int, steps: int, control_every_stage: bool) -> dict:
     tic = time.perf_counter()
     call()
     first = time.perf_counter() - tic
-    tic = time.perf_counter()
-    _, squared = call()
-    seconds = time.perf_counter() - tic
+    seconds, runs, (_, squared) = _best_of(call, REPEATS)
     _log(
         f"[ceiling, {jax.device_count()} device(s)] batch {batch}: {steps} steps, first call {first:.1f} s, "
-        f"run {seconds:.3f} s, {batch * steps / seconds:,.0f} sample-steps/s"
+        f"run {seconds:.3f} s (best of {REPEATS}), {batch * steps / seconds:,.0f} sample-steps/s"
     )
     return {
         "batch": batch,
         "steps": steps,
         "first_call_s": first,
         "run_s": seconds,
+        "runs_s": runs,
         "sample_steps_per_s": batch * steps / seconds,
         "pos_rms_m": float(np.sqrt(np.mean(np.asarray(squared)) / steps)),
     }
@@ -103,8 +105,8 @@ def worker(entry: str, batch: int, steps: int) -> dict:
     import jax
 
     measured = {
-        "jaxquad continuous": lambda: measure_study("float32", batch, steps),
-        "jaxquad sampled": lambda: measure_study("float32", batch, steps, SAMPLED),
+        "jaxquad continuous": lambda: measure_study("float32", batch, steps, repeats=REPEATS),
+        "jaxquad sampled": lambda: measure_study("float32", batch, steps, SAMPLED, REPEATS),
         "ceiling every stage": lambda: measure_ceiling(batch, steps, True),
         "ceiling held": lambda: measure_ceiling(batch, steps, False),
     }[entry]()
@@ -139,7 +141,7 @@ def run_entry(entry: str, batch: int, steps: int) -> dict:
         except (OSError, subprocess.CalledProcessError) as err:
             return {**label, "error": f"could not make crazyflow's environment: {err}"}
         # in its environment's folder, where MuJoCo writes its log
-        cmd = [str(python), str(HERE / "crazyflow_peer.py"), *sizes, "--dt", repr(DT)]
+        cmd = [str(python), str(HERE / "crazyflow_peer.py"), *sizes, "--dt", repr(DT), "--repeats", str(REPEATS)]
         return {**label, **run_json(cmd, DEVICES, label, cwd=CRAZYFLOW_VENV)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", entry, *sizes]
     return {**label, **run_json(cmd, DEVICES, label)}
