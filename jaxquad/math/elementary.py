@@ -18,11 +18,11 @@ vector code. In a batched float32 rollout those calls took a fifth of the compil
   C library's ``atan2f``: 4.2 · 2⁻²⁴, mostly the rounding of results near π).
 
 ``tests/test_elementary.py`` measures each bound against float64. In float64 (and in any dtype but
-float32) the functions are ``x ** c``, ``sin``, ``cos`` and ``arctan2``: full accuracy, bit for bit the library's.
-The power's derivatives are those of ``exp(c log x)``. Sine, cosine and atan2 differentiate by their
-own rules (``cos x``, ``−sin x``, ``(x dy − y dx)/(x² + y²)``) evaluated with these functions, so that
-nested jvps (the reference's derivatives in the nested-jvp feed-forward) cost what the library's do
-rather than differentiating the polynomials term by term.
+float32) the functions are ``x ** c``, ``sin``, ``cos`` and ``arctan2``: full accuracy, bit for bit
+the library's. The power's derivatives are those of ``exp(c log x)``. Sine, cosine and atan2
+differentiate by their own rules (``cos x``, ``−sin x``, ``(x dy − y dx)/(x² + y²)``) evaluated with
+these functions, so that nested jvps (the plant's J̇(t), the reference's derivatives in the nested-jvp
+feed-forward) cost what the library's do rather than differentiating the polynomials term by term.
 """
 
 from __future__ import annotations
