@@ -1,6 +1,6 @@
 """crazyflow flying its own controller on a figure-8, for the throughput benchmark (its own venv).
 
-    benchmarks/.venv-crazyflow/bin/python benchmarks/crazyflow_peer.py --batch B --steps N [--dt 1e-3] [--repeats R]
+    benchmarks/.venv-crazyflow/bin/python benchmarks/crazyflow_peer.py --batch B --steps N --repeats R [--dt 1e-3]
 
 Runs in crazyflow's virtual environment (``throughput.py`` makes it on first use), not jaxquad's: it
 imports only crazyflow, JAX, NumPy and the benchmarks' timing helper (``simulate._best_of``, standard
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, required=True)
     parser.add_argument("--steps", type=int, required=True)
     parser.add_argument("--dt", type=float, default=1e-3)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, required=True, help="timed calls after the compiling one")
     args = parser.parse_args(argv)
     sys.stdout.write(json.dumps(measure(args.batch, args.steps, args.dt, args.repeats)) + "\n")
     return 0
