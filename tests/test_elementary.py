@@ -1,6 +1,6 @@
 """``math.elementary``: the float32 vector power, sine, cosine and atan2 against float64 NumPy within
-their stated bounds, their derivatives, the compiled float32 loop free of C-library calls, and float64 left
-to the library bit for bit."""
+their stated bounds, their derivatives, the traced float32 loop free of the operations XLA:CPU emits as
+C-library calls, and float64 left to the library bit for bit."""
 
 import dataclasses
 
