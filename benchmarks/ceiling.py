@@ -191,12 +191,14 @@ def simulate(s0: State, mass, dt, n_steps: int, control_every_stage: bool = True
     The batch is ``devices`` equal shares (sharded over that many devices, ``sharded_batch``), each run
     as a ``lax.map`` over blocks of ``block_lanes`` lanes (``jaxquad.sim.blocks.in_blocks``), as
     jaxquad's Monte Carlo chunks are: timed in turn, blocks of 512 lanes ran the held loop 1.3x and the
-    every-stage loop 1.04-1.09x as fast as one vmap over a device's 2048 or 8192 lanes.
+    every-stage loop 1.04-1.09x as fast as one vmap over a device's 2048 or 8192 lanes, and blocks of
+    128 float32 lanes, each compiled as one kernel under ``jaxquad.sim.xla_flags``, 1.4x and 1.7x as
+    fast as blocks of 512.
 
     Returns ``(final State, sum over steps of ‖p − p_d‖² at the start of each step (batch,) [m²])``.
     """
     run = lambda b: _run(*b, dt, n_steps, control_every_stage)
-    return in_blocks(run, (s0, mass), block_lanes(mass.shape[0] // devices), devices)
+    return in_blocks(run, (s0, mass), block_lanes(mass.shape[0] // devices, mass.dtype.itemsize), devices)
 
 
 def batch(size: int, dtype, seed: int = 0):

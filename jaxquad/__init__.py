@@ -3,7 +3,8 @@
 The first controllers are the QABC position loop and QASMC attitude loop of Shevidi & Hashim
 (ACC 2024), corrected; ``Dn`` numbers in docstrings refer to ``docs/paper-deviations.md``.
 Plant and controllers are pure functions of pytrees; a rollout is one ``lax.scan`` over time and
-a batch is a ``vmap`` over samples (in blocks of up to 512 samples, ``jaxquad.sim.blocks``).
+a batch is a ``vmap`` over samples (in blocks of up to 128 float32 or 64 float64 samples,
+``jaxquad.sim.blocks``).
 
 The package is layered, each layer importing only those below it:
 

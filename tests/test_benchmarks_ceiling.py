@@ -68,7 +68,7 @@ def test_blocks_of_lanes_equal_one_vmap_to_rounding(monkeypatch):
     # Two devices' shares of 4 lanes as one block each, then as 2 blocks of 2 lanes.
     s0, mass = ceiling.batch(8, np.float64, seed=3)
     whole = ceiling.simulate(s0, mass, DT, 500, devices=2)
-    monkeypatch.setattr(blocks, "LANES_PER_BLOCK", 2)
+    monkeypatch.setattr(blocks, "BLOCK_BYTES", 2 * 8)  # 2 float64 lanes
     ceiling.simulate.clear_cache()  # the block is read when the function is traced
     blocked = ceiling.simulate(s0, mass, DT, 500, devices=2)
     for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(blocked)):

@@ -7,17 +7,22 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxquad.config import scenario
 from jaxquad.sim import blocks
 from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Simulator
 
 
 @pytest.mark.parametrize(
-    "lanes, block",
-    [(1, 1), (512, 512), (1024, 512), (2048, 512), (1000, 500), (1536, 512), (1200, 400), (2 * 1031, 2 * 1031)],
+    "lanes, itemsize, block",
+    [
+        *[(lanes, 4, block) for lanes, block in [(1, 1), (128, 128), (1024, 128), (1000, 125), (1200, 120)]],
+        (2 * 131, 4, 2 * 131),  # its largest divisor up to 128 is 2: one block
+        *[(lanes, 8, block) for lanes, block in [(64, 64), (2048, 64), (1000, 50), (96, 48), (2 * 67, 2 * 67)]],
+    ],
 )
-def test_block_lanes_is_the_largest_divisor_up_to_the_limit_or_one_block(lanes, block):
-    assert blocks.block_lanes(lanes) == block
+def test_block_lanes_is_the_largest_divisor_up_to_the_limit_or_one_block(lanes, itemsize, block):
+    assert blocks.block_lanes(lanes, itemsize) == block
 
 
 def test_in_blocks_keeps_each_sample_in_its_place():
@@ -35,9 +40,26 @@ def test_simulator_batch_in_blocks_equals_one_vmap_to_rounding(paper_setup, monk
     plant = jax.tree.map(lambda a: jnp.broadcast_to(a, (6,) + jnp.shape(a)), paper_setup.plant)
     x0 = jax.tree.map(lambda a: jnp.broadcast_to(a, (6,)) if jnp.ndim(a) == 0 else a, x0)
     whole = Simulator(paper_setup.controller, config).run_batch(paper_setup.gains, plant, paper_setup.reference, x0)
-    monkeypatch.setattr(blocks, "LANES_PER_BLOCK", 3)  # 2 blocks of 3
+    monkeypatch.setattr(blocks, "BLOCK_BYTES", 3 * 8)  # 2 blocks of 3 float64 lanes
     blocked = Simulator(paper_setup.controller, config).run_batch(paper_setup.gains, plant, paper_setup.reference, x0)
     for name, value in named_arrays(whole.metrics).items():
         np.testing.assert_allclose(named_arrays(blocked.metrics)[name], value, rtol=1e-12, atol=1e-12, err_msg=name)
     np.testing.assert_allclose(blocked.trajectory.pos, whole.trajectory.pos, rtol=1e-12, atol=1e-12)
     assert np.ptp(np.asarray(whole.metrics.pos_rms)) > 1e-3  # the samples differ
+
+
+@pytest.mark.parametrize("bytes_per_array, hoisted", [(blocks.BLOCK_BYTES, True), (4 * blocks.BLOCK_BYTES, False)])
+def test_a_block_of_the_default_scenario_compiles_its_time_loop_as_one_kernel(bytes_per_array, hoisted, monkeypatch):
+    """Under ``sim.xla_flags`` (in force in this process) XLA:CPU compiles the time loop of a block of
+    ``BLOCK_BYTES`` arrays (128 float32 lanes) into one small call, and that of a block 4x as wide not,
+    so the block's size is what lets its loop be hoisted (the check can fail)."""
+    monkeypatch.setattr(blocks, "BLOCK_BYTES", bytes_per_array)
+    doc = scenario.load(overrides=["integration.duration=0.01", "metrics.window=0.01", "metrics.settle_time=0"])
+    setup = scenario.build(doc, jnp.float32)
+    config = dataclasses.replace(setup.config, log_every=0)
+    lanes = 2 * bytes_per_array // 4  # two blocks
+    x0 = jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + jnp.shape(a)), setup.x0)
+    plant = jax.tree.map(lambda a: jnp.broadcast_to(a, (lanes,) + jnp.shape(a)), setup.plant)
+    simulator = Simulator(setup.controller, config)
+    compiled = simulator._batch.lower(setup.gains, plant, setup.reference, x0).compile().as_text()
+    assert ('xla_cpu_small_call="true"' in compiled) == hoisted

@@ -154,8 +154,8 @@ def test_blocks_of_lanes_equal_one_vmap_to_rounding(setup, monkeypatch):
     """A device's share run as a ``lax.map`` over blocks (here 2 blocks of 2 lanes) gives the one-vmap
     chunk's draws bitwise and its simulated values to rounding (the vector width differs)."""
     whole = _typed(setup)
-    monkeypatch.setattr(blocks, "LANES_PER_BLOCK", 2)
-    assert blocks.block_lanes(CHUNK) == 2
+    monkeypatch.setattr(blocks, "BLOCK_BYTES", 2 * 8)
+    assert blocks.block_lanes(CHUNK, 8) == 2
     blocked = _typed(setup)
     for name in blocked.summary["parameters"] + ["initial.attitude_axis", "index"]:
         np.testing.assert_array_equal(blocked.columns[name], whole.columns[name])

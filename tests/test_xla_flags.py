@@ -11,7 +11,7 @@ import pytest
 from jaxquad.sim import xla_flags
 
 OPTION = "xla_cpu_small_while_loop_byte_threshold"
-OPTIONS = f"{OPTION}={2**18},xla_cpu_use_multi_output_fusion=true"
+OPTIONS = f"{OPTION}={2**20},xla_cpu_use_multi_output_fusion=true"
 # Whether XLA:CPU compiles a time loop with a 40 kB carry (one sample's states, 10⁴ floats) as one
 # small call, and one with a 4 MB carry (a large batch) as separate kernels.
 PROBE = """
@@ -102,7 +102,7 @@ for op in ("add", "multiply"):
 def test_multi_output_fusion_computes_each_operation_once(multi_output_fusion):
     """With the option the compiled loop holds each operation of the traced one at most once; without
     it, XLA:CPU duplicates the shared producers into their consumers (the check can fail)."""
-    flags = f"--xla_backend_extra_options={OPTIONS if multi_output_fusion else f'{OPTION}={2**18}'}"
+    flags = f"--xla_backend_extra_options={OPTIONS if multi_output_fusion else f'{OPTION}={2**20}'}"
     additions, multiplies = map(float, _python(COUNTS, flags))
     if multi_output_fusion:
         assert additions <= 1.0 and multiplies <= 1.0

@@ -1,11 +1,14 @@
 """Batches run as blocks of lanes: a ``lax.map`` over blocks, each block one ``vmap``.
 
-A batched rollout is a sequence of some 650 kernels per step, each element-wise over the batch. One
+A batched rollout is a sequence of some 800 kernels per step, each element-wise over the batch. One
 ``vmap`` over thousands of samples makes every array of a step as long as the batch (8 KiB at 2048
 float32 lanes), so each kernel streams the arrays it reads and writes through a 32 KiB L1 and a
-512 KiB L2 cache per core. Run as a ``lax.map`` over blocks of at most ``LANES_PER_BLOCK`` lanes,
-the same kernels work on arrays that stay in the cache. Each lane computes what it computes in one
-``vmap``; only the width that XLA vectorises over changes, which can move the last bit.
+512 KiB L2 cache per core, and XLA:CPU launches each kernel separately in every step. Run as a
+``lax.map`` over blocks whose arrays hold at most ``BLOCK_BYTES`` (128 float32 or 64 float64 lanes),
+the arrays stay in the cache, and a block's time loop is small enough for XLA:CPU to compile it into
+one kernel under ``jaxquad.sim.xla_flags`` (its small-while-loop threshold), with no launches
+between steps. Each lane computes what it computes in one ``vmap``; only the width that XLA
+vectorises over changes, which can move the last bit.
 
 ``in_blocks`` also keeps a sharded batch's devices apart: the leading axis is first split into the
 ``devices`` shares that a sharding over that many devices gives each device, and each share is
@@ -18,21 +21,24 @@ from collections.abc import Callable
 
 import jax
 
-__all__ = ["LANES_PER_BLOCK", "block_lanes", "in_blocks"]
+__all__ = ["BLOCK_BYTES", "block_lanes", "in_blocks"]
 
-# The most lanes of one block. Timed in turn in one process (float32, the default scenario, 2 devices,
-# docs/performance.md): blocks of 512 ran a device's 2048 lanes 1.14-1.17x and its 8192 lanes
-# 1.41-1.58x as fast as one vmap over them (the same bits there); 256 and 1024 gained less.
-LANES_PER_BLOCK = 512
+# The most bytes of one array of a block (its lanes times the dtype's size). Timed in turn in
+# processes of both settings (the default scenario, 2 devices, docs/performance.md): 128 float32
+# lanes, each block's loop one kernel, ran continuous Monte Carlo 1.4x and float64's 64 lanes 1.8x as
+# fast as 512-lane blocks launched kernel by kernel, which had run 1.17-1.41x as fast as one vmap.
+BLOCK_BYTES = 512
 
 
-def block_lanes(lanes: int) -> int:
-    """Lanes of one block of ``lanes`` samples: the largest divisor of ``lanes`` that is at most
-    ``LANES_PER_BLOCK``, or ``lanes`` (one block) where that divisor is below half of it."""
-    if lanes <= LANES_PER_BLOCK:
+def block_lanes(lanes: int, itemsize: int) -> int:
+    """Lanes of one block of ``lanes`` samples whose floats take ``itemsize`` bytes: the largest divisor
+    of ``lanes`` that is at most ``BLOCK_BYTES // itemsize``, or ``lanes`` (one block) where that
+    divisor is below half of it."""
+    limit = max(1, BLOCK_BYTES // itemsize)
+    if lanes <= limit:
         return lanes
-    divisor = max(d for d in range(1, LANES_PER_BLOCK + 1) if lanes % d == 0)
-    return divisor if 2 * divisor >= LANES_PER_BLOCK else lanes
+    divisor = max(d for d in range(1, limit + 1) if lanes % d == 0)
+    return divisor if 2 * divisor >= limit else lanes
 
 
 def in_blocks(batched: Callable, batch, block: int, devices: int = 1):

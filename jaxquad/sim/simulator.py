@@ -16,7 +16,8 @@ class Simulator:
 
     ``run(gains, plant, ref, x0)`` simulates one sample; ``run_batch`` the same with a leading
     sample axis on the arguments named in ``batch_axes`` (default: ``plant`` and ``x0``), as a
-    ``lax.map`` over blocks of up to 512 samples, each block one ``vmap`` (``jaxquad.sim.blocks``).
+    ``lax.map`` over blocks of up to 128 samples in float32 (64 in float64), each block one ``vmap``
+    (``jaxquad.sim.blocks``).
     New gains, samples or initial states reuse the compiled code (``compilations``).
     """
 
@@ -44,8 +45,9 @@ class Simulator:
                 return jax.vmap(single, in_axes=in_axes)(*block_args)
 
             batched = tuple(args[i] for i in mapped)
-            lanes = jax.tree.leaves(batched)[0].shape[0]
-            return blocks.in_blocks(block, batched, blocks.block_lanes(lanes))
+            leaves = jax.tree.leaves(batched)
+            itemsize = max(leaf.dtype.itemsize for leaf in leaves)
+            return blocks.in_blocks(block, batched, blocks.block_lanes(leaves[0].shape[0], itemsize))
 
         self._single = jax.jit(single)
         self._batch = jax.jit(batch)

@@ -6,11 +6,14 @@ A rollout is one ``lax.scan`` over 10⁴–10⁵ small steps. XLA:CPU's defaults
   so a single sample is launch-bound. Raising the *small while loop* threshold compiles a time loop
   whose buffers stay below it into one kernel:
 
-      xla_cpu_small_while_loop_byte_threshold = 2¹⁸ (256 KiB: one sample, or a batch of up to about
-      16 samples in float32, 8 in float64)
+      xla_cpu_small_while_loop_byte_threshold = 2²⁰ (1 MiB: one sample, the tuning objective's 64
+      samples, and a block of ``sim.blocks`` (128 float32 or 64 float64 lanes) of the default
+      scenario)
 
-  Larger batches keep XLA's own kernels, which vectorise across the batch: hoisted into one kernel,
-  a batch of 1024 ran at 0.54× the speed and compiled 2× slower.
+  A whole batch in one ``vmap`` keeps XLA's separate kernels, which vectorise across it: hoisted
+  into one kernel, a batch of 1024 ran at 0.54× the speed and compiled 2× slower, because its arrays
+  no longer fit the cache. Monte Carlo and ``Simulator.run_batch`` therefore run blocks small enough
+  to be hoisted.
 * **Recomputation.** XLA:CPU fuses a producer into each of its consumers by duplicating it, so a
   value that the plant, both control loops and the metrics use is computed once per consuming
   fusion: a step's HLO holds about 4.3× the multiplications and 5× the sines of the traced step.
@@ -49,7 +52,7 @@ from collections.abc import Mapping, MutableMapping
 
 __all__ = ["BACKEND_OPTIONS", "BackendStartedError", "configure", "in_force", "options", "replaced_options"]
 
-BACKEND_OPTIONS = {"xla_cpu_small_while_loop_byte_threshold": str(2**18), "xla_cpu_use_multi_output_fusion": "true"}
+BACKEND_OPTIONS = {"xla_cpu_small_while_loop_byte_threshold": str(2**20), "xla_cpu_use_multi_output_fusion": "true"}
 _EXTRA = "--xla_backend_extra_options="
 
 

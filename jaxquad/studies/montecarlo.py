@@ -6,9 +6,9 @@ holds samples ``c·C … c·C + C − 1`` (C = chunk size); the last one is padd
 beyond N, which are simulated and dropped, so every chunk reuses one compiled function and memory
 is bounded for any N. A chunk's sample axis is sharded over a 1-D mesh of all devices
 (``NamedSharding``; C is a multiple of the device count D). Each device runs its C/D samples as a
-``lax.map`` over blocks of up to 512 lanes, each block one ``vmap`` of the rollout over gains, plant
-and x0 (``jaxquad.sim.blocks``). Across hosts, call ``jax.distributed.initialize()`` first: every
-process draws the whole chunk and feeds its own devices.
+``lax.map`` over blocks of up to 128 float32 (64 float64) lanes, each block one ``vmap`` of the
+rollout over gains, plant and x0 (``jaxquad.sim.blocks``). Across hosts, call
+``jax.distributed.initialize()`` first: every process draws the whole chunk and feeds its own devices.
 
 Per sample: the drawn parameters, every field of ``metrics.Metrics``, and two series at
 ``t_r = r · record_every``: ``pos_err_series`` ‖p − p_d‖ [m] and ``att_err_deg_series`` the attitude
@@ -184,7 +184,8 @@ class _Chunks:
         self.sharded = NamedSharding(mesh, PartitionSpec("sample"))
         self.replicated = NamedSharding(mesh, PartitionSpec())
         self.devices = mesh.size
-        self.block = blocks.block_lanes(size // mesh.size)  # lanes of a block of a device's share
+        itemsize = jnp.dtype(setup.x0.pos.x.dtype).itemsize
+        self.block = blocks.block_lanes(size // mesh.size, itemsize)  # lanes of a block of a device's share
 
     def _global(self, array):
         """A host array as one global array sharded on its leading (sample) axis; each process
