@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 
 from jaxquad.sim import blocks
 from jaxquad.sim.config import SimConfig
@@ -46,7 +47,7 @@ class Simulator:
 
             batched = tuple(args[i] for i in mapped)
             leaves = jax.tree.leaves(batched)
-            itemsize = max(leaf.dtype.itemsize for leaf in leaves)
+            itemsize = max(leaf.dtype.itemsize for leaf in leaves if jnp.issubdtype(leaf.dtype, jnp.floating))
             return blocks.in_blocks(block, batched, blocks.block_lanes(leaves[0].shape[0], itemsize))
 
         self._single = jax.jit(single)
