@@ -127,7 +127,14 @@ def test_bad_values_are_one_line_naming_the_key_as_typed(tmp_path, capsys, comma
 def test_a_value_float32_cannot_hold_is_refused_in_a_float32_run_and_not_in_float64(tmp_path, capsys, override, line):
     _refused(capsys, line, "simulate", "--set", override, "--out", tmp_path / "out", within=BEFORE_COMPILING_SECONDS)
     doc = scenario.load(overrides=[override])
-    assert scenario.build(doc, jax.numpy.float64).config is not None  # float64 holds it
+    with jax.enable_x64(True):  # the float32 command above turned x64 off for the process
+        built, default = (scenario.build(d, jax.numpy.float64) for d in (doc, scenario.load()))
+    # float64 holds it: every float is a float64, finite wherever the default scenario's is (its
+    # motor limits are infinite: none)
+    for leaf, reference in zip(*(map(np.asarray, jax.tree.leaves(b)) for b in (built, default)), strict=True):
+        if np.issubdtype(leaf.dtype, np.floating):
+            assert leaf.dtype == np.float64
+            np.testing.assert_array_equal(np.isfinite(leaf), np.isfinite(reference))
     # The failed start leaves nothing that blocks the corrected run in the same directory.
     assert run_dir.prepare(tmp_path / "out", "--out", "simulate", {"dtype": "float32"}) is False
 
