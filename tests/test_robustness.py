@@ -131,7 +131,8 @@ def test_a_value_float32_cannot_hold_is_refused_in_a_float32_run_and_not_in_floa
         built, default = (scenario.build(d, jax.numpy.float64) for d in (doc, scenario.load()))
     # float64 holds it: every float is a float64, finite wherever the default scenario's is (its
     # motor limits are infinite: none)
-    for leaf, reference in zip(*(map(np.asarray, jax.tree.leaves(b)) for b in (built, default)), strict=True):
+    for leaf, reference in zip(jax.tree.leaves(built), jax.tree.leaves(default), strict=True):
+        leaf, reference = np.asarray(leaf), np.asarray(reference)
         if np.issubdtype(leaf.dtype, np.floating):
             assert leaf.dtype == np.float64
             np.testing.assert_array_equal(np.isfinite(leaf), np.isfinite(reference))
