@@ -14,7 +14,7 @@ theme:
     - content.code.copy
 
 hooks:
-  - docs/hooks.py  # index from the README, scenario reference, API pages, executed notebooks
+  - docs/hooks.py  # index from the README, API pages, result figures, executed notebooks, links to them
 
 plugins:
   - search
@@ -59,6 +59,7 @@ validation:
 nav:
   - Home: index.md
   - Scenario-file reference: scenario-reference.md
+  - Equations of the closed loop: equations.md
   - Control laws and comparisons: control-laws.md
   - Monte Carlo studies: monte-carlo.md
   - Gain tuning: tuning.md

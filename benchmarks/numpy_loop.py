@@ -1,6 +1,6 @@
 """The QABC + QASMC closed loop written the way a plain NumPy user would, for the benchmarks.
 
-The corrected laws of equations.md sections 1-3 on the default "paper" scenario (section 5):
+The corrected laws of docs/equations.md on its default "paper" scenario:
 plant with ``m(t) = m0 (1 + a_m sin(w_m t + phi_m))``, ``J_ii(t) = J0_ii (1 + a_J sin(w_J t + phi_i))``
 and the ``-J'w`` term; exact backstepping F with the singularity guard; the corrected thrust and
 attitude command; the QASMC torque with the C1 patch of rho and the boundary-layer switch; the
@@ -27,7 +27,7 @@ import numpy as np
 
 __all__ = ["PAPER", "initial_state", "simulate"]
 
-# The default "paper" scenario (equations.md, section 5).
+# The default "paper" scenario (docs/equations.md, "The default scenario").
 PAPER = dict(
     mass=3.5,
     inertia=np.array([2.0, 2.0, 3.5]),

@@ -1,4 +1,4 @@
-"""Mass adaptation (D31, ``controller.position.gamma_m``): the reference number of equations.md section 5,
+"""Mass adaptation (D31, ``controller.position.gamma_m``): the reference number of docs/equations.md,
 the estimate's convergence to a constant wrong mass, its projection, its gradient, and the paper's loop
 left unchanged with γm = 0."""
 

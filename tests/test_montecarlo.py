@@ -30,7 +30,7 @@ DISTRIBUTIONS = [
     "montecarlo.initial.position={ kind = 'normal', mean = 0.0, std = 0.5 }",
     "montecarlo.initial.attitude_deg={ kind = 'uniform', low = 0.0, high = 30.0 }",
 ]
-# mu1 = 2 breaks the loop (equations.md, section 5): those samples diverge at about 1.2 s.
+# mu1 = 2 breaks the loop (docs/equations.md, "Gains that break the loop"): those samples diverge at about 1.2 s.
 BREAKING = ["montecarlo.controller.attitude.mu1={ kind = 'choice', values = [2.0, 10.0], weights = [1.0, 2.0] }"]
 N, SEED, CHUNK = 10, 3, 4  # three chunks, the last one padded
 DOUBLE = sampling.parameter("initial.position", sampling.Normal(0.0, 0.5))

@@ -1,5 +1,5 @@
-"""The default "paper" scenario reproduces the reference numbers of docs/equations.md, section 5 (float64,
-100 s, RK4, dt = 1 ms; metrics over the last 10 s, [90, 100) s)."""
+"""The default "paper" scenario reproduces the reference numbers of docs/equations.md, "Reference numbers"
+(float64, 100 s, RK4, dt = 1 ms; metrics over the last 10 s, [90, 100) s)."""
 
 import dataclasses
 

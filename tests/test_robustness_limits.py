@@ -52,7 +52,7 @@ def test_tune_and_compare_refuse_results_too_large_for_memory_before_compiling(
 @pytest.mark.parametrize(
     "overrides, diverges_by",
     [
-        (["controller.attitude.mu1=2", "integration.duration=2", "metrics.window=1"], 2.0),  # equations.md, section 5
+        (["controller.attitude.mu1=2", "integration.duration=2", "metrics.window=1"], 2.0),  # docs/equations.md
         (["controller.attitude.mu1=1e30"], 0.0),  # diverges in its first step
     ],
 )

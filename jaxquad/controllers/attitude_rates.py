@@ -18,7 +18,7 @@ twist ωᵀb is λ = −w/(1 + b_z), with w = e3ᵀ(b × ḃ), and the yaw adds 
 
 with ẇ = e3ᵀ(b × b̈), since ω_d = R(Q_d)ᵀ ω and d/dt (R(Q_d)ᵀ ω) = R(Q_d)ᵀ ω̇ − ω_d × ω_d. These are
 the ``2 vec(Q_d* ⊗ Q̇_d)`` and ``2 vec(Q_d* ⊗ Q̈_d)`` of D27 without differentiating the map F → Q_d
-twice (section 3 of equations.md); ``tests/test_feedforward.py`` holds the two to 1e-12. b_z > 0
+twice (docs/equations.md, "Desired rates"); ``tests/test_feedforward.py`` holds the two to 1e-12. b_z > 0
 wherever the guard keeps F_z below g (corrected command), so 1 + b_z ≥ 1.
 """
 

@@ -2,7 +2,7 @@
 
 A cascade's outer loop makes a command ``c(y, t)`` (a desired attitude, desired Euler angles)
 from the controller's view ``y`` of the state. Its derivatives along the nominal closed loop
-``ẏ = f(y, t)`` are nested forward-mode derivatives (equations.md section 3, D27):
+``ẏ = f(y, t)`` are nested forward-mode derivatives (docs/equations.md, "Desired rates", D27):
 
     ċ = ∂c/∂y f + ∂c/∂t = jvp(c, (y, t), (f(y, t), 1))
     c̈ = jvp(ċ, (y, t), (f(y, t), 1))

@@ -18,7 +18,7 @@ with ``smooth.soft_cap`` over a band of ``guard_width``, so that F, and with it 
 continuous (what tuning flies, ``tune.guard``). Its price is a curvature term ``Ḟ² soft_cap''`` in
 F̈, hence in ω̇_d and the torque, that grows as Ḟ²/width when F crosses the band fast.
 
-Mass adaptation (not in the paper; equations.md section 5, D31), with γm = 0 the paper's law:
+Mass adaptation (not in the paper; docs/equations.md, "The adaptation laws", D31), with γm = 0 the paper's law:
 
     m̂̇ = γm ‖g e3 − F‖ ṽᵀ R(Q) e3,   m̂ ∈ [½ m0, 2 m0] (projection),   ℑ = m̂ ‖g e3 − F‖
 
@@ -202,7 +202,7 @@ def attitude_command(accel, mass, gravity, kind):
 
 
 def nominal_field(outer, vehicle, gains: PositionGains, omega_dot=None):
-    """The controller's nominal closed-loop field on ``y = (p, v, ψ̂, Q, ω)`` (equations.md section 3):
+    """The controller's nominal closed-loop field on ``y = (p, v, ψ̂, Q, ω)`` (docs/equations.md, "Desired rates"):
 
         ṗ = v,   v̇ = g e3 − (ℑ/m0) R(Q) e3,   ψ̂̇ = η ∘ ṽ²,   Q̇ = ½ Q ⊗ [0, ω],   ω̇ = 0
 
