@@ -1,27 +1,29 @@
 """Pages of the documentation site that are made when it is built (mkdocs.yml ``hooks``).
 
 * ``index.md``: the README, its links into ``docs/`` made relative to the site.
-* ``scenario-reference.md``: the scenario-file reference, generated from the schema, so it cannot
-  drift from what ``jaxquad.config`` accepts.
 * ``api/<layer>.md``: the API reference, one page per layer, from the module table ``API`` below;
   a module of the package missing from it, or listed but gone, is a warning (an error under
-  ``mkdocs build --strict``).
+  ``mkdocs build --strict``). A module's names that it imports and re-exports (in its ``__all__``)
+  are shown only where they are defined.
 * ``tuning/results/**.png``: the result figures that the README or a page links to, published at
-  the same path; a page's link ``../tuning/results/...`` (right on GitHub) is made relative to the
-  site.
+  the same path.
 * ``notebooks/*.ipynb``: the notebooks as executed by ``tests/test_notebooks.py``, which writes
   them to ``build/notebooks/``. A notebook that was not executed, or was edited since, is a warning
   and the site shows its stored copy, without outputs.
+
+The Markdown links to committed files outside ``docs/`` (right on a code host) become links to the
+site's pages for them (``SITE_LINKS``): a result figure, a notebook, a module's source (its API page).
+The scenario-file reference ``docs/scenario-reference.md`` is committed, generated from the schema by
+``python -m jaxquad.config.reference``; ``tests/test_docs.py`` checks that it is current.
 """
 
+import ast
 import json
 import re
 from pathlib import Path
 
 from mkdocs.plugins import event_priority, get_plugin_logger
 from mkdocs.structure.files import File, Files
-
-from jaxquad.config.reference import markdown as scenario_reference
 
 log = get_plugin_logger("jaxquad-docs")
 
@@ -153,6 +155,30 @@ def _package_modules() -> set:
     return {n for n in names if not n.endswith(("__init__", "__main__"))}
 
 
+def _own_exports(module: str):
+    """The names of ``module``'s ``__all__`` that it defines itself, or None where it exports nothing
+    that it imports (``__all__`` absent, or all its own)."""
+    path = ROOT.joinpath(*module.split("."))
+    source = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+    body = ast.parse(source.read_text()).body
+    imports = (node for node in body if isinstance(node, (ast.Import, ast.ImportFrom)))
+    imported = {alias.asname or alias.name.split(".")[0] for node in imports for alias in node.names}
+    exports = [
+        ast.literal_eval(node.value)
+        for node in body
+        if isinstance(node, ast.Assign) and any(getattr(target, "id", None) == "__all__" for target in node.targets)
+    ]
+    if not exports or not imported.intersection(exports[0]):
+        return None
+    return [name for name in exports[0] if name not in imported]
+
+
+def _api_entry(module: str) -> str:
+    """The mkdocstrings block of ``module``: its own members only (``_own_exports``)."""
+    own = _own_exports(module)
+    return f"::: {module}\n" if own is None else f"::: {module}\n    options:\n      members: {json.dumps(own)}\n"
+
+
 def _api_pages(config) -> list:
     listed = {module for layer in API for module in _modules(layer)}
     for module in sorted(_package_modules() - listed):
@@ -163,7 +189,7 @@ def _api_pages(config) -> list:
     index += [f"- [`jaxquad.{layer}`]({layer}.md): {about}" for layer, (about, _) in API.items()]
     pages = [File.generated(config, "api/index.md", content="\n".join(index) + "\n")]
     for layer, (about, _) in API.items():
-        body = [f"# `jaxquad.{layer}`", "", about, ""] + [f"::: {module}\n" for module in _modules(layer)]
+        body = [f"# `jaxquad.{layer}`", "", about, ""] + [_api_entry(module) for module in _modules(layer)]
         pages.append(File.generated(config, f"api/{layer}.md", content="\n".join(body)))
     return pages
 
@@ -203,20 +229,36 @@ def _result_figures(config) -> list:
     return [File(path, str(ROOT), config.site_dir, config.use_directory_urls) for path in linked if path not in missing]
 
 
+# A link to a committed file outside docs/, as a page of docs/ writes it -> the site's page for it.
+SITE_LINKS = [
+    (re.compile(r"\]\(\.\./(tuning/results/|notebooks/)"), r"](\1"),  # published at the same path
+    (re.compile(r"\]\(\.\./jaxquad/\)"), "](api/index.md)"),
+    (re.compile(r"\]\(\.\./jaxquad/(\w+)(?:/|\.py)\)"), r"](api/\1.md)"),  # a layer's source: its API page
+]
+
+
+def _site_links(markdown: str) -> str:
+    """``markdown``'s links to committed files outside docs/ (``SITE_LINKS``) as links within the site."""
+    for pattern, replacement in SITE_LINKS:
+        markdown = pattern.sub(replacement, markdown)
+    return markdown
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
-    """A page's links to result figures, written from docs/ for GitHub, made relative to the site."""
-    return markdown.replace("](../tuning/results/", "](tuning/results/")
+    """A page's links to committed files outside docs/, written for a code host, made site pages."""
+    return _site_links(markdown)
 
 
 def _readme_as_index(config) -> File:
+    """The README as the site's index: its links into docs/ and outside it, as if written from docs/."""
     readme = (ROOT / "README.md").read_text()
-    return File.generated(config, "index.md", content=re.sub(r"\]\(docs/", "](", readme))
+    as_from_docs = re.sub(r"\]\((?!docs/|https?:|#)", "](../", readme).replace("](docs/", "](")
+    return File.generated(config, "index.md", content=as_from_docs)
 
 
 @event_priority(100)  # before mkdocs-jupyter's on_files, which takes the notebooks
 def on_files(files: Files, config) -> Files:
-    reference = "# Scenario-file reference\n\n" + scenario_reference()
-    pages = [_readme_as_index(config), File.generated(config, "scenario-reference.md", content=reference)]
+    pages = [_readme_as_index(config)]
     pages += _api_pages(config)
     pages += _result_figures(config)
     pages += [_notebook_page(config, stored) for stored in sorted(NOTEBOOKS.glob("*.ipynb"))]
