@@ -41,9 +41,17 @@ from jaxquad.sim import xla_flags
 __all__ = ["build_parser", "main"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose refusal is one line, ``jaxquad COMMAND: error: ...``, exit code 2
+    (argparse's own prints the usage above it); its subcommands' parsers are of this class too."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command; each sets ``handler(args) -> exit code``."""
-    parser = argparse.ArgumentParser(prog="jaxquad", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="jaxquad", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for command in (simulate, montecarlo, tune, compare):
         command.add_parser(sub)
@@ -52,8 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Run the command of ``argv`` (default ``sys.argv[1:]``, the program's); returns its exit code.
-    An interrupt and an exception no check foresaw end in one line (``jaxquad.app.failures``),
-    never a traceback."""
+    An interrupt, a file that cannot be written and an exception no check foresaw end in one line
+    (``jaxquad.app.failures``), never a traceback."""
     args = build_parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed, for "resume with: ..."
     if argv is None:  # run as a program: Ctrl-C stops it at once, even inside a compiled computation
@@ -66,6 +74,8 @@ def main(argv=None) -> int:
         return args.handler(args)
     except KeyboardInterrupt:
         return failures.interrupted(args.command)
+    except failures.WriteError as err:  # a full disk, a file system made read-only: what is written stays complete
+        return failures.cannot_write(args.command, err)
     except Exception as err:  # the one handler of failures that no check foresaw
         return failures.internal_error(args.command, err)
     finally:

@@ -10,11 +10,13 @@ import json
 import math
 import os
 import tempfile
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from jaxquad.app.failures import WriteError
 
 __all__ = [
     "NOT_AVAILABLE",
@@ -35,19 +37,29 @@ _TEMPORARY = ".tmp"  # the suffix of the temporary file of an atomic write: ``.N
 
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; on success rename it to ``path`` (atomic on POSIX)."""
+    """Yield a temporary path beside ``path``; on success rename it to ``path`` (atomic on POSIX).
+    An OSError of making the folder, the temporary file or the rename, or of writing the yielded
+    path, is raised as a WriteError (``jaxquad.app.failures``) naming ``path``; the temporary file
+    goes (where the file system still allows: else the next run into the folder deletes it,
+    ``remove_orphans``)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TEMPORARY, dir=path.parent)
+    except OSError as err:
+        raise WriteError(err.errno, err.strerror, str(path)) from err
+    try:
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
         yield Path(tmp)
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as err:
+        with suppress(OSError):
+            Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, OSError) and not isinstance(err, WriteError):
+            raise WriteError(err.errno, err.strerror, str(path)) from err
         raise
 
 

@@ -178,7 +178,8 @@ def envelope_figure(columns: dict, t, highlight=(), title: str = ""):
         ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(loc="upper right", fontsize="small")
+        if ax.get_legend_handles_labels()[0]:  # nothing is drawn where every sample diverged
+            ax.legend(loc="upper right", fontsize="small")
     axes[-1].set_xlabel("t [s]")
     kept = int(np.sum(ok))
     fig.suptitle(f"Error envelopes over {kept} non-diverged samples {title}".strip())

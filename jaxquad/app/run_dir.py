@@ -14,6 +14,7 @@ refuse an output directory before it imports JAX.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -40,6 +41,44 @@ class RunDirError(ValueError):
 def settings_of(doc: dict, dtype_name: str) -> dict:
     """The settings of a run of scenario ``doc`` in ``dtype_name``: every key but the output locations."""
     return {**{k: v for k, v in flat(doc).items() if k not in _LOCATIONS}, "dtype": dtype_name}
+
+
+_NAME_MAX, _PATH_MAX = 255, 4096  # Linux's limits, in bytes, of a file name and of a path (with its NUL)
+_ROOM = 64  # bytes that a command's own paths inside its directory take (``chunks/.chunk_000000.npz.XXXXXXXX.tmp``)
+_SHOWN = 80  # a longer path is shown by its start and its end
+
+
+def _excerpt(text: str) -> str:
+    """``text``, or its start and end with the count of characters left out when it is longer than ``_SHOWN``."""
+    if len(text) <= _SHOWN:
+        return text
+    return f"{text[:40]}...({len(text) - 70} characters)...{text[-30:]}"
+
+
+def _check_path(out: Path, shown: str, option: str) -> None:
+    """RunDirError where ``out`` cannot name a directory: a name longer than ``_NAME_MAX`` bytes, a
+    path longer than ``_PATH_MAX`` less ``_ROOM``, or a symbolic link on the way that loops or
+    points to nothing."""
+    absolute = Path(os.path.abspath(out))
+    if (size := max(len(os.fsencode(name)) for name in absolute.parts)) > _NAME_MAX:
+        raise RunDirError(
+            f"{shown}: holds a name of {size} bytes, longer than the {_NAME_MAX} a file name may have; "
+            f"choose another {option}"
+        )
+    if (size := len(os.fsencode(str(absolute)))) > _PATH_MAX - 1 - _ROOM:
+        raise RunDirError(
+            f"{shown}: is {size} bytes long as an absolute path, longer than the {_PATH_MAX - 1 - _ROOM} that leave "
+            f"room for the files in it; choose a shorter {option}"
+        )
+    link = next(p for p in (absolute, *absolute.parents) if os.path.lexists(p))  # the nearest that exists
+    try:
+        os.stat(link)
+    except OSError as err:  # a symbolic link: to nothing (ENOENT) or in a loop (ELOOP)
+        problem = "is a symbolic link to a missing target" if err.errno == errno.ENOENT else "is a symbolic link loop"
+        where = "" if link == absolute else f"{_excerpt(str(link))!r} on its way "
+        raise RunDirError(
+            f"{shown}: {where}{problem} ({err.strerror}); remove the link or choose another {option}"
+        ) from None
 
 
 def _check_writable(out: Path, shown: str, option: str) -> None:
@@ -92,7 +131,8 @@ def _verdict(out: Path, option: str, command: str, settings, *, overwrite, resum
     """What ``prepare`` does with ``out``, changing nothing: "start" (no earlier run), "clear" (the
     earlier run goes first) or "continue"; RunDirError where it refuses. ``settings`` None: not
     compared; ``partial``: only the keys that ``settings`` gives are compared."""
-    shown = f"{option} = {str(out)!r}"
+    shown = f"{option} = {_excerpt(str(out))!r}"
+    _check_path(out, shown, option)
     if out.exists() and not out.is_dir():
         raise RunDirError(f"{shown}: is a file, not a directory; choose another {option}")
     _check_writable(out, shown, option)

@@ -5,9 +5,11 @@ after the input is checked."""
 
 from __future__ import annotations
 
+import argparse
 import sys
+from pathlib import Path
 
-__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "dtype_name", "error"]
+__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "dtype_name", "error", "path"]
 
 CONFIG_HELP = "scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier ones)"
 
@@ -16,6 +18,14 @@ def error(command: str, err) -> int:
     """Print ``jaxquad COMMAND: error: ERR`` on stderr; returns the exit code 2."""
     print(f"jaxquad {command}: error: {err}", file=sys.stderr)
     return 2
+
+
+def path(text: str) -> Path:
+    """The ``type`` of an option that names a file or directory: the path ``text``; an empty one
+    is refused (``Path("")`` would be the current directory, which the user did not name)."""
+    if not text:
+        raise argparse.ArgumentTypeError("expected a path, not an empty string")
+    return Path(text)
 
 
 def add_set(parser, example: str) -> None:

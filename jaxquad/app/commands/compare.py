@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-from jaxquad.app.commands import add_overwrite, dtype_name, error
+from jaxquad.app.commands import add_overwrite, dtype_name, error, path
 
 __all__ = ["add_parser", "compare"]
 
@@ -16,14 +15,14 @@ def add_parser(sub) -> None:
     cp = sub.add_parser("compare", help="fly several controllers on the same scenarios and uncertainty samples")
     cp.add_argument(
         "--config",
-        type=Path,
+        type=path,
         default=None,
         help="TOML file with a [compare] table (controllers, scenarios, samples, gains, log_every, dir)",
     )
     cp.add_argument("--controllers", nargs="+", default=None, help="control laws (controller.kind values)")
     cp.add_argument("--scenarios", nargs="+", default=None, help="library scenario names or scenario files")
     cp.add_argument("--samples", type=int, default=None, help="Monte Carlo samples per row (default 256)")
-    cp.add_argument("--out", type=Path, default=None, help="output directory (default: compare.dir)")
+    cp.add_argument("--out", type=path, default=None, help="output directory (default: compare.dir)")
     add_overwrite(cp)
     cp.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     cp.set_defaults(handler=compare)

@@ -2,35 +2,41 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shlex
 import sys
+import threading
 import time
 from pathlib import Path
 
 from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
 
 __all__ = ["add_parser", "montecarlo"]
 
+JOIN_SECONDS = 300.0  # how long the processes of a study wait for each other by default (jax.distributed's own)
+_JOIN_MARGIN = 30  # s that jax.distributed waits beyond --coordinator-timeout: it aborts the process, without a line
 TABLE_METRICS = ("pos_rms", "pos_rms_window", "pos_err_max_settled", "att_rms_window_deg", "att_max_deg", "thrust_peak")
 
 
 def add_parser(sub) -> None:
     mc = sub.add_parser("montecarlo", help="run a Monte Carlo study and write its results")
     mc.add_argument("--samples", type=int, default=None, help="number of samples (default: montecarlo.samples)")
-    mc.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP)
+    mc.add_argument("--config", type=path, action="append", default=None, help=CONFIG_HELP)
     add_set(mc, "--set montecarlo.truth.mass.amplitude.kind=uniform")
     mc.add_argument("--seed", type=int, default=None, help="PRNG seed (default: montecarlo.seed)")
     mc.add_argument(
-        "--out", type=Path, default=None, help="study directory (default: montecarlo.dir); rerunning into it resumes"
+        "--out", type=path, default=None, help="study directory (default: montecarlo.dir); rerunning into it resumes"
     )
     add_overwrite(mc)
     mc.add_argument(
         "--chunk-size", type=int, default=None, help="samples per compiled batch (default: montecarlo.chunk_size)"
     )
     mc.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
-    mc.add_argument("--devices", type=int, default=None, help="split the CPU into this many XLA devices")
+    mc.add_argument(
+        "--devices", type=int, default=None, help="split the CPU into this many XLA devices (in each process)"
+    )
     mc.add_argument(
         "--coordinator",
         default=None,
@@ -41,13 +47,48 @@ def add_parser(sub) -> None:
         "--num-processes", type=int, default=None, help="number of processes of the study (with --coordinator)"
     )
     mc.add_argument("--process-id", type=int, default=None, help="this process's rank, 0 to N - 1 (with --coordinator)")
+    mc.add_argument(
+        "--coordinator-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help=f"how long the processes wait for each other to start (with --coordinator; default {JOIN_SECONDS:g})",
+    )
     mc.set_defaults(handler=montecarlo)
+
+
+_OPTIONS = {"samples": "--samples", "seed": "--seed", "chunk_size": "--chunk-size"}  # [montecarlo] keys they set
+
+
+def _given_settings(args) -> dict:
+    """The ``[montecarlo]`` keys that ``--samples``, ``--seed`` and ``--chunk-size`` set, where given."""
+    return {key: value for key in _OPTIONS if (value := getattr(args, key)) is not None}
+
+
+def _as_typed(err, args) -> str:
+    """The message of ``err``, whose key, where an option set it (``_OPTIONS``), is named as that option."""
+    text = str(err)
+    for key in _given_settings(args):
+        if text.startswith(f"montecarlo.{key} = "):
+            return _OPTIONS[key] + text[len(f"montecarlo.{key}") :]
+    return text
+
+
+def _chunking(resolved: dict, asked: dict) -> str:
+    """``N samples in chunks of C`` of the resolved ``[montecarlo]`` values, saying where the chunk
+    size ``asked`` for was more than the samples need (``montecarlo.chunk_size_for``)."""
+    text = f"{resolved['samples']} samples in chunks of {resolved['chunk_size']}"
+    if asked["chunk_size"] != resolved["chunk_size"]:
+        text += f" (not {asked['chunk_size']}: more than the samples need)"
+    return text
 
 
 def _processes_error(args) -> str | None:
     """Why ``--coordinator``, ``--num-processes`` and ``--process-id`` are not accepted, or None."""
     given = (args.coordinator, args.num_processes, args.process_id)
     if all(value is None for value in given):
+        if args.coordinator_timeout is not None:
+            return f"--coordinator-timeout = {args.coordinator_timeout:g}: expected only with --coordinator"
         return None
     if any(value is None for value in given):
         return "--coordinator, --num-processes and --process-id: expected all three or none"
@@ -59,19 +100,74 @@ def _processes_error(args) -> str | None:
     if not 0 <= args.process_id < args.num_processes:
         last = args.num_processes - 1
         return f"--process-id = {args.process_id}: expected an integer from 0 to --num-processes - 1 = {last}"
+    if args.coordinator_timeout is not None and not 1 <= args.coordinator_timeout <= 86400:
+        return f"--coordinator-timeout = {args.coordinator_timeout:g}: expected seconds from 1 to 86400 (a day)"
     return None
 
 
 def _join_processes(args) -> None:
     """Connect to the other processes of the study (``jax.distributed``), when ``--coordinator`` is given;
-    before the first JAX computation. CPU devices exchange the results through gloo."""
+    before the first JAX computation. CPU devices exchange the results through gloo. Says on stderr
+    whom it waits for; when they have not all joined within ``--coordinator-timeout``, ends the
+    process with one line and the exit code 1 (jax.distributed itself would abort it with a C++
+    stack trace, ``_JOIN_MARGIN`` later)."""
     if args.coordinator is None:
         return
     import jax
 
+    seconds = JOIN_SECONDS if args.coordinator_timeout is None else args.coordinator_timeout
+    if args.process_id == 0:
+        whom = f"the other {args.num_processes - 1} process(es) to join it at {args.coordinator}"
+    else:
+        whom = f"the coordinator, process 0 of {args.num_processes}, at {args.coordinator}"
+    print(
+        f"jaxquad montecarlo: process {args.process_id} of {args.num_processes} waits up to {seconds:g} s for {whom}",
+        file=sys.stderr,
+        flush=True,
+    )
+
+    def give_up() -> None:
+        print(
+            f"jaxquad montecarlo: stopped waiting: {whom} did not answer within {seconds:g} s; start every process "
+            "of the study with the same --coordinator and --num-processes, or raise --coordinator-timeout",
+            file=sys.stderr,
+            flush=True,
+        )
+        os._exit(1)
+
     if jax.config.values.get("jax_cpu_collectives_implementation") is None:  # unset: no CPU collectives
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
+    watchdog = threading.Timer(seconds, give_up)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
+        jax.distributed.initialize(
+            args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+            initialization_timeout=math.ceil(seconds) + _JOIN_MARGIN,
+        )
+    finally:
+        watchdog.cancel()
+
+
+def _devices_error(devices: int | None) -> str | None:
+    """Why ``--devices`` did not act, or None: it splits the CPU, so it does nothing where JAX runs
+    on another platform, nor where JAX started its backend in this process before the option was
+    read (``jaxquad.app.cli.main`` called in a running program)."""
+    import jax
+
+    if devices is None:
+        return None
+    found, backend = jax.local_device_count(), jax.default_backend()
+    if backend != "cpu":
+        return f"--devices = {devices}: splits the CPU, but the study runs on {found} {backend} device(s); leave it out"
+    if found != devices:
+        return (
+            f"--devices = {devices}: JAX started in this process with {found} CPU device(s) before the option "
+            "could act (XLA reads it once); run jaxquad as a new process"
+        )
+    return None
 
 
 def _ready_together() -> None:
@@ -103,7 +199,8 @@ def _study_table(summary: dict) -> str:
         cells = [io.number(stats[k], ".4g") for k in ("median", "p95", "max")]
         lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells))
     worst = summary["worst"]
-    lines.append(f"  worst by {worst['by']}: samples {', '.join(str(i) for i in worst['indices'])}")
+    ranked = f"samples {', '.join(str(i) for i in worst['indices'])}" if worst["indices"] else "none (all diverged)"
+    lines.append(f"  worst by {worst['by']}: {ranked}")
     return "\n".join(lines)
 
 
@@ -120,15 +217,14 @@ def montecarlo(args) -> int:
     from jaxquad.config import files
     from jaxquad.config.keys import ScenarioError
 
-    settings = (("samples", args.samples), ("seed", args.seed), ("chunk_size", args.chunk_size))
-    overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in settings if v is not None]
+    overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in _given_settings(args).items()]
     checks = {"overwrite": args.overwrite, "resume": True, "progress": run_dir.PROGRESS["montecarlo"]}
     try:  # before JAX: the directory and the scenario's settings (the platform's need JAX)
         given = files.merged(args.config, overrides)
         if (out := args.out or files.output_dir(given, "montecarlo")) is not None:
             run_dir.check(out, "--out", "montecarlo", run_dir.settings_of(given, dtype_name(args.x64)), **checks)
     except (ScenarioError, run_dir.RunDirError) as err:
-        return error("montecarlo", err)
+        return error("montecarlo", _as_typed(err, args))
     from jaxquad.config import scenario as scenario_lib
 
     try:
@@ -137,6 +233,8 @@ def montecarlo(args) -> int:
         from jaxquad.app import study_dir
 
         _join_processes(args)  # before study_dir.platform() starts JAX's backend
+        if (message := _devices_error(args.devices)) is not None:
+            return error("montecarlo", message)
         # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
         run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
         import jax
@@ -144,20 +242,21 @@ def montecarlo(args) -> int:
         if jax.process_index() == 0:  # one process makes the shared directory ready (_ready_together)
             run_dir.prepare(out_dir, "--out", "montecarlo", run_settings, **checks)
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
-        return error("montecarlo", err)
+        return error("montecarlo", _as_typed(err, args))
 
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     try:
-        study_dir.resolved(doc, dtype)  # the settings that need JAX (device count, dtype, sizes), before the header
+        # the settings that need JAX (device count, dtype, sizes), before the header
+        _, _, resolved = study_dir.resolved(doc, dtype)
     except scenario_lib.ScenarioError as err:
-        return error("montecarlo", err)
+        return error("montecarlo", _as_typed(err, args))
     print(
         f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
-        f"{jax.process_count()}, into {out_dir}",
+        f"{jax.process_count()}, into {out_dir}; {_chunking(resolved, scenario_lib.values(doc, 'montecarlo'))}",
         file=sys.stderr,
     )
     tic = time.perf_counter()
@@ -174,7 +273,7 @@ def montecarlo(args) -> int:
     try:
         study = study_dir.run(doc, out_dir, dtype, progress=progress)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
-        return error("montecarlo", err)
+        return error("montecarlo", _as_typed(err, args))
     if jax.process_index() != 0:
         return 0  # process 0 prints the results and writes the files
     run_dir.finished(out_dir)

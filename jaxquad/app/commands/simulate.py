@@ -6,24 +6,24 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
 
 __all__ = ["add_parser", "simulate"]
 
 
 def add_parser(sub) -> None:
     sim = sub.add_parser("simulate", help="simulate one scenario and write its results")
-    sim.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP)
+    sim.add_argument("--config", type=path, action="append", default=None, help=CONFIG_HELP)
     add_set(sim, "--set controller.attitude.mu1=5")
     sim.add_argument(
-        "--gains", type=Path, default=None, help="a gains file (jaxquad tune's gains.toml) laid over the scenario"
+        "--gains", type=path, default=None, help="a gains file (jaxquad tune's gains.toml) laid over the scenario"
     )
-    sim.add_argument("--out", type=Path, default=None, help="output directory (default: output.dir)")
+    sim.add_argument("--out", type=path, default=None, help="output directory (default: output.dir)")
     add_overwrite(sim)
     sim.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     sim.add_argument(
         "--study",
-        type=Path,
+        type=path,
         default=None,
         help="a Monte Carlo study directory: simulate one of its samples (with --sample)",
     )
@@ -78,7 +78,9 @@ def _scenario_and_precision(args):
             "--study: expected no --config, --gains or --set with it (the study fixes the scenario)"
         )
     study = study_dir.read_study(args.study)
-    if args.sample is None or not 0 <= args.sample < study["samples"]:
+    if args.sample is None:
+        raise scenario_lib.ScenarioError(f"--sample: required with --study (an integer in [0, {study['samples']}))")
+    if not 0 <= args.sample < study["samples"]:
         raise scenario_lib.ScenarioError(
             f"--sample = {args.sample}: expected an integer in [0, {study['samples']}) (the study's samples)"
         )

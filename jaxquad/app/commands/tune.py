@@ -8,16 +8,16 @@ import time
 from pathlib import Path
 
 from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
 
 __all__ = ["add_parser", "tune"]
 
 
 def add_parser(sub) -> None:
     tn = sub.add_parser("tune", help="tune gains by gradient descent over the scenario's uncertainty")
-    tn.add_argument("--config", type=Path, action="append", default=None, help=CONFIG_HELP + "; with [tune] sections")
+    tn.add_argument("--config", type=path, action="append", default=None, help=CONFIG_HELP + "; with [tune] sections")
     add_set(tn, "--set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
-    tn.add_argument("--out", type=Path, default=None, help="output directory (default: tune.dir)")
+    tn.add_argument("--out", type=path, default=None, help="output directory (default: tune.dir)")
     tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
     add_overwrite(tn)
     tn.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
