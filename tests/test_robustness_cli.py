@@ -83,13 +83,13 @@ def _study(tmp_path, samples: int = 6):
     """A directory with a study record of ``samples`` samples (``study_dir.read_study`` reads no more)."""
     folder = tmp_path / "study"
     folder.mkdir()
-    keys = ("fingerprint", "seed", "chunk_size", "dtype", "platform", "config")
-    record = {**dict.fromkeys(keys, 0), "samples": samples, "jaxquad_version": __version__}
+    keys = ("fingerprint", "seed", "chunk_size", "platform", "config")
+    record = {**dict.fromkeys(keys, 0), "samples": samples, "dtype": "float32", "jaxquad_version": __version__}
     (folder / "study.json").write_text(json.dumps(record))
     return folder
 
 
-def test_a_study_without_a_sample_says_that_the_sample_is_required(tmp_path, capsys, no_log):
+def test_a_study_without_a_sample_or_with_another_dtype_is_refused_saying_why(tmp_path, capsys, no_log):
     folder = _study(tmp_path)
     _refused(capsys, "--sample: required with --study (an integer in [0, 6))", "simulate", "--study", folder)
     _refused(
@@ -101,6 +101,8 @@ def test_a_study_without_a_sample_says_that_the_sample_is_required(tmp_path, cap
         "--sample",
         "6",
     )
+    line = "--x64: the study fixes the dtype (float32); leave --x64 out"
+    _refused(capsys, line, "simulate", "--study", folder, "--sample", "0", "--x64")
     assert sorted(p.name for p in folder.iterdir()) == ["study.json"]
 
 

@@ -78,6 +78,8 @@ def _scenario_and_precision(args):
             "--study: expected no --config, --gains or --set with it (the study fixes the scenario)"
         )
     study = study_dir.read_study(args.study)
+    if args.x64 and study["dtype"] != "float64":
+        raise scenario_lib.ScenarioError(f"--x64: the study fixes the dtype ({study['dtype']}); leave --x64 out")
     if args.sample is None:
         raise scenario_lib.ScenarioError(f"--sample: required with --study (an integer in [0, {study['samples']}))")
     if not 0 <= args.sample < study["samples"]:
