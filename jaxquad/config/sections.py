@@ -91,7 +91,7 @@ _CONTROLLER = {
 
 _POSITION_LOOP = {
     "theta": Key("vec3", [0.8, 0.5, 0.4], "1/s", "backstepping gains theta", low=0.0),
-    "eta": nonnegative("vec3", 0.5, "1/(m^2 s)", "adaptation rates eta of psi_hat"),
+    "eta": nonnegative("vec3", 0.5, "1/m^2", "adaptation rates eta of psi_hat"),
     "psi_hat0": nonnegative("vec3", 2.0, "1/s", "initial adaptive gain psi_hat(0)"),
     "gamma_m": nonnegative(
         "float", 0.0, "kg s^2/m^2", "mass adaptation rate (0: none, the paper's law; not in the paper, D31)"

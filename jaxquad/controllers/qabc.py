@@ -71,7 +71,7 @@ class PositionGains(NamedTuple):
 
     Attributes:
         theta: backstepping gains θ [1/s].
-        eta: adaptation rates η of ψ̂ [1/m²·s].
+        eta: adaptation rates η of ψ̂ [1/m²] (ψ̂̇ = η ṽ² in 1/s², ṽ in m/s).
         psi_hat0: initial adaptive gain ψ̂(0) [1/s].
         gamma_m: () mass adaptation rate γm [kg s²/m²] (0: none, the paper's law; D31).
     """
