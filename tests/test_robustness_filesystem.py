@@ -299,3 +299,20 @@ def test_path_faults_are_refused_before_jax_is_imported(links):
     done = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=120)
     assert done.stdout.split("\n")[0] == "[2, 2, 2] False", done.stderr
     assert len(done.stderr.strip().splitlines()) == 3
+
+
+def test_a_config_through_a_looping_link_named_like_a_library_scenario_is_not_read_as_that_scenario(
+    links, capsys, monkeypatch, no_log
+):
+    (links / "paper").symlink_to("paper")  # a file the user names, not the built-in 'paper' scenario
+    monkeypatch.chdir(links)
+    before = sorted(os.listdir(links))
+    code, lines = _main(capsys, "simulate", "--config", "paper", "--out", links / "sim")
+    assert (code, lines) == (
+        2,
+        [
+            "jaxquad simulate: error: --config = 'paper': cannot be read (Too many levels of symbolic links); "
+            "expected a readable TOML file"
+        ],
+    )
+    assert sorted(os.listdir(links)) == before

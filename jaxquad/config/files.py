@@ -10,9 +10,9 @@ line can find and check a run's output directory (``output_dir``) before JAX is 
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 from importlib import resources
-from pathlib import Path
 
 from jaxquad.config.keys import ScenarioError
 
@@ -95,7 +95,7 @@ def read(path, option: str) -> dict:
     naming ``option`` (the command-line option or key that gave ``path``) for anything else."""
     shown = f"{option} = {str(path)!r}"
     try:
-        if not Path(path).exists() and str(path) in builtin_names():
+        if not os.path.lexists(path) and str(path) in builtin_names():  # a broken link is a file
             return tomllib.loads(_library(str(path)))
         with open(path, "rb") as handle:
             return tomllib.load(handle)
