@@ -120,11 +120,13 @@ def _join_processes(args) -> None:
         whom = f"the other {args.num_processes - 1} process(es) to join it at {args.coordinator}"
     else:
         whom = f"the coordinator, process 0 of {args.num_processes}, at {args.coordinator}"
-    print(
-        f"jaxquad montecarlo: process {args.process_id} of {args.num_processes} waits up to {seconds:g} s for {whom}",
-        file=sys.stderr,
-        flush=True,
-    )
+    if args.num_processes > 1:  # a study of one process waits for nobody
+        print(
+            f"jaxquad montecarlo: process {args.process_id} of {args.num_processes} waits up to {seconds:g} s "
+            f"for {whom}",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def give_up() -> None:
         print(
