@@ -9,11 +9,14 @@ law gets a second, tuned row), ``log_every`` (steps between logged points of the
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 from typing import NamedTuple
 
 from jaxquad.config import laws
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config.files import OUTPUT_DIRS
+from jaxquad.config.keys import Key, check
+from jaxquad.config.shown import shown
 
 __all__ = ["DEFAULTS", "CompareError", "RowDocument", "documents", "settings"]
 
@@ -25,6 +28,9 @@ DEFAULTS = {
     "log_every": 10,
     "dir": OUTPUT_DIRS["compare"],
 }
+
+
+_DIR = Key("str", DEFAULTS["dir"], "-", "output directory of `jaxquad compare`")
 
 
 class CompareError(ValueError):
@@ -42,21 +48,38 @@ class RowDocument(NamedTuple):
 
 
 def _check_lists(out: dict, names: dict) -> None:
+    """The laws, scenarios and gains files of the comparison: known, each once, and the scenarios of
+    distinct names (``Path(name).stem`` names their rows, figures and studies)."""
     kinds = out["controllers"]
-    if not isinstance(kinds, list) or not kinds or any(k not in laws.LAWS for k in kinds):
+    if (
+        not isinstance(kinds, list)
+        or not kinds
+        or any(not isinstance(k, str) or k not in laws.LAWS for k in kinds)
+        or len(set(kinds)) < len(kinds)
+    ):
         raise CompareError(
-            f"{names['controllers']} = {kinds!r}: expected a non-empty list of {', '.join(repr(k) for k in laws.LAWS)}"
+            f"{names['controllers']} = {shown(kinds)}: expected a non-empty list of distinct "
+            f"{', '.join(shown(k) for k in laws.LAWS)}"
         )
     scenarios = out["scenarios"]
     if not isinstance(scenarios, list) or not scenarios or not all(isinstance(n, str) for n in scenarios):
         raise CompareError(
-            f"{names['scenarios']} = {scenarios!r}: expected a non-empty list of library names "
+            f"{names['scenarios']} = {shown(scenarios)}: expected a non-empty list of library names "
             f"({', '.join(scenario_lib.builtin_names())}) or scenario files"
         )
-    if not isinstance(out["gains"], dict) or any(k not in kinds for k in out["gains"]):
+    stems = [Path(name).stem for name in scenarios]
+    for i, stem in enumerate(stems):
+        if stem in stems[:i]:
+            raise CompareError(
+                f"{names['scenarios']} = {shown(scenarios)}: {shown(scenarios[stems.index(stem)])} and "
+                f"{shown(scenarios[i])} would share the rows, figures and studies named {shown(stem)}; expected "
+                "scenarios of distinct names"
+            )
+    gains = out["gains"]
+    if not isinstance(gains, dict) or any(k not in kinds or not isinstance(v, str) for k, v in gains.items()):
         raise CompareError(
-            f'compare.gains = {out["gains"]!r}: expected a table {{kind = "gains.toml"}} whose '
-            f"kinds are among compare.controllers = {kinds!r}"
+            f'compare.gains = {shown(gains)}: expected a table {{kind = "gains.toml"}} whose '
+            f"kinds are among compare.controllers = {shown(kinds)}"
         )
 
 
@@ -70,14 +93,13 @@ def settings(given: dict | None = None, given_as: dict | None = None) -> dict:
     unknown = sorted(set(out) - set(DEFAULTS))
     if unknown:
         raise CompareError(
-            f"compare.{unknown[0]} = {out[unknown[0]]!r}: unknown key; accepted keys: {', '.join(DEFAULTS)}"
+            f"compare.{unknown[0]} = {shown(out[unknown[0]])}: unknown key; accepted keys: {', '.join(DEFAULTS)}"
         )
     _check_lists(out, names)
     for key in ("samples", "log_every"):
         if isinstance(out[key], bool) or not isinstance(out[key], int) or out[key] < 1:
-            raise CompareError(f"{names[key]} = {out[key]!r}: expected an integer >= 1")
-    if not isinstance(out["dir"], str):
-        raise CompareError(f"{names['dir']} = {out['dir']!r}: expected a string")
+            raise CompareError(f"{names[key]} = {shown(out[key])}: expected an integer >= 1")
+    check(names["dir"], out["dir"], _DIR)
     documents(out, names["scenarios"])  # every scenario file, gains file and override must load
     return out
 

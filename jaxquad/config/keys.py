@@ -2,7 +2,8 @@
 
 A ``Key`` states what a key accepts once; ``Key.accepted`` says it in words for the error messages and
 the scenario-file reference, and ``check`` raises ``ScenarioError`` with the one-line message
-``"<dotted key> = <value>: expected <accepted>"``.
+``"<dotted key> = <value>: expected <accepted>"``, the value in TOML syntax (``shown``). Every PRNG seed
+is a ``seed`` key: an integer in [0, SEED_MAX], the seeds that JAX keeps whole without x64.
 """
 
 from __future__ import annotations
@@ -12,10 +13,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from jaxquad.config.shown import PATH_MAX, shown
 from jaxquad.studies.seeds import SEED_MAX
 
 __all__ = [
     "INF",
+    "MAX_ITEMS",
+    "MAX_STRING",
     "SEED_MAX",
     "Key",
     "ScenarioError",
@@ -28,6 +32,9 @@ __all__ = [
 ]
 
 INF = math.inf
+MAX_STRING = PATH_MAX  # characters of a string key (a path, at most)
+MAX_ITEMS = 10_000  # numbers of a list key
+_CONTROL = frozenset(map(chr, [*range(0x20), 0x7F]))
 
 _NUMBERS = {
     "float": "a finite number",
@@ -35,7 +42,7 @@ _NUMBERS = {
     "vec2": "2 finite numbers",
     "vec3": "a finite number or 3 of them",
     "vec4": "4 finite numbers",
-    "list": "a non-empty list of finite numbers",
+    "list": f"a non-empty list of at most {MAX_ITEMS} finite numbers",
 }
 
 
@@ -46,8 +53,9 @@ class ScenarioError(ValueError):
 @dataclass(frozen=True)
 class Key:
     """One key: ``type`` in float | int | bool | str | vec2 | vec3 | vec4 | list | choice; ``low``/``high``
-    bounds (``open_low``: strictly greater); ``choices`` for choice; ``allow_inf`` lets +inf pass;
-    ``required``: the key has no default and must be given (distribution parameters)."""
+    bounds (``open_low``: strictly greater; for a str, ``high`` is its most characters, MAX_STRING by
+    default); ``choices`` for choice; ``allow_inf`` lets +inf pass; ``required``: the key has no
+    default and must be given (distribution parameters)."""
 
     type: str
     default: Any
@@ -63,11 +71,11 @@ class Key:
     def accepted(self) -> str:
         """What the key accepts, in words (used by error messages and the docs)."""
         if self.type == "choice":
-            return "one of " + ", ".join(repr(c) for c in self.choices)
+            return "one of " + ", ".join(shown(c) for c in self.choices)
         if self.type == "bool":
             return "true or false"
         if self.type == "str":
-            return "a string"
+            return f"a string of at most {self.longest()} characters, without control characters"
         bounds = []
         if self.low is not None:
             bounds.append(("> " if self.open_low else ">= ") + f"{self.low:g}")
@@ -75,6 +83,10 @@ class Key:
             bounds.append(f"<= {self.high}" if self.type == "int" else f"<= {self.high:g}")
         text = _NUMBERS[self.type] + (" " + " and ".join(bounds) if bounds else "")
         return text + (" (inf allowed)" if self.allow_inf else "")
+
+    def longest(self) -> int:
+        """The most characters of a str key."""
+        return int(self.high) if self.high is not None else MAX_STRING
 
 
 def positive(default, unit: str, doc: str, **kw) -> Key:
@@ -88,7 +100,7 @@ def nonnegative(type_: str, default, unit: str, doc: str, **kw) -> Key:
 
 
 def seed(default: int, doc: str) -> Key:
-    """A PRNG seed: an integer in [0, SEED_MAX]."""
+    """A PRNG seed: an integer in [0, SEED_MAX] (``jaxquad.studies.seeds``); every seed key is one."""
     return Key("int", default, "-", doc, low=0, open_low=False, high=SEED_MAX)
 
 
@@ -99,7 +111,7 @@ def dataclass_defaults(cls) -> dict:
 
 def fail(name: str, value, key: Key):
     """Raise the one-line ScenarioError of a value that ``key`` does not accept."""
-    raise ScenarioError(f"{name} = {value!r}: expected {key.accepted()}")
+    raise ScenarioError(f"{name} = {shown(value)}: expected {key.accepted()}")
 
 
 def _check_number(name: str, value, key: Key, shown) -> None:
@@ -117,7 +129,7 @@ def _check_numbers(name: str, value, key: Key) -> None:
     """list, vec2, vec3 (one number stands for three), vec4: every item a number in range."""
     shown = value
     if key.type == "list":
-        if not isinstance(value, list) or not value:
+        if not isinstance(value, list) or not 0 < len(value) <= MAX_ITEMS:
             fail(name, value, key)
     else:
         size = int(key.type[-1])
@@ -135,7 +147,7 @@ def check(name: str, value, key: Key) -> None:
         if value not in key.choices:
             fail(name, value, key)
     elif key.type == "str":
-        if not isinstance(value, str):
+        if not isinstance(value, str) or len(value) > key.longest() or not _CONTROL.isdisjoint(value):
             fail(name, value, key)
     elif key.type == "bool":
         if not isinstance(value, bool):

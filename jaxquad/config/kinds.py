@@ -8,7 +8,7 @@ controller's thrust and torque act directly).
 
 from __future__ import annotations
 
-from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive
+from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.sim.rollout import SimConfig
 
 __all__ = ["KINDED", "REFERENCE_KINDS"]
@@ -34,7 +34,7 @@ def _profile_keys(vector: bool) -> dict:
         "random_walk": {
             "sigma": nonnegative(kind, 0.0, "1/sqrt(s)", "relative random-walk intensity, Var ~ sigma^2 t"),
             "horizon": positive(100.0, "s", "length over which the walk's expansion is exact"),
-            "seed": nonnegative("int", 0, "-", "PRNG seed of the walk"),
+            "seed": seed(0, "PRNG seed of the walk"),
         },
     }
 
@@ -63,7 +63,7 @@ def _disturbance_keys(unit: str, frame: str) -> dict:
             "mean": vec(0.0, f"steady part in {frame}"),
             "sigma": vec(0.0, "standard deviation of the gust (Dryden spectrum)", low=0.0, open_low=False),
             "correlation_time": positive(1.0, "s", "correlation time tau = L/V of the first-order spectrum"),
-            "seed": nonnegative("int", 0, "-", "PRNG seed of the gust"),
+            "seed": seed(0, "PRNG seed of the gust"),
         },
     }
 

@@ -23,21 +23,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad.config.gain_keys import LAW_SECTIONS, TUNABLE
 from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.math.vector import Vector3
 
 __all__ = ["LAWS", "LAW_SECTIONS", "TUNABLE", "Law", "tables", "tunable"]
-
-# Gains that `[tune.bounds]` can name (unique across laws) -> the section of their scenario key: a key
-# given there is tuned within [low, high] (high may be inf), when it is a gain of the scenario's controller.kind.
-TUNABLE = {
-    **dict.fromkeys(("theta", "eta", "psi_hat0", "gamma_m"), "controller.position"),
-    **dict.fromkeys(("gamma1", "mu1", "lambda", "Lambda_hat0", "eps", "phi", "power"), "controller.attitude"),
-    **dict.fromkeys(("alpha", "beta", "gamma", "k_s", "rho", "k_hat0", "width", "threshold"), "controller.euler"),
-    **dict.fromkeys(("k_x", "k_v", "k_R", "k_omega"), "controller.se3"),
-    **dict.fromkeys(("kp", "ki", "kd", "k_att", "k_rate"), "controller.pid"),
-}
 
 
 class Law(NamedTuple):
@@ -139,23 +130,21 @@ def _pid(values, vehicle, dtype):
 LAWS = {
     "qabc_qasmc": Law(
         _qabc_qasmc,
-        ("controller.position", "controller.attitude"),
+        LAW_SECTIONS["qabc_qasmc"],
         "controller.position.guard",
         switching="controller.attitude.switching",
         width="phi",
     ),
     "euler_fts": Law(
         _euler_fts,
-        ("controller.position", "controller.euler"),
+        LAW_SECTIONS["euler_fts"],
         "controller.position.guard",
         switching="controller.euler.switching",
         width="width",
     ),
-    "se3": Law(_se3, ("controller.se3",), "controller.se3.guard"),
-    "pid": Law(_pid, ("controller.pid",), "controller.pid.guard"),
+    "se3": Law(_se3, LAW_SECTIONS["se3"], "controller.se3.guard"),
+    "pid": Law(_pid, LAW_SECTIONS["pid"], "controller.pid.guard"),
 }
-# The sections of each law's gains and options (``controller.kind``).
-LAW_SECTIONS = {kind: law.sections for kind, law in LAWS.items()}
 
 
 def tunable(kind: str) -> tuple:

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from jaxquad.config.keys import ScenarioError
+from jaxquad.config.shown import shown
 
 __all__ = ["check_representable"]
 
@@ -46,7 +47,7 @@ def _check(node: dict, path: str, info: np.finfo) -> None:
             continue
         problem = _problem(value, info)
         if problem is not None:
-            raise ScenarioError(f"{dotted} = {value!r}: {problem} in {info.dtype}; run in float64 (--x64)")
+            raise ScenarioError(f"{dotted} = {shown(value)}: {problem} in {info.dtype}; run in float64 (--x64)")
 
 
 def check_representable(doc: dict, dtype) -> None:

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 
+from jaxquad.config import limits
 from jaxquad.config.files import OUTPUT_DIRS
-from jaxquad.config.keys import INF, Key, dataclass_defaults, nonnegative, positive
+from jaxquad.config.keys import INF, Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.config.laws import LAWS
 from jaxquad.controllers import euler_fts, feedforward, qabc, qasmc
 from jaxquad.math import smooth
@@ -209,7 +210,7 @@ _SENSORS = {
     "velocity_sigma": nonnegative("float", 0.0, "m/s", "std of the velocity error, per axis"),
     "attitude_sigma_deg": nonnegative("float", 0.0, "deg", "std of the attitude error, per body axis"),
     "rate_sigma": nonnegative("float", 0.0, "rad/s", "std of the body-rate error, per axis"),
-    "seed": nonnegative("int", 0, "-", "PRNG seed of the measurement errors (a new draw every step)"),
+    "seed": seed(0, "PRNG seed of the measurement errors (a new draw every step)"),
 }
 
 _OUTPUT = {
@@ -222,7 +223,7 @@ _OUTPUT = {
 }
 
 SCENARIO_SECTIONS = {
-    "": {"name": Key("str", "paper", "-", "scenario name, shown in outputs")},
+    "": {"name": limits.NAME},
     "vehicle": _VEHICLE,
     "initial": _INITIAL,
     "controller": _CONTROLLER,

@@ -132,18 +132,27 @@ _TUNE = {
     ),
 }
 
-_BOUNDS = {
-    name: Key(
+# The power c = c1/c2 of the fractional power, which the scenario gives as c1 and c2 (c1 < c2).
+_POWER = Key("float", None, "-", "power c = c1/c2", low=0.0, high=1.0)
+
+
+def _bound(section: str, name: str) -> Key:
+    """``[low, high]`` of a gain: inside the gain's own accepted range (tuning keeps the gain strictly
+    between them, and a bound is >= 0: ``studies.tuning.check_bounds``), so the tuned gains always load."""
+    gain = _POWER if name == "power" else SCENARIO_SECTIONS[section][name]
+    return Key(
         "vec2",
         None,
-        SCENARIO_SECTIONS[section][name].unit if name in SCENARIO_SECTIONS[section] else "-",
-        f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else ""),
-        low=0.0,
+        gain.unit,
+        f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else "") + ", inside its range",
+        low=max(0.0, gain.low or 0.0),
         open_low=False,
-        allow_inf=True,
+        high=gain.high,
+        allow_inf=gain.high is None,
     )
-    for name, section in TUNABLE.items()
-}
+
+
+_BOUNDS = {name: _bound(section, name) for name, section in TUNABLE.items()}
 
 _TRAIN = {
     "samples": _count(64, "training samples, drawn from the [montecarlo] distributions"),

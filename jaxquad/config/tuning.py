@@ -23,6 +23,7 @@ import numpy as np
 
 from jaxquad.config import dispersion, laws
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config.shown import shown
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import sampling
@@ -79,8 +80,8 @@ def _given_bounds(doc: dict) -> dict:
     given = {name: value for name, value in doc.get("tune", {}).get("bounds", {}).items() if name in laws.tunable(kind)}
     if not given:
         raise tune.TuneError(
-            f"tune.bounds = {doc.get('tune', {}).get('bounds', {})!r}: expected at least one tuned "
-            f"gain of controller.kind = {kind!r}; accepted: {', '.join(laws.tunable(kind))}"
+            f"tune.bounds = {shown(doc.get('tune', {}).get('bounds', {}))}: expected at least one tuned "
+            f"gain of controller.kind = {shown(kind)}; accepted: {', '.join(laws.tunable(kind))}"
         )
     return given
 
@@ -187,21 +188,21 @@ def check(doc: dict) -> None:
     train, validation = scenario_lib.values(doc, "tune.train"), scenario_lib.values(doc, "tune.validation")
     if train["seed"] == validation["seed"]:
         raise tune.TuneError(
-            f"tune.validation.seed = {validation['seed']!r}: expected a seed other than "
-            f"tune.train.seed = {train['seed']!r} (validation samples must be held out)"
+            f"tune.validation.seed = {shown(validation['seed'])}: expected a seed other than "
+            f"tune.train.seed = {shown(train['seed'])} (validation samples must be held out)"
         )
     settings = settings_of(doc)
     tune.check_settings(settings)
     tune.check_objective(objective_of(doc))
     if _law(doc).width is None and settings.phi_start is not None:
         raise tune.TuneError(
-            f"tune.phi_start = {settings.phi_start!r}: controller.kind = {_kind(doc)!r} has no "
+            f"tune.phi_start = {shown(settings.phi_start)}: controller.kind = {shown(_kind(doc))} has no "
             "switching width to anneal; expected none"
         )
     given = _given_bounds(doc)
     if "gamma_m" in given and scenario_lib.values(doc, "controller.position")["gamma_m"] == 0.0:
         raise tune.TuneError(
-            f"tune.bounds.gamma_m = {given['gamma_m']!r}: controller.position.gamma_m = 0 builds the loop without "
+            f"tune.bounds.gamma_m = {shown(given['gamma_m'])}: controller.position.gamma_m = 0 builds the loop without "
             "mass adaptation; expected a starting controller.position.gamma_m > 0 to tune it from"
         )
     training_document(doc)

@@ -14,8 +14,11 @@ import numpy as np
 from jaxquad.config.keys import ScenarioError, check
 from jaxquad.config.lookup import section, values
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS
+from jaxquad.config.shown import shown
 
-__all__ = ["validate"]
+__all__ = ["MAX_STEPS", "validate"]
+
+MAX_STEPS = 2**31 - 1  # plant steps of a run: the rollout counts its steps in int32 (sim.time_loop)
 
 
 def _nested(path: str) -> set:
@@ -31,7 +34,7 @@ def _check_section(doc: dict, path: str, keys: dict) -> None:
     """Every key of the table at ``path`` is known and accepted; required keys are given."""
     node = section(doc, path)
     if not isinstance(node, dict):
-        raise ScenarioError(f"{path} = {node!r}: expected a table")
+        raise ScenarioError(f"{path} = {shown(node)}: expected a table")
     allowed = set(keys) | ({"kind"} if path in KINDED else set())
     nested = _nested(path)
     for name, value in node.items():
@@ -40,13 +43,13 @@ def _check_section(doc: dict, path: str, keys: dict) -> None:
             continue
         if name not in allowed:
             accepted = ", ".join(sorted(allowed | nested)) or "none"
-            raise ScenarioError(f"{full} = {value!r}: unknown key; accepted keys here: {accepted}")
+            raise ScenarioError(f"{full} = {shown(value)}: unknown key; accepted keys here: {accepted}")
         if name in keys:  # a kinded section's "kind" was checked by the caller
             check(full, value, keys[name])
     for name, key in keys.items():
         if key.required and name not in node:
             raise ScenarioError(
-                f"{path}.{name} = (missing): expected {key.accepted()}, required with kind = {node.get('kind')!r}"
+                f"{path}.{name} = (missing): expected {key.accepted()}, required with kind = {shown(node.get('kind'))}"
             )
 
 
@@ -66,10 +69,10 @@ def _check_tables(doc: dict) -> None:
     for path, kinds in KINDED.items():
         node = section(doc, path)
         if not isinstance(node, dict):
-            raise ScenarioError(f"{path} = {node!r}: expected a table")
+            raise ScenarioError(f"{path} = {shown(node)}: expected a table")
         kind = node.get("kind", KIND_DEFAULTS.get(path))
         if kind not in kinds:
-            raise ScenarioError(f"{path}.kind = {kind!r}: expected one of {', '.join(repr(k) for k in kinds)}")
+            raise ScenarioError(f"{path}.kind = {shown(kind)}: expected one of {', '.join(shown(k) for k in kinds)}")
         _check_section(doc, path, kinds[kind])
 
 
@@ -82,23 +85,30 @@ def _check_integration(doc: dict) -> None:
     delay a multiple of control_dt."""
     integ = values(doc, "integration")
     dt, duration, control_dt, delay = integ["dt"], integ["duration"], integ["control_dt"], integ["delay"]
+    if duration / dt > MAX_STEPS:
+        raise ScenarioError(
+            f"integration.duration = {shown(duration)}: gives {duration / dt:.3g} steps of integration.dt = "
+            f"{shown(dt)}; expected at most {MAX_STEPS} (2**31 - 1) steps"
+        )
     if not _whole(duration / dt, 1e-6 * max(1.0, duration / dt)):
         raise ScenarioError(
-            f"integration.dt = {dt!r}: must divide integration.duration = {duration!r} into a whole number of steps"
+            f"integration.dt = {shown(dt)}: must divide integration.duration = {shown(duration)} into a whole "
+            "number of steps"
         )
     if integ["mode"] == "sampled":
         if not _whole(control_dt / dt, 1e-6) or round(control_dt / dt) < 1:
             raise ScenarioError(
-                f"integration.control_dt = {control_dt!r}: must be a whole multiple of integration.dt = {dt!r}"
+                f"integration.control_dt = {shown(control_dt)}: must be a whole multiple of integration.dt = "
+                f"{shown(dt)}"
             )
         if not _whole(duration / control_dt, 1e-6 * max(1.0, duration / control_dt)):
             raise ScenarioError(
-                f"integration.control_dt = {control_dt!r}: must divide integration.duration = {duration!r}"
+                f"integration.control_dt = {shown(control_dt)}: must divide integration.duration = {shown(duration)}"
             )
     if delay > 0.0 and (integ["mode"] != "sampled" or not _whole(delay / control_dt, 1e-6)):
         raise ScenarioError(
-            f"integration.delay = {delay!r}: expected 0, or with integration.mode = "
-            f"'sampled' a whole multiple of integration.control_dt = {control_dt!r}"
+            f"integration.delay = {shown(delay)}: expected 0, or with integration.mode = "
+            f"'sampled' a whole multiple of integration.control_dt = {shown(control_dt)}"
         )
 
 
@@ -110,8 +120,8 @@ def _check_rotors(doc: dict) -> None:
         return
     if not given["speed_max"] > given["speed_min"]:
         raise ScenarioError(
-            f"vehicle.rotors.speed_max = {given['speed_max']!r}: expected > vehicle.rotors.speed_min "
-            f"= {given['speed_min']!r}"
+            f"vehicle.rotors.speed_max = {shown(given['speed_max'])}: expected > vehicle.rotors.speed_min "
+            f"= {shown(given['speed_min'])}"
         )
     vehicle, mass = values(doc, "vehicle"), values(doc, "truth.mass")
     growth = abs(mass["amplitude"]) if mass["kind"] == "sinusoid" else mass["size"] if mass["kind"] == "step" else 0.0
@@ -119,7 +129,7 @@ def _check_rotors(doc: dict) -> None:
     lift = 4.0 * given["k_f"] * given["speed_max"] ** 2
     if lift <= weight:
         raise ScenarioError(
-            f"vehicle.rotors.speed_max = {given['speed_max']!r}: the rotors' most thrust, 4 k_f "
+            f"vehicle.rotors.speed_max = {shown(given['speed_max'])}: the rotors' most thrust, 4 k_f "
             f"speed_max^2 = {lift:.4g} N, must exceed the heaviest weight of [truth.mass], "
             f"{weight:.4g} N"
         )
@@ -131,7 +141,7 @@ def _check_window(doc: dict) -> None:
     window = values(doc, "metrics")["window"]
     if window > duration:
         raise ScenarioError(
-            f"metrics.window = {window!r}: expected a number > 0 and <= integration.duration = {duration!r}"
+            f"metrics.window = {shown(window)}: expected a number > 0 and <= integration.duration = {shown(duration)}"
         )
 
 
@@ -142,7 +152,7 @@ def _check_log_every(doc: dict) -> None:
     log_every = values(doc, "output")["log_every"]
     n_steps = round(duration / (integ["control_dt"] if integ["mode"] == "sampled" else integ["dt"]))
     if n_steps % log_every:
-        raise ScenarioError(f"output.log_every = {log_every!r}: must divide the {n_steps} steps of the run")
+        raise ScenarioError(f"output.log_every = {shown(log_every)}: must divide the {n_steps} steps of the run")
 
 
 def _check_attitude(doc: dict) -> None:
@@ -150,17 +160,17 @@ def _check_attitude(doc: dict) -> None:
     att = values(doc, "controller.attitude")
     if not att["c1"] < att["c2"]:
         raise ScenarioError(
-            f"controller.attitude.c1 = {att['c1']!r}: expected c1 < c2 = {att['c2']!r} "
+            f"controller.attitude.c1 = {shown(att['c1'])}: expected c1 < c2 = {shown(att['c2'])} "
             "(the power c1/c2 must lie in (0, 1))"
         )
     init = values(doc, "initial")
     q = init["quaternion"]
     if q is not None and math.sqrt(sum(x * x for x in q)) < 1e-12:
-        raise ScenarioError(f"initial.quaternion = {q!r}: expected a quaternion of non-zero norm")
+        raise ScenarioError(f"initial.quaternion = {shown(q)}: expected a quaternion of non-zero norm")
     axis = init["attitude_axis"]
-    axis = [axis] * 3 if isinstance(axis, (int, float)) else axis
-    if q is None and math.sqrt(sum(x * x for x in axis)) < 1e-12:
-        raise ScenarioError(f"initial.attitude_axis = {axis!r}: expected a non-zero axis")
+    components = [axis] * 3 if isinstance(axis, (int, float)) else axis
+    if q is None and math.sqrt(sum(x * x for x in components)) < 1e-12:
+        raise ScenarioError(f"initial.attitude_axis = {shown(axis)}: expected a non-zero axis")
 
 
 def _check_dispersed_gains(doc: dict) -> None:
@@ -171,7 +181,7 @@ def _check_dispersed_gains(doc: dict) -> None:
         owner = "controller." + group[1] if group[0] == "controller" else None
         if owner and section(doc, path).get("kind", "fixed") != "fixed" and owner not in LAW_SECTIONS[kind]:
             raise ScenarioError(
-                f"{path} = {section(doc, path)!r}: controller.kind = {kind!r} has no such gain; its "
+                f"{path} = {shown(section(doc, path))}: controller.kind = {shown(kind)} has no such gain; its "
                 f"gains are in {', '.join(LAW_SECTIONS[kind])}"
             )
 
@@ -186,14 +196,14 @@ def _check_distributions(doc: dict) -> None:
             strict = kind == "normal"
             if np.any(high <= low if strict else high < low):
                 raise ScenarioError(
-                    f"{path}.high = {node['high']!r}: expected {'>' if strict else '>='} "
-                    f"{path}.low = {node['low']!r} in every component"
+                    f"{path}.high = {shown(node['high'])}: expected {'>' if strict else '>='} "
+                    f"{path}.low = {shown(node['low'])} in every component"
                 )
         if kind == "choice" and "weights" in node:
             weights = node["weights"]
             if len(weights) != len(node["values"]) or sum(weights) <= 0.0:
                 raise ScenarioError(
-                    f"{path}.weights = {weights!r}: expected {len(node['values'])} numbers >= 0, "
+                    f"{path}.weights = {shown(weights)}: expected {len(node['values'])} numbers >= 0, "
                     f"one per value, not all zero"
                 )
 
