@@ -295,7 +295,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=3, help="runs per method and study (seeds 0 … n-1)")
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated tune.method values")
     parser.add_argument("--parallel", type=int, default=2, help="runs side by side, one core each")
-    parser.add_argument("--out", type=Path, default=HERE / "results" / "compare")
+    parser.add_argument("--out", type=Path, default=HERE.parent / "runs" / "tuning" / "compare")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key")
     parser.add_argument("--x64", action="store_true")
     parser.add_argument(

@@ -3,10 +3,11 @@
 A command's directory holds one run, marked by ``run.json``: the command, the jaxquad version, the
 run's settings (``settings_of``) and whether it finished. ``prepare`` refuses, with one line naming
 the directory and what to do, a path that is a file or cannot be written, a directory holding
-files of no run, a run of another command, and a run of the same command with other settings or
-from another version. A run of the same command and settings is continued where the command
-resumes, else refused. ``overwrite`` empties the directory of the earlier run first, so that no
-file of it stays beside the new results. An unfinished run that holds nothing to continue from (a
+files that git tracks (the project's committed results: never replaced), files of no run, a run
+of another command, and a run of the same command with other settings or from another version. A
+run of the same command and settings is continued where the command resumes, else refused.
+``overwrite`` empties the directory of the earlier run first, so that no file of it stays beside
+the new results. An unfinished run that holds nothing to continue from (a
 start that failed) is cleared without asking. Temporary files of interrupted atomic writes are
 deleted. ``check`` makes the same checks without changing anything, so that the command line can
 refuse an output directory before it imports JAX.
@@ -18,6 +19,7 @@ import errno
 import json
 import os
 import shutil
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -123,6 +125,15 @@ def _start(out: Path, command: str, settings: dict) -> bool:
     return False
 
 
+def _tracked(out: Path) -> bool:
+    """Whether git tracks a file in ``out`` (the project's committed results); False outside a repository."""
+    try:
+        listed = subprocess.run(["git", "-C", str(out), "ls-files", "--", "."], capture_output=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return listed.returncode == 0 and bool(listed.stdout.strip())
+
+
 def _holds(path: Path) -> bool:
     return path.is_file() or (path.is_dir() and any(path.iterdir()))
 
@@ -138,6 +149,8 @@ def _verdict(out: Path, option: str, command: str, settings, *, overwrite, resum
     _check_writable(out, shown, option)
     if not out.is_dir() or not any(out.iterdir()):
         return "start"
+    if _tracked(out):
+        raise RunDirError(f"{shown}: holds files that git tracks (committed results); pass --out to write elsewhere")
     marker = _marker(out)
     if marker is None:
         raise RunDirError(f"{shown}: holds files of no jaxquad run (no {MARKER}); choose another {option} or empty it")
