@@ -42,7 +42,7 @@ settle_time = 0.5
         (
             {"gains": {"se3": "g.toml"}, "controllers": ["pid"]},
             compare.CompareError,
-            r"^compare.gains = \{'se3': 'g.toml'\}: expected a table",
+            r"^compare.gains = \{se3 = 'g.toml'\}: expected a table",
         ),
         ({"sample": 3}, compare.CompareError, r"^compare.sample = 3: unknown key; accepted keys: controllers, "),
         (

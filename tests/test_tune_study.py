@@ -76,7 +76,7 @@ def test_a_study_without_tuned_gains_is_refused():
         tune_study.check(scenario.load())
     with pytest.raises(
         tune.TuneError,
-        match=r"^tune.bounds = \{'kp': \[1.0, 2.0\]\}: expected at least one tuned gain "
+        match=r"^tune.bounds = \{kp = \[1.0, 2.0\]\}: expected at least one tuned gain "
         r"of controller.kind = 'qabc_qasmc'; accepted: theta, eta, psi_hat0, gamma_m, ",
     ):
         tune_study.check(scenario.load(None, ["tune.bounds.kp=[1.0, 2.0]"]))

@@ -16,7 +16,7 @@ from jaxquad.config import laws
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config.files import OUTPUT_DIRS
 from jaxquad.config.keys import Key, check
-from jaxquad.config.shown import shown
+from jaxquad.config.shown import shown, shown_path
 
 __all__ = ["DEFAULTS", "CompareError", "RowDocument", "documents", "settings"]
 
@@ -71,9 +71,8 @@ def _check_lists(out: dict, names: dict) -> None:
     for i, stem in enumerate(stems):
         if stem in stems[:i]:
             raise CompareError(
-                f"{names['scenarios']} = {shown(scenarios)}: {shown(scenarios[stems.index(stem)])} and "
-                f"{shown(scenarios[i])} would share the rows, figures and studies named {shown(stem)}; expected "
-                "scenarios of distinct names"
+                f"{names['scenarios']}: {shown_path(scenarios[stems.index(stem)])} and {shown_path(scenarios[i])} "
+                f"would share the rows, figures and studies named {shown(stem)}; expected scenarios of distinct names"
             )
     gains = out["gains"]
     if not isinstance(gains, dict) or any(k not in kinds or not isinstance(v, str) for k, v in gains.items()):
