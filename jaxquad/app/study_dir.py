@@ -40,6 +40,7 @@ __all__ = [
     "ChunkFiles",
     "ProgressPrinter",
     "StudyDirError",
+    "checksum",
     "fingerprint",
     "finish",
     "identity",
@@ -116,8 +117,8 @@ def sample_setup(study: dict, index: int, dtype) -> Setup:
     return montecarlo.sample_setup(setup, dispersion.dispersions(doc, setup.gains), seed, index)
 
 
-def _checksum(columns: dict) -> str:
-    """SHA-256 of a chunk's columns: each name, dtype, shape and bytes, in name order."""
+def checksum(columns: dict) -> str:
+    """SHA-256 of a chunk's columns (or of any named arrays): each name, dtype, shape and bytes, in name order."""
     digest = hashlib.sha256()
     for name in sorted(columns):
         array = np.ascontiguousarray(columns[name])
@@ -152,7 +153,7 @@ class ChunkFiles:
             return None, "truncated or corrupt (not a chunk file)"
         if found["fingerprint"] != self.fingerprint:
             return None, f"from another study (fingerprint {found['fingerprint'][:12]}, not {self.fingerprint[:12]})"
-        if found["checksum"] != _checksum(columns) or "index" not in columns:
+        if found["checksum"] != checksum(columns) or "index" not in columns:
             return None, "corrupt (its contents do not match its checksum)"
         expected = np.arange(chunk * self.chunk_size, min((chunk + 1) * self.chunk_size, self.samples))
         if found["chunk"] != str(chunk) or not np.array_equal(columns["index"], expected):
@@ -170,7 +171,7 @@ class ChunkFiles:
 
     def save(self, chunk: int, columns: dict) -> None:
         if self.writer:
-            stamps = {"fingerprint": self.fingerprint, "chunk": str(chunk), "checksum": _checksum(columns)}
+            stamps = {"fingerprint": self.fingerprint, "chunk": str(chunk), "checksum": checksum(columns)}
             io.write_npz(self._path(chunk), {**columns, **{k: np.asarray(v) for k, v in stamps.items()}})
 
 

@@ -3,15 +3,17 @@
 ``jaxquad.config.tuning`` turns the scenario's ``[tune]`` sections into a typed Problem and
 Settings; ``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in ``out_dir``:
 
-* ``checkpoint.npz`` (NpzCheckpoints: rerunning with ``resume`` continues) and ``history.json``;
+* ``checkpoint.npz`` (NpzCheckpoints, with a checksum and the set-up's fingerprint: rerunning
+  with ``resume`` continues, or is refused, naming the file, when the checkpoint is not usable) and
+  ``history.json``;
 * ``gains.toml``: the tuned gains (the best validated iterate) as ``[controller.position]`` and
   ``[controller.attitude]`` tables, a scenario file of its own (``jaxquad simulate --config``) or an
   overlay of one (``jaxquad simulate --config FILE --gains gains.toml``);
 * ``validation/default_flown``, ``tuned_flown``, ``tuned_smooth``: Monte Carlo studies of the
   validation samples with the default and the tuned gains under the flown switching law, and with
   the tuned gains under the training law (not for a law without switching);
-* ``report.json``: the run's warnings (``tune_warnings``), those studies' mean metrics and the
-  tuned-to-default ratios;
+* ``report.json``: the run's warnings (``tune_warnings``: settings without effect, then the run's),
+  those studies' mean metrics and the tuned-to-default ratios;
 * ``loss.png``, ``gains.png``, ``envelopes.png`` (validation error envelopes before and after) and
   ``trajectory.png`` (the scenario's own run before and after).
 """
@@ -19,6 +21,7 @@ Settings; ``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in 
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import sys
 import zipfile
@@ -35,10 +38,11 @@ from jaxquad.app.run_dir import PROGRESS, settings_of
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
+from jaxquad.sim import xla_flags
 from jaxquad.studies import statistics
 from jaxquad.studies import tuning as tune
 
-__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of"]
+__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "fingerprint", "run", "setup_of"]
 
 CHECKPOINT = PROGRESS["tune"][0]  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
@@ -54,12 +58,28 @@ REPORTED = (
 )
 
 
+_AGAIN = "pass --overwrite to start again"
+_STAMPS = ("fingerprint", "checksum")  # what a checkpoint file holds beside its contents
+_CONTENTS = ("iteration", "history", "setup")  # and beside the leaves of the state
+
+
+def fingerprint(setup: dict) -> str:
+    """SHA-256 of a tuning set-up (``setup_of``)."""
+    return hashlib.sha256(json.dumps(setup, sort_keys=True).encode()).hexdigest()
+
+
 @dataclass(frozen=True)
 class NpzCheckpoints:
     """A tune.CheckpointStore of one atomic ``.npz`` file at ``path``: the iteration, every leaf of the
-    loop state (``leaf_0000`` …, in ``jax.tree.leaves`` order), the history as JSON and the
-    ``setup`` it belongs to (JSON: the whole tuning set-up, ``setup_of``; none by default). A checkpoint of
-    another set-up is refused (TuneError naming the keys that differ)."""
+    loop state (``leaf_0000`` …, in ``jax.tree.leaves`` order), the history as JSON, the ``setup`` it
+    belongs to (JSON: the whole tuning set-up, ``setup_of``; none by default), its ``fingerprint`` and
+    a ``checksum`` of all of them (``study_dir.checksum``), as a Monte Carlo chunk has.
+
+    ``load`` refuses (TuneError naming the file, what is wrong and what to do) a file that cannot be
+    read, that is not a checkpoint, whose contents do not match its checksum, that is of another
+    set-up (naming the keys that differ) or whose iteration, history and state do not fit together.
+    Unlike a chunk, which is one of many and is recomputed, a checkpoint is the whole run so far: it
+    is not replaced without the user's word (``--overwrite``)."""
 
     path: Path
     setup: dict = field(default_factory=dict)
@@ -70,42 +90,74 @@ class NpzCheckpoints:
         arrays["iteration"] = np.asarray(checkpoint.iteration)
         arrays["history"] = np.asarray(json.dumps(io.to_jsonable(checkpoint.history)))
         arrays["setup"] = np.asarray(json.dumps(self.setup, sort_keys=True))
+        arrays["fingerprint"] = np.asarray(fingerprint(self.setup))
+        arrays["checksum"] = np.asarray(study_dir.checksum(arrays))
         io.write_npz(self.path, arrays)
+
+    def check(self) -> None:
+        """TuneError where ``load`` would refuse the file there (as far as it can tell without the
+        loop's state: all but the number of state arrays); nothing when there is none."""
+        if Path(self.path).exists():
+            self._verified()
+
+    def _refused(self, problem: str) -> tune.TuneError:
+        return tune.TuneError(f"{self.path}: {problem}")
+
+    def _verified(self) -> dict:
+        """The arrays of the file but its checksum, verified: they match it, their fingerprint is
+        the set-up's, and their iteration is an integer no smaller than the history's length."""
+        try:
+            with np.load(self.path, allow_pickle=False) as data:
+                arrays = {name: data[name] for name in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            raise self._refused(f"the checkpoint cannot be read (truncated or corrupt); {_AGAIN}") from None
+        if any(key not in arrays for key in (*_STAMPS, *_CONTENTS)):
+            raise self._refused(f"not a tuning checkpoint (it holds no checksum or no set-up); {_AGAIN}")
+        if str(arrays.pop("checksum")) != study_dir.checksum(arrays):
+            raise self._refused(f"the checkpoint is corrupt (its contents do not match its checksum); {_AGAIN}")
+        if str(arrays["fingerprint"]) != fingerprint(self.setup):
+            changed = differences(json.loads(str(arrays["setup"])), self.setup)
+            raise self._refused(f"a checkpoint of another tuning set-up ({changed}); resume refused, {_AGAIN}")
+        iteration, history = arrays["iteration"], json.loads(str(arrays["history"]))
+        if iteration.shape != () or iteration.dtype.kind != "i" or not 0 <= len(history) <= int(iteration):
+            raise self._refused(
+                f"the checkpoint does not fit together (iteration {iteration.tolist()!r} after "
+                f"{len(history)} history records); {_AGAIN}"
+            )
+        return arrays
 
     def load(self, like: tune.LoopState) -> tune.Checkpoint | None:
         if not Path(self.path).exists():
             return None
-        try:
-            with np.load(self.path) as data:
-                arrays = {name: data[name] for name in data.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
-            raise tune.TuneError(
-                f"{self.path}: the checkpoint cannot be read (truncated or corrupt); pass --overwrite to start again"
-            ) from None
-        found = json.loads(str(arrays["setup"])) if "setup" in arrays else {}
-        changed = differences(found, self.setup)
-        if changed:
-            raise tune.TuneError(f"{self.path}: a checkpoint of another tuning set-up ({changed}); resume refused")
+        arrays = self._verified()
         leaves, structure = jax.tree.flatten(like)
+        saved = sum(name.startswith("leaf_") for name in arrays)
+        if saved != len(leaves):
+            raise self._refused(f"the checkpoint holds {saved} state arrays, not {len(leaves)}; {_AGAIN}")
+        iteration, history = int(arrays["iteration"]), json.loads(str(arrays["history"]))
         restored = [jnp.asarray(arrays[f"leaf_{i:04d}"], jnp.asarray(leaf).dtype) for i, leaf in enumerate(leaves)]
-        state = jax.tree.unflatten(structure, restored)
-        return tune.Checkpoint(int(arrays["iteration"]), state, json.loads(str(arrays["history"])))
+        return tune.Checkpoint(iteration, jax.tree.unflatten(structure, restored), history)
 
 
 def setup_of(doc: dict, dtype) -> dict:
     """The whole tuning set-up of a scenario in ``dtype`` (scenario, bounds, optimiser, objective,
-    samples: every key but the output locations), as a checkpoint records it."""
-    return json.loads(json.dumps(settings_of(doc, jnp.dtype(dtype).name)))
+    samples: every key but the output locations) and the XLA options this process runs with
+    (``sim.xla_flags``: they change the last bits), as a checkpoint records it."""
+    return json.loads(json.dumps({**settings_of(doc, jnp.dtype(dtype).name), "xla_flags": xla_flags.options()}))
 
 
-def check(doc: dict, dtype=jnp.float32, evaluate: bool = True) -> None:
+def check(doc: dict, dtype=jnp.float32, evaluate: bool = True, resume_from=None) -> None:
     """Raise ScenarioError or TuneError, naming the key, at the first ``[tune]`` setting that is not
-    accepted (``config.tuning.check``), and TooLargeError (``app.memory``) when the validation
-    studies' results (``evaluate``) would not fit in memory; nothing is compiled."""
+    accepted (``config.tuning.check``), TooLargeError (``app.memory``) when the validation studies'
+    results (``evaluate``) would not fit in memory, and TuneError when the checkpoint in the output
+    directory ``resume_from`` (a run to resume; None: none) is not usable (``NpzCheckpoints.check``);
+    nothing is compiled or written."""
     tune_config.check(doc)
     if evaluate:
         sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
         study_dir.resolved(tune_config.validation_document(doc), dtype, sized_by)
+    if resume_from is not None:
+        NpzCheckpoints(Path(resume_from) / CHECKPOINT, setup_of(doc, dtype)).check()
 
 
 def run(
@@ -113,13 +165,20 @@ def run(
 ) -> dict:
     """Tune the gains of a scenario (module docstring) and return the report (``report.json``).
 
-    Raises ScenarioError or TuneError, naming the key, before anything is compiled.
+    Raises ScenarioError or TuneError, naming the key (or the checkpoint file, ``resume``), before
+    anything is compiled. Prints on stderr, and reports, each setting given that has no effect
+    (``tune_warnings.unread``).
     """
     doc = copy.deepcopy(doc)
-    problem, settings = tune_config.problem(doc, dtype), tune_config.settings_of(doc)
     out_dir = Path(out_dir)
-    diagnosis = _diagnose(problem, settings, out_dir) if scenario_lib.values(doc, "tune")["diagnose"] else None
     checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, setup_of(doc, dtype))
+    if resume:
+        checkpoints.check()
+    problem, settings = tune_config.problem(doc, dtype), tune_config.settings_of(doc)
+    unread = tune_warnings.unread(doc)
+    for text in unread:
+        print(f"  warning: {text}", file=sys.stderr, flush=True)
+    diagnosis = _diagnose(problem, settings, out_dir) if scenario_lib.values(doc, "tune")["diagnose"] else None
     result = tune.tune(problem, settings, checkpoints=checkpoints, resume=resume, progress=progress)
     io.write_json(out_dir / "history.json", result.history)
     tables = tune_config.gains_tables(result.best.gains, doc)
@@ -128,7 +187,7 @@ def run(
         f"Gains tuned by `jaxquad tune` (iteration {result.best.iteration} of {settings.iterations}, the best "
         f"validated).\nTuned: {', '.join(tuned)}.\nUse: jaxquad simulate --config SCENARIO --gains gains.toml"
     )
-    warned = tune_warnings.warnings(result.history)
+    warned = [*unread, *tune_warnings.warnings(result.history)]
     io.write_toml(out_dir / "gains.toml", tables, "\n".join([header, *(f"Warning: {text}." for text in warned)]))
     report = {
         "warnings": warned,

@@ -1,10 +1,18 @@
-"""What a tuning run warns about: best validated gains that diverge on validation samples, and a
-gradient that has been zero for several iterations (the gains then do not move). ``jaxquad tune``
-prints them with its progress and writes them into report.json."""
+"""What a tuning run warns about: best validated gains that diverge on validation samples, a
+gradient that has been zero for several iterations (the gains then do not move), and settings the
+user gave that have no effect on this run (``unread``). ``jaxquad tune`` prints them with its
+progress and writes them into report.json."""
 
 from __future__ import annotations
 
-__all__ = ["ZERO_GRADIENT_ITERATIONS", "warnings"]
+import dataclasses
+import json
+
+from jaxquad.config import scenario as scenario_lib
+from jaxquad.config import tuning as tune_config
+from jaxquad.studies import tuning as tune
+
+__all__ = ["ZERO_GRADIENT_ITERATIONS", "unread", "warnings"]
 
 ZERO_GRADIENT_ITERATIONS = 3  # consecutive iterations of zero gradient that are warned about
 
@@ -36,6 +44,38 @@ def _zero_gradient(history: list) -> str | None:
         else:
             run = 0
     return None
+
+
+def unread(doc: dict) -> list:
+    """One line for each ``[tune]`` key that the scenario ``doc`` gives and the run does not read: a
+    setting of another method given a value other than its default (``tune.READS``, ``tune.unread``;
+    ``tune.diagnose`` reads ``learning_rate`` too), ``tune.switching`` for a law without switching
+    and ``tune.objective.alpha`` unless ``tune.objective.aggregate = "cvar"``."""
+    given, settings = doc.get("tune", {}), tune_config.settings_of(doc)
+    default = {f.name: f.default for f in dataclasses.fields(tune.Settings)}
+    diagnosed = ("learning_rate",) if scenario_lib.values(doc, "tune")["diagnose"] else ()
+    readers = lambda name: (
+        ", ".join(m for m in tune.METHODS if name in tune.READS[m])
+        + (", and the gradient methods with tune.starts > 1" if name in tune.SPREAD else "")
+    )
+    lines = [
+        f"tune.{name} = {json.dumps(given[name])} has no effect with tune.method = {json.dumps(settings.method)} "
+        f"(read by {readers(name)})"
+        for name in tune.unread(settings)
+        if name in given and given[name] != default[name] and name not in diagnosed
+    ]
+    if "switching" in given and tune_config.switching_laws(doc)[1] is None:
+        kind = scenario_lib.values(doc, "controller")["kind"]
+        lines.append(
+            f"tune.switching = {json.dumps(given['switching'])} has no effect with controller.kind = "
+            f"{json.dumps(kind)} (a law without switching)"
+        )
+    alpha = given.get("objective", {}).get("alpha")
+    if alpha is not None and scenario_lib.values(doc, "tune.objective")["aggregate"] != "cvar":
+        lines.append(
+            f'tune.objective.alpha = {json.dumps(alpha)} has no effect unless tune.objective.aggregate = "cvar"'
+        )
+    return lines
 
 
 def warnings(history: list) -> list:

@@ -70,7 +70,10 @@ def bounds_of(doc: dict, gains) -> tuple:
     bound the gains of several laws, so that one file tunes each with the same budget and
     objective); TuneError when none is."""
     given = _given_bounds(doc)
-    return tuple(tune.Bound(tune.resolve(gains, name), float(low), float(high)) for name, (low, high) in given.items())
+    return tuple(
+        tune.Bound(tune.resolve(gains, name), float(low), float(high), f"tune.bounds.{name}")
+        for name, (low, high) in given.items()
+    )
 
 
 def _given_bounds(doc: dict) -> dict:
@@ -105,14 +108,15 @@ def with_gains(doc: dict, tables: dict) -> dict:
 
 
 def _horizon_changes(doc: dict, duration: float, dt: float | None = None) -> dict:
-    """Integration and metrics settings of a run over ``duration`` (the metrics window and the
-    settling time are shortened to fit it)."""
+    """Integration and metrics settings of an unlogged run over ``duration`` (the metrics window and
+    the settling time are shortened to fit it)."""
     metrics = scenario_lib.values(doc, "metrics")
     changes = {
         "integration.duration": duration,
         "metrics.window": min(metrics["window"], duration),
         "metrics.settle_time": min(metrics["settle_time"], duration),
         "output.trajectory": False,
+        "output.figures": False,
     }
     if dt is not None:
         changes["integration.dt"] = dt
@@ -208,7 +212,7 @@ def check(doc: dict) -> None:
     training_document(doc)
     validation_document(doc)
     gains = scenario_lib.build(doc, jax.dtypes.canonicalize_dtype(jnp.float64)).gains
-    tune.check_bounds(gains, bounds_of(doc, gains), [f"tune.bounds.{name}" for name in given])
+    tune.check_bounds(gains, bounds_of(doc, gains))
 
 
 def problem(doc: dict, dtype=jnp.float32) -> tune.Problem:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import shlex
 import sys
 import time
@@ -18,8 +19,9 @@ def add_parser(sub) -> None:
     tn.add_argument("--config", type=path, action="append", default=None, help=CONFIG_HELP + "; with [tune] sections")
     add_set(tn, "--set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
     tn.add_argument("--out", type=path, default=None, help="output directory (default: tune.dir)")
-    tn.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
-    add_overwrite(tn)
+    again = tn.add_mutually_exclusive_group()  # one of the two: continue the earlier run or replace it
+    again.add_argument("--resume", action="store_true", help="continue from the checkpoint in the output directory")
+    add_overwrite(again)
     tn.add_argument("--x64", action="store_true", help="simulate in float64 (default float32)")
     tn.add_argument(
         "--no-evaluate", action="store_true", help="skip the final before/after validation studies and figures"
@@ -55,11 +57,14 @@ def _tune_printer(iterations: int, stream=sys.stderr):
         )
         if "validation" in record:
             val = record["validation"]
-            line += (
-                f"\n    validation: loss {val['loss']:.5g}  position RMS run {val['pos_rms']:.4g} m, "
-                f"final window {val['pos_rms_window']:.4g} m  peak rate {val['rate_peak']:.3g} rad/s  "
-                f"diverged {val['diverged']}"
-            )
+            if math.isnan(val["pos_rms"]):  # every sample diverged: no mean to show
+                errors = f"diverged at t = {val['diverge_time']:.3f} s (the first of all {val['diverged']} samples)"
+            else:
+                errors = (
+                    f"position RMS run {val['pos_rms']:.4g} m, final window {val['pos_rms_window']:.4g} m  "
+                    f"peak rate {val['rate_peak']:.3g} rad/s  diverged {val['diverged']}"
+                )
+            line += f"\n    validation: loss {val['loss']:.5g}  {errors}"
         history.append(record)
         for text in tune_warnings.warnings(history):
             if text not in warned:
@@ -120,14 +125,15 @@ def tune(args) -> int:
     dtype = jnp.float64 if args.x64 else jnp.float32
     out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
     try:
-        tune_study.check(doc, dtype, evaluate=not args.no_evaluate)
-        run_dir.prepare(out_dir, "--out", "tune", run_dir.settings_of(doc, jnp.dtype(dtype).name), **checks)
+        tune_study.check(doc, dtype, evaluate=not args.no_evaluate, resume_from=out_dir if args.resume else None)
+        settings = run_dir.settings_of(doc, jnp.dtype(dtype).name)
+        continuing = run_dir.prepare(out_dir, "--out", "tune", settings, **checks)
     except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
     iterations = scenario_lib.values(doc, "tune")["iterations"]
     print(
         f"jaxquad tune: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, into {out_dir}"
-        + (" (resuming)" if args.resume else ""),
+        + ((" (resuming)" if continuing else " (nothing to resume: starting)") if args.resume else ""),
         file=sys.stderr,
     )
     print("  compiling (the first iteration includes it) ...", file=sys.stderr)

@@ -27,12 +27,15 @@ from jaxquad.studies.tuning.objective import Objective, aggregate, barrier, chec
 from jaxquad.studies.tuning.optimizer import (
     GRADIENT_METHODS,
     METHODS,
+    READS,
+    SPREAD,
     Settings,
     StepPoint,
     check_settings,
     make_optimizer,
     phi_schedule,
     safeguard,
+    unread,
 )
 from jaxquad.studies.tuning.problem import Batch, Problem, check
 
@@ -40,7 +43,9 @@ __all__ = [
     "FORWARD_MAX",
     "GRADIENT_METHODS",
     "METHODS",
+    "READS",
     "SCAN",
+    "SPREAD",
     "Batch",
     "Bound",
     "Checkpoint",
@@ -72,4 +77,5 @@ __all__ = [
     "to_gains",
     "to_unconstrained",
     "tune",
+    "unread",
 ]

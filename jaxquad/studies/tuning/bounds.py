@@ -12,6 +12,7 @@ so every step of the optimiser gives admissible gains.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import jax
@@ -25,17 +26,24 @@ __all__ = ["Bound", "check_bounds", "resolve", "to_gains", "to_unconstrained"]
 
 @dataclass(frozen=True)
 class Bound:
-    """A tuned gain: its field ``path`` in the gains pytree (a tuple of field names) and its bounds
-    ``low < high`` in the gain's unit (``high`` may be inf)."""
+    """A tuned gain: its field ``path`` in the gains pytree (a tuple of field names, ``resolve``
+    gives it from a name) and its bounds ``low < high`` in the gain's unit (``high`` may be inf);
+    ``key`` is how the user named it, which the errors about it show (None: ``tune.bounds.<name>``)."""
 
     path: tuple
     low: float
     high: float
+    key: str | None = None
 
     @property
     def name(self) -> str:
         """The dotted path, e.g. ``"attitude.mu1"``: the key of this gain in ``params``."""
         return ".".join(self.path)
+
+    @property
+    def shown(self) -> str:
+        """The bound as its errors show it: ``key = [low, high]``."""
+        return f"{self.key or f'tune.bounds.{self.name}'} = [{self.low!r}, {self.high!r}]"
 
 
 def resolve(gains, name: str) -> tuple:
@@ -47,18 +55,38 @@ def resolve(gains, name: str) -> tuple:
         raise TuneError(f"tune.gains = {err}") from None
 
 
-def check_bounds(gains, bounds, keys=None) -> None:
-    """Raise TuneError unless every tuned gain starts strictly inside its bounds; ``keys`` are the
-    names under which the bounds are reported (default ``tune.bounds.<bound.name>``)."""
-    keys = keys or [f"tune.bounds.{bound.name}" for bound in bounds]
-    for bound, key in zip(bounds, keys, strict=True):
+def _number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def check_bounds(gains, bounds) -> None:
+    """Raise TuneError unless ``bounds`` is a non-empty sequence of Bound, each naming a gain of
+    ``gains`` (a leaf path), none twice, with numbers ``0 <= low < high`` around the gain's start."""
+    if not isinstance(bounds, (tuple, list)) or not bounds or not all(isinstance(b, Bound) for b in bounds):
+        raise TuneError(
+            f"tune.bounds = {bounds!r}: expected a non-empty tuple of Bound (the tuned gains: without one, "
+            "nothing is tuned)"
+        )
+    paths = [path for path, _ in gain_paths.leaves(gains)]
+    seen: dict = {}
+    for bound in bounds:
+        if not isinstance(bound.path, tuple) or bound.path not in paths:
+            raise TuneError(
+                f"Bound.path = {bound.path!r}: names no gain of this law; expected a tuple of field names "
+                f"(tune.resolve(gains, name) gives it), one of: {', '.join('.'.join(p) for p in paths)}"
+            )
+        if bound.path in seen:
+            raise TuneError(f"{bound.shown}: the gain is bounded twice (also {seen[bound.path].shown}); expected once")
+        seen[bound.path] = bound
+        if not (_number(bound.low) and _number(bound.high)):
+            raise TuneError(f"{bound.shown}: expected numbers 0 <= low < high")
         if not (0.0 <= bound.low < bound.high) or math.isnan(bound.high):
-            raise TuneError(f"{key} = [{bound.low!r}, {bound.high!r}]: expected 0 <= low < high")
+            raise TuneError(f"{bound.shown}: expected 0 <= low < high")
         for value in jax.tree.leaves(gain_paths.get(gains, bound.path)):
             value = float(value)
             if not bound.low < value < bound.high:
                 raise TuneError(
-                    f"{key} = [{bound.low!r}, {bound.high!r}]: the gain starts at {value!r}, outside; expected "
+                    f"{bound.shown}: the gain starts at {value!r}, outside; expected "
                     f"{bound.low!r} < value < {bound.high!r}"
                 )
 

@@ -2,8 +2,9 @@
 
 ``tune`` saves a Checkpoint every ``Settings.checkpoint_every`` iterations through a
 CheckpointStore it is given, and a resumed run loads it back; the store decides where and how it is
-kept (``jaxquad.app.tune_study`` keeps one atomic file), so that a resumed run ends with the same
-gains, bit for bit, as an uninterrupted one.
+kept (``jaxquad.app.tune_study`` keeps one atomic file, with a checksum and the fingerprint of the
+set-up it belongs to), so that a resumed run ends with the same gains, bit for bit, as an
+uninterrupted one, and refuses (TuneError) a checkpoint that is not that run's.
 """
 
 from __future__ import annotations
@@ -40,4 +41,6 @@ class CheckpointStore(Protocol):
         """Keep ``checkpoint``, replacing the one kept before (atomically: an interrupted save keeps the old one)."""
 
     def load(self, like: LoopState) -> Checkpoint | None:
-        """The checkpoint kept last, its state with the structure and dtypes of ``like``; None if there is none."""
+        """The checkpoint kept last, its state with the structure and dtypes of ``like``; None if there
+        is none; TuneError (one line naming where it is kept and what to do) where the one kept is not
+        usable: unreadable, not matching its checksum, of another set-up or not of ``like``'s structure."""

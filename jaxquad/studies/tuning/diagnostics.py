@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from jaxquad.studies.tuning.bounds import to_unconstrained
+from jaxquad.studies.tuning.bounds import check_bounds, to_unconstrained
 from jaxquad.studies.tuning.candidates import descent_direction, flat_loss, many, training_loss
 from jaxquad.studies.tuning.objective import sample_costs
 from jaxquad.studies.tuning.problem import Problem
@@ -73,7 +73,9 @@ def _cosine(a, b):
 
 def landscape(problem: Problem, steps) -> Landscape:
     """The line scan along −g/‖g‖ at ``steps`` (S,) and the per-sample gradients' spread at the
-    problem's starting gains over its training samples (module docstring)."""
+    problem's starting gains over its training samples (module docstring); TuneError, before
+    anything is compiled, where ``problem.bounds`` are not accepted (``bounds.check_bounds``)."""
+    check_bounds(problem.gains, problem.bounds)
     u0, unravel = ravel_pytree(to_unconstrained(problem.gains, problem.bounds))
     loss = flat_loss(training_loss(problem), unravel)
     plants, x0s = problem.train

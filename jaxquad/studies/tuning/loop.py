@@ -55,7 +55,8 @@ class TuningResult(NamedTuple):
     ``gradient``, and a method's own fields: ``grad_norm``, ``step_scale``, ``rejected`` when
     the safeguard took the last step back, ``best_so_far``, ``losses`` of every start), and
     ``iteration``, ``phi``, ``gains`` by name after its step (of the record's start), ``seconds``
-    since the start, and ``validation`` (the loss, ``start`` and ``mean_metrics``) where validated."""
+    since the start, and ``validation`` (the loss, ``start``, ``mean_metrics`` and ``diverge_time``,
+    the earliest divergence time [s] of a validation sample, None when none diverged) where validated."""
 
     final: Iterate
     best: Iterate
@@ -100,7 +101,9 @@ def _training_gains(problem: Problem, settings: Settings, iteration: int, dtype)
 
 def _validate(problem: Problem, evaluate: Callable, state: LoopState, history: list):
     """``(best (n,), validation record)`` after scoring every start of ``state.params`` on the
-    validation samples in one call; the record is the best start's."""
+    validation samples in one call; the record is the best start's: its loss, ``start``,
+    ``mean_metrics`` and ``diverge_time``, the earliest divergence time [s] of its diverged
+    samples (None when none diverged)."""
     assert problem.validation is not None  # called only with validation
     values, metrics = evaluate(state.params, problem.gains, problem.validation.plants, problem.validation.x0s)
     values = np.asarray(values, np.float64)
@@ -108,7 +111,9 @@ def _validate(problem: Problem, evaluate: Callable, state: LoopState, history: l
     losses = [r["validation"]["loss"] for r in history if "validation" in r]
     best = state.params[k] if values[k] < min(losses, default=math.inf) else state.best
     chosen = jax.tree.map(lambda leaf: leaf[k], metrics)
-    return best, {"loss": float(values[k]), "start": k, **mean_metrics(chosen)}
+    diverged = np.asarray(chosen.diverged, bool)
+    first = float(np.min(np.asarray(chosen.diverge_time)[diverged])) if diverged.any() else None
+    return best, {"loss": float(values[k]), "start": k, **mean_metrics(chosen), "diverge_time": first}
 
 
 def _due(iteration: int, every: int, settings: Settings) -> bool:

@@ -8,7 +8,7 @@ diverge, halving the step size.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 import jax
@@ -20,17 +20,35 @@ from jaxquad.studies.tuning.errors import TuneError
 __all__ = [
     "GRADIENT_METHODS",
     "METHODS",
+    "READS",
+    "SPREAD",
     "Settings",
     "StepPoint",
     "check_settings",
     "make_optimizer",
     "phi_schedule",
     "safeguard",
+    "unread",
 ]
 
 # The tuning methods (``Settings.method``); the first three step along gradients.
 GRADIENT_METHODS = ("adam", "lbfgs", "line_search")
 METHODS = (*GRADIENT_METHODS, "cmaes", "random", "hybrid")
+# The Settings each method reads beside the loop's own (``iterations``, ``validate_every``,
+# ``checkpoint_every``, ``phi_start``), and those that a gradient method's extra starts read (starts > 1).
+READS = {
+    "adam": ("learning_rate", "final_fraction", "clip_norm", "gradient", "safeguard", "starts"),
+    "line_search": ("learning_rate", "gradient", "gradient_samples", "candidates", "starts"),
+    "lbfgs": ("learning_rate", "gradient", "candidates", "starts"),
+    "cmaes": ("population", "seed", "sigma", "starts"),
+    "random": ("population", "seed", "starts"),
+    "hybrid": (
+        *("population", "seed", "sigma", "cmaes_fraction"),
+        *("learning_rate", "gradient", "gradient_samples", "candidates", "starts"),
+    ),
+}
+SPREAD = ("seed", "sigma")
+_LOOP = ("method", "iterations", "validate_every", "checkpoint_every", "phi_start")
 
 
 @dataclass(frozen=True)
@@ -112,6 +130,12 @@ def check_settings(settings: Settings) -> None:
     for name, ok, accepted in checks:
         if not ok:
             raise TuneError(f"tune.{name} = {getattr(settings, name)!r}: expected {accepted}")
+
+
+def unread(settings: Settings) -> tuple:
+    """The names of the Settings fields that ``settings.method`` does not read (``READS``)."""
+    reads = READS[settings.method] + (SPREAD if settings.starts > 1 else ())
+    return tuple(f.name for f in fields(Settings) if f.name not in (*_LOOP, *reads))
 
 
 def _count(value, low: int = 1) -> bool:
