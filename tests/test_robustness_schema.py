@@ -511,3 +511,17 @@ def test_a_comparison_refuses_rows_that_would_share_their_names(tmp_path, capsys
     (tmp_path / "paper.toml").write_text("name = 'mine'\n")
     args = [a.format(tmp_path) for a in args]
     _refused(capsys, tmp_path, line.format(tmp_path), "compare", "--samples", "2", *args)
+
+
+# Output keys that another key would make ineffective ----------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "trajectory, figures, logged", [(True, True, True), (False, True, True), (True, False, True), (False, False, False)]
+)
+def test_the_figures_are_drawn_without_a_trajectory_file(trajectory, figures, logged):
+    """``output.figures = true`` with ``output.trajectory = false`` logs the run for the figures (it
+    was silently not drawn); only both false leave the run unlogged."""
+    overrides = [f"output.trajectory={str(trajectory).lower()}", f"output.figures={str(figures).lower()}"]
+    config = scenario.build(scenario.load(overrides=overrides)).config
+    assert config.log_every == (scenario.values(scenario.load(), "output")["log_every"] if logged else 0)

@@ -156,7 +156,7 @@ def _sim_config(doc: dict) -> SimConfig:
         control_substeps=int(round(integ["control_dt"] / integ["dt"])) if sampled else 1,
         delay_steps=int(round(integ["delay"] / integ["control_dt"])) if sampled else 0,
         mixer_smoothing=values(doc, "vehicle.rotors").get("smoothing", SimConfig.mixer_smoothing),
-        log_every=out["log_every"] if out["trajectory"] else 0,
+        log_every=out["log_every"] if out["trajectory"] or out["figures"] else 0,  # the figures draw the records
         metrics_window=met["window"],
         settle_time=met["settle_time"],
         max_position_error=div["max_position_error"],
