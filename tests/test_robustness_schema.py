@@ -457,6 +457,7 @@ def test_a_float_that_overflows_in_a_file_is_named_with_the_file(tmp_path, capsy
         "paper",
         "it's",
         'a "b"\n\tc\\ \x00 \x7f é',
+        "line\u2028separator\x85",
         datetime.datetime(1979, 5, 27, 7, 32, tzinfo=datetime.UTC),
         datetime.datetime(1979, 5, 27, 7, 32, 0, 999999),
         datetime.date(1979, 5, 27),
@@ -467,6 +468,16 @@ def test_a_float_that_overflows_in_a_file_is_named_with_the_file(tmp_path, capsy
 )
 def test_shown_is_the_toml_of_the_value(value):
     assert tomllib.loads(f"v = {shown(value)}")["v"] == value
+
+
+def test_a_string_with_a_line_break_is_refused_in_one_line():
+    """Every character that ends a line for ``str.splitlines`` is escaped in the message and refused in a string key."""
+    for text in ("a\nb", "a\rb", "a\x1eb", "a\x85b", "a\u2028b", "a\u2029b"):
+        with pytest.raises(scenario.ScenarioError) as info:
+            scenario.validate({**scenario.load(), "name": text})
+        message = str(info.value)
+        assert message.splitlines() == [message] and message.startswith(f"name = {shown(text)}: expected a string")
+        assert tomllib.loads(f"v = {shown(text)}")["v"] == text
 
 
 def test_shown_is_an_excerpt_of_a_large_value():

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from jaxquad.config.shown import PATH_MAX, shown
+from jaxquad.config.shown import CONTROL, PATH_MAX, shown
 from jaxquad.studies.seeds import SEED_MAX
 
 __all__ = [
@@ -34,7 +34,6 @@ __all__ = [
 INF = math.inf
 MAX_STRING = PATH_MAX  # characters of a string key (a path, at most)
 MAX_ITEMS = 10_000  # numbers of a list key
-_CONTROL = frozenset(map(chr, [*range(0x20), 0x7F]))
 
 _NUMBERS = {
     "float": "a finite number",
@@ -147,7 +146,7 @@ def check(name: str, value, key: Key) -> None:
         if value not in key.choices:
             fail(name, value, key)
     elif key.type == "str":
-        if not isinstance(value, str) or len(value) > key.longest() or not _CONTROL.isdisjoint(value):
+        if not isinstance(value, str) or len(value) > key.longest() or CONTROL.search(value):
             fail(name, value, key)
     elif key.type == "bool":
         if not isinstance(value, bool):

@@ -16,21 +16,24 @@ import math
 import numbers
 import re
 
-__all__ = ["EXCERPT", "PATH_MAX", "shown", "shown_path"]
+__all__ = ["CONTROL", "EXCERPT", "PATH_MAX", "shown", "shown_path"]
 
 EXCERPT = 60  # characters of a value that a message shows at most (before its "… (N items)")
 PATH_MAX = 4096  # characters of a path, which a message shows whole
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-_LITERAL = re.compile(r"[^'\x00-\x1f\x7f]*")
+# Control characters (C0, DEL, C1) and the separators that end a line for str.splitlines.
+CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+_UNESCAPED_BY_JSON = re.compile("[\x7f-\x9f\u2028\u2029]")
 
 
 def _string(text: str, limit: int = EXCERPT) -> str:
     if len(text) > limit:
-        return _string(text[:limit]) + f"… ({len(text)} characters)"
-    if _LITERAL.fullmatch(text):
+        return _string(text[:limit], limit) + f"… ({len(text)} characters)"
+    if "'" not in text and not CONTROL.search(text):
         return f"'{text}'"
-    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")  # a TOML basic string
+    basic = json.dumps(text, ensure_ascii=False)  # a JSON string is a TOML basic string, once these are escaped
+    return _UNESCAPED_BY_JSON.sub(lambda match: f"\\u{ord(match.group()):04x}", basic)
 
 
 def _number(value) -> str:
