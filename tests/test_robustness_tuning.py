@@ -326,13 +326,20 @@ def test_a_validation_where_every_sample_diverges_says_when_and_unread_settings_
         ),
         (
             ["controller.kind='se3'", "tune.bounds.k_x=[0.1, 50.0]", "tune.switching='tanh'"],
-            ['tune.switching = "tanh" has no effect with controller.kind = "se3" (a law without switching)'],
+            [
+                'tune.bounds.mu1 = [1.0, 50.0] has no effect with controller.kind = "se3" (a gain of another law)',
+                'tune.switching = "tanh" has no effect with controller.kind = "se3" (a law without switching)',
+            ],
         ),
         (
             ["tune.objective.alpha=0.5"],
             ['tune.objective.alpha = 0.5 has no effect unless tune.objective.aggregate = "cvar"'],
         ),
         (["tune.objective.alpha=0.5", "tune.objective.aggregate='cvar'"], []),
+        (
+            ["tune.bounds.k_x=[0.1, 50.0]"],
+            ['tune.bounds.k_x = [0.1, 50.0] has no effect with controller.kind = "qabc_qasmc" (a gain of another law)'],
+        ),
     ],
 )
 def test_settings_the_run_does_not_read_are_named(overrides, expected):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
+from jaxquad.config import laws
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
 from jaxquad.studies import tuning as tune
@@ -49,8 +50,9 @@ def _zero_gradient(history: list) -> str | None:
 def unread(doc: dict) -> list:
     """One line for each ``[tune]`` key that the scenario ``doc`` gives and the run does not read: a
     setting of another method given a value other than its default (``tune.READS``, ``tune.unread``;
-    ``tune.diagnose`` reads ``learning_rate`` too), ``tune.switching`` for a law without switching
-    and ``tune.objective.alpha`` unless ``tune.objective.aggregate = "cvar"``."""
+    ``tune.diagnose`` reads ``learning_rate`` too), ``tune.switching`` for a law without switching,
+    ``tune.objective.alpha`` unless ``tune.objective.aggregate = "cvar"`` and a bound of a gain of
+    another law than ``controller.kind`` (a study may bound several laws' gains)."""
     given, settings = doc.get("tune", {}), tune_config.settings_of(doc)
     default = {f.name: f.default for f in dataclasses.fields(tune.Settings)}
     diagnosed = ("learning_rate",) if scenario_lib.values(doc, "tune")["diagnose"] else ()
@@ -64,8 +66,14 @@ def unread(doc: dict) -> list:
         for name in tune.unread(settings)
         if name in given and given[name] != default[name] and name not in diagnosed
     ]
+    kind = scenario_lib.values(doc, "controller")["kind"]
+    lines += [
+        f"tune.bounds.{name} = {json.dumps(value)} has no effect with controller.kind = {json.dumps(kind)} "
+        "(a gain of another law)"
+        for name, value in given.get("bounds", {}).items()
+        if name not in laws.tunable(kind)
+    ]
     if "switching" in given and tune_config.switching_laws(doc)[1] is None:
-        kind = scenario_lib.values(doc, "controller")["kind"]
         lines.append(
             f"tune.switching = {json.dumps(given['switching'])} has no effect with controller.kind = "
             f"{json.dumps(kind)} (a law without switching)"
