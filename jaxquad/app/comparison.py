@@ -71,14 +71,10 @@ def _row(entry: compare_config.RowDocument, resolved: tuple, dtype, out_dir: Pat
 def _figures(trajectories: dict, out_dir: Path) -> None:
     for name, runs in trajectories.items():
         stem = Path(name).stem
-        plotting.save_figure(
-            plotting.comparison_errors_figure(runs, title=f"{stem}: own run"), out_dir / f"errors_{stem}.png"
-        )
+        plotting.save_figure(plotting.comparison_errors_figure(runs, title=stem), out_dir / f"errors_{stem}.png")
         if {"euler_fts", "qabc_qasmc"} <= set(runs):
             plotting.save_figure(
-                plotting.euler_quaternion_figure(
-                    runs["euler_fts"], runs["qabc_qasmc"], title=f"{stem}: Euler-angle design against quaternion design"
-                ),
+                plotting.euler_quaternion_figure(runs["euler_fts"], runs["qabc_qasmc"], title=stem),
                 out_dir / f"fig7_{stem}.png",
             )
 

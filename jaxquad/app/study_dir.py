@@ -284,7 +284,7 @@ def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures
     extra = {"scenario": name} if store is None else {"scenario": name, "fingerprint": store.fingerprint}
     study = study._replace(summary=io.available(io.to_jsonable({**extra, **study.summary})))
     if store is not None and store.writer:
-        _write_outputs(store.out_dir, study, f"({name}, N = {len(study.columns['index'])})", figures)
+        _write_outputs(store.out_dir, study, name, figures)
     return study
 
 

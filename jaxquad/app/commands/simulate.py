@@ -151,7 +151,7 @@ def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
             io.write_npz(out_dir / "trajectory.npz", traj)
             written.append(out_dir / "trajectory.npz")
         if doc.get("output", {}).get("figures", True):
-            written += plotting.save_simulation_figures(traj, out_dir, f"({name})")
+            written += plotting.save_simulation_figures(traj, out_dir, name)
     return written
 
 
