@@ -156,7 +156,7 @@ def test_a_study_where_every_sample_diverges_says_so_and_draws_its_figures_witho
         )
     assert code == 0, lines
     assert [str(w.message) for w in caught] == []
-    assert lines[0].endswith(f"into {folder}; 3 samples in chunks of 3 (not 8: more than the samples need)")
+    assert lines[0].endswith(f"into {folder}; 3 samples in one chunk of 3 (not 8: more than the samples need)")
     assert "samples 3, diverged 3 (100.00 %" in out
     assert out.splitlines()[-1] == "  worst by pos_rms_window: none (all diverged)"
     assert {"envelopes.png", "worst.png", "metrics.png"} <= {p.name for p in folder.iterdir()}

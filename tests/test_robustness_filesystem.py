@@ -128,10 +128,13 @@ def _stopped_after_the_first_chunk(folder: Path, lines: list, reason: str, remed
 
 
 def _resumed_to(folder: Path, whole: Path, capsys) -> None:
-    """Resumed, the study in ``folder`` loads its first chunk and ends bitwise the uninterrupted one."""
+    """Resumed, the study in ``folder`` keeps its first chunk file (loaded, not written again) and ends
+    bitwise the uninterrupted one."""
+    first = folder / "chunks" / "chunk_000000.npz"
+    kept = (first.stat().st_ino, first.stat().st_mtime_ns)
     code, lines = _main(capsys, "montecarlo", *STUDY, "--out", folder)
     assert code == 0, lines
-    assert "  chunk 1/3  2/6 samples  (loaded from an earlier run)" in lines
+    assert (first.stat().st_ino, first.stat().st_mtime_ns) == kept
     for name in ("summary.json", "samples.csv"):
         assert (folder / name).read_bytes() == (whole / name).read_bytes(), name
     got, expected = _npz(folder / "samples.npz"), _npz(whole / "samples.npz")

@@ -75,12 +75,14 @@ def _as_typed(err, args) -> str:
 
 
 def _chunking(resolved: dict, asked: dict) -> str:
-    """``N samples in chunks of C`` of the resolved ``[montecarlo]`` values, saying where the chunk
-    size ``asked`` for was more than the samples need (``montecarlo.chunk_size_for``)."""
-    text = f"{resolved['samples']} samples in chunks of {resolved['chunk_size']}"
-    if asked["chunk_size"] != resolved["chunk_size"]:
-        text += f" (not {asked['chunk_size']}: more than the samples need)"
-    return text
+    """Where the chunk size ``asked`` for is more than the samples need (``montecarlo.chunk_size_for``),
+    ``; N samples in one chunk of C`` with the resolved ``[montecarlo]`` values; else nothing."""
+    if asked["chunk_size"] == resolved["chunk_size"]:
+        return ""
+    return (
+        f"; {resolved['samples']} samples in one chunk of {resolved['chunk_size']} "
+        f"(not {asked['chunk_size']}: more than the samples need)"
+    )
 
 
 def _processes_error(args) -> str | None:
@@ -258,7 +260,7 @@ def montecarlo(args) -> int:
     print(
         f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
-        f"{jax.process_count()}, into {out_dir}; {_chunking(resolved, scenario_lib.values(doc, 'montecarlo'))}",
+        f"{jax.process_count()}, into {out_dir}{_chunking(resolved, scenario_lib.values(doc, 'montecarlo'))}",
         file=sys.stderr,
     )
     tic = time.perf_counter()
