@@ -6,6 +6,7 @@ from pathlib import Path
 
 import jax
 import pytest
+from hypothesis import settings
 
 from jaxquad.sim import xla_flags
 
@@ -17,6 +18,11 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
+# Property-based tests (tests/test_fuzz_schema.py): a fixed, derandomized set of examples in CI; the
+# long run (HYPOTHESIS_PROFILE=long) draws 20 times as many at random. No example database is written.
+settings.register_profile("ci", max_examples=200, derandomize=True, database=None)
+settings.register_profile("long", max_examples=20 * 200, database=None, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 # The modules (or classes) that take minutes, started first so that the two workers of pytest-xdist's

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -116,7 +117,9 @@ def fail(name: str, value, key: Key):
 def _check_number(name: str, value, key: Key, shown) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         fail(name, shown, key)
-    if math.isnan(value) or (math.isinf(value) and not (key.allow_inf and value > 0)):
+    if isinstance(value, int) and abs(value) > sys.float_info.max:  # no 64-bit float holds it (10**400)
+        fail(name, shown, key)
+    if isinstance(value, float) and (math.isnan(value) or (math.isinf(value) and not (key.allow_inf and value > 0))):
         fail(name, shown, key)
     if key.low is not None and (value <= key.low if key.open_low else value < key.low):
         fail(name, shown, key)

@@ -71,7 +71,7 @@ def _check_tables(doc: dict) -> None:
         if not isinstance(node, dict):
             raise ScenarioError(f"{path} = {shown(node)}: expected a table")
         kind = node.get("kind", KIND_DEFAULTS.get(path))
-        if kind not in kinds:
+        if not isinstance(kind, str) or kind not in kinds:  # a table or an array as kind is unhashable
             raise ScenarioError(f"{path}.kind = {shown(kind)}: expected one of {', '.join(shown(k) for k in kinds)}")
         _check_section(doc, path, kinds[kind])
 
