@@ -536,3 +536,29 @@ def test_the_figures_are_drawn_without_a_trajectory_file(trajectory, figures, lo
     overrides = [f"output.trajectory={str(trajectory).lower()}", f"output.figures={str(figures).lower()}"]
     config = scenario.build(scenario.load(overrides=overrides)).config
     assert config.log_every == (scenario.values(scenario.load(), "output")["log_every"] if logged else 0)
+
+
+def test_a_key_is_shown_as_toml_writes_it(tmp_path, capsys):
+    """A key with a line break or a space is quoted in the message (``vehicle."ma\\rss"``), as in TOML."""
+    path = tmp_path / "keys.toml"
+    path.write_text('[vehicle]\n"ma\\rss" = 1\n')
+    _refused(
+        capsys,
+        tmp_path,
+        'vehicle."ma\\rss" = 1: unknown key; accepted keys here: gravity, inertia, mass, max_thrust, max_torque, '
+        "rotors",
+        "simulate",
+        "--config",
+        path,
+    )
+    path.write_text('[controller.attitude]\n"mu 1" = 1.0\n')
+    _refused(
+        capsys,
+        tmp_path,
+        f"controller.attitude.'mu 1' = 1.0 (in --gains '{path}'): not a gain; the gains of [controller.attitude] are "
+        "gamma1, mu1, lambda, Lambda_hat0, eps, phi, c1, c2",
+        "simulate",
+        *SETS,
+        "--gains",
+        path,
+    )

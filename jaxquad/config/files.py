@@ -23,7 +23,7 @@ from importlib import resources
 from jaxquad.config import limits
 from jaxquad.config.gain_keys import LAW_SECTIONS, file_keys
 from jaxquad.config.keys import ScenarioError
-from jaxquad.config.shown import shown, shown_path
+from jaxquad.config.shown import shown, shown_key, shown_path
 
 __all__ = [
     "KIND_IS_A_KEY",
@@ -204,15 +204,15 @@ def _check_gains(gains: dict, doc: dict, file) -> None:
     not_a_gain = f"not a gain; a gains file holds only {of_sections}"
     for name, value in gains.items():
         if name != "controller" or not isinstance(value, dict):
-            raise ScenarioError(f"{name} = {shown(value)} (in {given_as}): {not_a_gain}")
-    given = {f"controller.{name}": table for name, table in gains.get("controller", {}).items()}
+            raise ScenarioError(f"{shown_key(name)} = {shown(value)} (in {given_as}): {not_a_gain}")
+    given = {f"controller.{shown_key(name)}": table for name, table in gains.get("controller", {}).items()}
     for path, table in given.items():
         if path not in sections or not isinstance(table, dict):
             raise ScenarioError(f"{path} = {shown(table)} (in {given_as}): {not_a_gain}")
         for key, value in table.items():
             if key not in file_keys(path):
                 raise ScenarioError(
-                    f"{path}.{key} = {shown(value)} (in {given_as}): not a gain; the gains of [{path}] are "
+                    f"{path}.{shown_key(key)} = {shown(value)} (in {given_as}): not a gain; the gains of [{path}] are "
                     f"{', '.join(file_keys(path))}"
                 )
     given = {path: table for path, table in given.items() if table}
@@ -223,8 +223,8 @@ def _check_gains(gains: dict, doc: dict, file) -> None:
         if kind in LAW_SECTIONS and path not in LAW_SECTIONS[kind]:  # a kind that is none: the schema's error
             key, value = next(iter(table.items()))
             raise ScenarioError(
-                f"{path}.{key} = {shown(value)} (in {given_as}): controller.kind = {shown(kind)} has no such "
-                f"gain; its gains are in {', '.join(LAW_SECTIONS[kind])}"
+                f"{path}.{shown_key(key)} = {shown(value)} (in {given_as}): controller.kind = {shown(kind)} has "
+                f"no such gain; its gains are in {', '.join(LAW_SECTIONS[kind])}"
             )
 
 

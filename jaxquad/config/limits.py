@@ -18,7 +18,7 @@ import tomllib
 
 from jaxquad.config.keys import MAX_ITEMS, MAX_STRING, Key, ScenarioError
 from jaxquad.config.keys import check as check_key
-from jaxquad.config.shown import EXCERPT, shown
+from jaxquad.config.shown import EXCERPT, shown, shown_key
 
 __all__ = [
     "ARRAY",
@@ -88,7 +88,7 @@ def _check_keys(table: dict, path: str, where: str) -> None:
         if len(key) > KEY_LENGTH:
             inside = excerpt(path) + "." if path else ""
             raise ScenarioError(
-                f"{inside}{shown(key)} ({where}): a key of {len(key)} characters; expected at most {KEY_LENGTH}"
+                f"{inside}{shown_key(key)} ({where}): a key of {len(key)} characters; expected at most {KEY_LENGTH}"
             )
 
 
@@ -96,7 +96,7 @@ def check(doc: dict, where: str) -> None:
     """ScenarioError at the first value of ``doc`` (a parsed file or override) beyond the limits (module
     docstring); ``where`` names its origin (``in --config 'a.toml'``). Walks without recursion."""
     _check_keys(doc, "", where)
-    stack: list = [(key, value, 1) for key, value in reversed(doc.items())]
+    stack: list = [(shown_key(key), value, 1) for key, value in reversed(doc.items())]
     while stack:
         path, value, depth = stack.pop()
         if depth > DEPTH:
@@ -117,7 +117,7 @@ def check(doc: dict, where: str) -> None:
                 raise ScenarioError(f"{path} = {shown(value)} ({where}): expected an array of at most {ARRAY} items")
             stack += [(f"{path}[{i}]", item, depth + 1) for i, item in reversed(list(enumerate(value)))]
         if isinstance(value, dict):
-            stack += [(f"{path}.{key}", item, depth + 1) for key, item in reversed(value.items())]
+            stack += [(f"{path}.{shown_key(key)}", item, depth + 1) for key, item in reversed(value.items())]
             _check_keys(value, path, where)
 
 

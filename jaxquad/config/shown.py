@@ -3,9 +3,10 @@
 ``shown(True)`` is ``true``, ``shown(datetime(1979, 5, 27, 7, 32))`` is ``1979-05-27T07:32:00``,
 ``shown(math.inf)`` is ``inf``, a string is a TOML literal string (``'paper'``) or, where it holds a
 quote or a control character, a basic one; tables are inline tables. A value whose text would exceed
-``EXCERPT`` characters is cut there and ends with ``… (N items)`` or ``… (N characters)``, so that a
-10-million-element array or a 50 MB string gives a message of one short line. This module imports
-nothing of JAX.
+``EXCERPT`` characters is cut there and ends with ``… (N items)`` or ``… (N characters)``, tables and
+arrays more than ``NESTING`` deep are ``{… (N items)}``, and no text exceeds ``LONGEST``, so that a
+10-million-element array, a 50 MB string or 2000 nested tables give a message of one short line.
+This module imports nothing of JAX.
 """
 
 from __future__ import annotations
@@ -16,9 +17,11 @@ import math
 import numbers
 import re
 
-__all__ = ["CONTROL", "EXCERPT", "PATH_MAX", "shown", "shown_path"]
+__all__ = ["CONTROL", "EXCERPT", "LONGEST", "NESTING", "PATH_MAX", "shown", "shown_key", "shown_path"]
 
 EXCERPT = 60  # characters of a value that a message shows at most (before its "… (N items)")
+NESTING = 3  # tables and arrays shown one inside the other; deeper ones are "{… (N items)}"
+LONGEST = 3 * EXCERPT  # characters of any value's text
 PATH_MAX = 4096  # characters of a path, which a message shows whole
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
@@ -60,9 +63,7 @@ def _items(pieces, count: int, opening: str, closing: str) -> str:
     return opening + ", ".join(out) + closing
 
 
-def shown(value) -> str:
-    """``value`` (a number, string, boolean, date or time, or lists and tables of them) in TOML syntax,
-    at most about EXCERPT characters (module docstring)."""
+def _shown(value, depth: int) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, numbers.Integral):
@@ -75,11 +76,29 @@ def shown(value) -> str:
         text = value.isoformat()
         return text[:-6] + "Z" if text.endswith("+00:00") else text
     if isinstance(value, (list, tuple)):
-        return _items((shown(item) for item in value), len(value), "[", "]")
+        if depth == NESTING and value:
+            return f"[… ({len(value)} items)]"
+        return _items((_shown(item, depth + 1) for item in value), len(value), "[", "]")
     if isinstance(value, dict):
-        pairs = (f"{k if _BARE_KEY.fullmatch(str(k)) else _string(str(k))} = {shown(v)}" for k, v in value.items())
+        if depth == NESTING and value:
+            return f"{{… ({len(value)} items)}}"
+        pairs = (f"{shown_key(k)} = {_shown(v, depth + 1)}" for k, v in value.items())
         return _items(pairs, len(value), "{", "}")
     return _string(str(value))
+
+
+def shown_key(key) -> str:
+    """One key of a table as TOML writes it: bare (``mass``), else quoted (``"a\\rb"``), cut to EXCERPT."""
+    text = str(key)
+    return text if len(text) <= EXCERPT and _BARE_KEY.fullmatch(text) else _string(text)
+
+
+def shown(value) -> str:
+    """``value`` (a number, string, boolean, date or time, or lists and tables of them) in TOML syntax,
+    at most LONGEST characters: about EXCERPT of each table or array, NESTING of them deep (module
+    docstring)."""
+    text = _shown(value, 0)
+    return text if len(text) <= LONGEST else text[:LONGEST] + "…"
 
 
 def shown_path(path) -> str:

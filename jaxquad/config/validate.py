@@ -14,7 +14,7 @@ import numpy as np
 from jaxquad.config.keys import ScenarioError, check
 from jaxquad.config.lookup import section, values
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS
-from jaxquad.config.shown import shown
+from jaxquad.config.shown import shown, shown_key
 
 __all__ = ["MAX_STEPS", "validate"]
 
@@ -38,7 +38,7 @@ def _check_section(doc: dict, path: str, keys: dict) -> None:
     allowed = set(keys) | ({"kind"} if path in KINDED else set())
     nested = _nested(path)
     for name, value in node.items():
-        full = f"{path}.{name}" if path else name
+        full = f"{path}.{shown_key(name)}" if path else shown_key(name)
         if name in nested:
             continue
         if name not in allowed:
