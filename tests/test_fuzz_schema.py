@@ -22,6 +22,8 @@ default). The long run draws 20 times as many at random:
 import copy
 import json
 import math
+import re
+import tomllib
 
 import jax.numpy as jnp
 import pytest
@@ -33,7 +35,7 @@ from jaxquad.app.commands import simulate
 from jaxquad.config import files, scenario
 from jaxquad.config.schema import KINDED, SECTIONS
 
-BUILT_SHARE = 4  # the build property draws 1/BUILT_SHARE of the examples: a build takes ~30 ms
+BUILT_SHARE = 2  # the build property draws 1/BUILT_SHARE of the examples (a build in two dtypes: ~60 ms)
 
 # Every key of the schema: (section, kind or None, name, Key).
 LEAVES = [(path, None, name, key) for path, keys in SECTIONS.items() for name, key in keys.items()] + [
@@ -269,9 +271,31 @@ def _put(path: str, name: str, value) -> dict:
     return _at(path, {name: value}) if path else {name: value}
 
 
+# The sections and kinds with keys: (section, kind or None), each with its keys.
+TABLE_KEYS = {
+    **{(path, None): keys for path, keys in SECTIONS.items() if keys},
+    **{(path, kind): keys for path, kinds in KINDED.items() for kind, keys in kinds.items() if keys},
+}
+
+
+@st.composite
+def _section_update(draw, valid_only: bool):
+    """Several keys of one section (or kind) given at once, so that the relations between them are
+    tried (steps that divide the run, rotors that lift the vehicle, bounds in order)."""
+    path, kind = draw(st.sampled_from(sorted(TABLE_KEYS, key=str)))
+    keys = TABLE_KEYS[path, kind]
+    names = draw(st.lists(st.sampled_from(sorted(keys)), min_size=1, max_size=5, unique=True))
+    names += [n for n, key in keys.items() if key.required and n not in names]
+    table = {} if kind is None else {"kind": kind}
+    for name in names:
+        valid = valid_only or draw(st.integers(0, 3)) > 0
+        table[name] = draw(_valid(keys[name]) if valid else _invalid(keys[name]))
+    return _at(path, table) if path else table
+
+
 def _fragment(valid_only: bool = False):
     """A scenario fragment: 1 to 4 updates laid over one another."""
-    update = _key_update(valid_only) | _kind_update(valid_only)
+    update = _key_update(valid_only) | _kind_update(valid_only) | _section_update(valid_only)
     return st.lists(update if valid_only else update | _misplaced(), min_size=1, max_size=4).map(_laid)
 
 
@@ -298,12 +322,21 @@ def _check_refusal(err: Exception, given: set, options: tuple = ()) -> None:
 
 
 def _names_a_key(message: str, named: set) -> bool:
-    """Whether ``message`` begins with one of the dotted keys ``named``: the key ``= value``, the key
-    ``(in --set)``, a key inside it (``vehicle.rotors.kind``), or a long one cut short (``'kkk…'``)."""
-    head = message.lstrip("'\"")
-    return any(message.startswith(n + end) for n in named for end in (" = ", " (", ".")) or any(
-        len(n) > 40 and head.startswith(n.split(".")[0][:40]) for n in named
-    )
+    """Whether ``message`` begins with one of the dotted keys ``named``, written as TOML writes it
+    (``vehicle."odd key"``), before `` = value`` or `` (in --set)``; or with a key too long to show
+    whole, cut short (``vehicle.'kkk…'…``)."""
+    for end in re.finditer(r" = | \(", message):
+        try:
+            tree = tomllib.loads(message[: end.start()] + " = 0")
+        except tomllib.TOMLDecodeError:
+            continue
+        parts = []
+        while isinstance(tree, dict) and len(tree) == 1:
+            (name, tree), *_ = tree.items()
+            parts.append(name)
+        return ".".join(parts) in named
+    head = message.split("…")[0]
+    return "…" in message and any(head.startswith(n + ".") or (len(n) > 40 and n[:20] in head) for n in named)
 
 
 # ----------------------------------------------------------------------------- TOML text
@@ -454,7 +487,42 @@ def test_an_accepted_scenario_builds_or_is_refused_in_one_line(fragment):
     ],
 )
 def test_what_the_fuzz_found_is_refused_in_one_line(override, key):
+    """Each raised another exception before (OverflowError, TypeError)."""
     with pytest.raises(scenario.ScenarioError) as err:
         scenario.load(overrides=[override])
     _check_refusal(err.value, set())
     assert str(err.value).startswith(f"{key} = ")
+
+
+SAMPLED = ("integration.mode='sampled'",)
+BIG = "1" + "0" * 200  # an integer that a float holds, whose square it does not
+
+
+@pytest.mark.parametrize(
+    "overrides, key",
+    [
+        ((*SAMPLED, "integration.control_dt=1e308"), "integration.control_dt"),  # round(inf): OverflowError
+        ((*SAMPLED, "integration.delay=1e308"), "integration.delay"),
+        (("initial.quaternion=[1e-200, 0, 0, 0]",), "initial.quaternion"),  # a norm of 1e-200 is 0
+    ],
+)
+def test_relations_of_extreme_values_are_refused_in_one_line(overrides, key):
+    with pytest.raises(scenario.ScenarioError) as err:
+        scenario.load(overrides=list(overrides))
+    _check_refusal(err.value, set())
+    assert str(err.value).startswith(f"{key} = ")
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        (f"initial.quaternion=[{BIG}, 0, 0, 0]",),  # the norm of integers: OverflowError (int to float)
+        (f"initial.attitude_axis={BIG}",),
+        ("vehicle.rotors.kind='x'", f"vehicle.rotors.speed_max={BIG}"),  # speed_max ** 2: OverflowError
+        ("vehicle.rotors.kind='x'", "vehicle.rotors.speed_max=1e300"),
+    ],
+)
+def test_extreme_values_that_relate_are_accepted_and_build(overrides):
+    doc = scenario.load(overrides=list(overrides))
+    setup = scenario.build(doc, jnp.float64)
+    assert setup.config.n_steps == 100_000  # the default run, built

@@ -77,7 +77,7 @@ def _check_tables(doc: dict) -> None:
 
 
 def _whole(ratio: float, tolerance: float) -> bool:
-    return abs(ratio - round(ratio)) <= tolerance
+    return math.isfinite(ratio) and abs(ratio - round(ratio)) <= tolerance  # inf: control_dt = 1e308
 
 
 def _check_integration(doc: dict) -> None:
@@ -126,7 +126,7 @@ def _check_rotors(doc: dict) -> None:
     vehicle, mass = values(doc, "vehicle"), values(doc, "truth.mass")
     growth = abs(mass["amplitude"]) if mass["kind"] == "sinusoid" else mass["size"] if mass["kind"] == "step" else 0.0
     weight = vehicle["mass"] * (1.0 + max(0.0, growth)) * vehicle["gravity"]
-    lift = 4.0 * given["k_f"] * given["speed_max"] ** 2
+    lift = 4.0 * given["k_f"] * float(given["speed_max"]) * given["speed_max"]  # inf, not OverflowError, at 1e300
     if lift <= weight:
         raise ScenarioError(
             f"vehicle.rotors.speed_max = {shown(given['speed_max'])}: the rotors' most thrust, 4 k_f "
@@ -165,11 +165,11 @@ def _check_attitude(doc: dict) -> None:
         )
     init = values(doc, "initial")
     q = init["quaternion"]
-    if q is not None and math.sqrt(sum(x * x for x in q)) < 1e-12:
+    if q is not None and math.hypot(*q) < 1e-12:
         raise ScenarioError(f"initial.quaternion = {shown(q)}: expected a quaternion of non-zero norm")
     axis = init["attitude_axis"]
     components = [axis] * 3 if isinstance(axis, (int, float)) else axis
-    if q is None and math.sqrt(sum(x * x for x in components)) < 1e-12:
+    if q is None and math.hypot(*components) < 1e-12:
         raise ScenarioError(f"initial.attitude_axis = {shown(axis)}: expected a non-zero axis")
 
 
