@@ -19,7 +19,7 @@ which gives the same values to round-off.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import jax.numpy as jnp
 
@@ -53,9 +53,9 @@ class CascadeState(NamedTuple):
     """Adaptive estimates: ``psi_hat`` ψ̂ [1/s] and ``Lambda_hat`` Λ̂ [N m] (Vector3s), ``mass_hat`` m̂ ()
     [kg] (``qabc.mass_hat_rate``; m0 throughout when γm = 0)."""
 
-    psi_hat: Vector3
-    Lambda_hat: Vector3
-    mass_hat: jnp.ndarray
+    psi_hat: Annotated[Vector3, "1/s"]
+    Lambda_hat: Annotated[Vector3, "N m"]
+    mass_hat: Annotated[jnp.ndarray, "kg"]
 
 
 @dataclass(frozen=True)

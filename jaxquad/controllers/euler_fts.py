@@ -36,7 +36,7 @@ are this module's choices.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -96,9 +96,9 @@ class EulerFTSState(NamedTuple):
     """Adaptive estimates: ``psi_hat`` ψ̂ [1/s] and ``k_hat`` k̂ [rad/s²] (Vector3s), ``mass_hat`` m̂ () [kg]
     (``qabc.mass_hat_rate``; m0 throughout when γm = 0)."""
 
-    psi_hat: Vector3
-    k_hat: Vector3
-    mass_hat: jnp.ndarray
+    psi_hat: Annotated[Vector3, "1/s"]
+    k_hat: Annotated[Vector3, "rad/s^2"]
+    mass_hat: Annotated[jnp.ndarray, "kg"]
 
 
 @dataclass(frozen=True)

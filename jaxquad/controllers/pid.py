@@ -17,7 +17,7 @@ body axis, 2 q̃ ≈ θ, so on the nominal plant θ̈ = −k_rate (θ̇ + k_att 
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -52,7 +52,7 @@ class PIDGains(NamedTuple):
 class PIDState(NamedTuple):
     """``integral``: Vector3, ξ = ∫ (p − p_d) dt in {I} [m s]."""
 
-    integral: Vector3
+    integral: Annotated[Vector3, "m s"]
 
 
 def position_command(vehicle, options: qabc.GuardOptions, gains: PIDGains, integral, pos, vel, ref, t) -> ThrustVector:

@@ -12,7 +12,8 @@ vectorises over changes, which can move the last bit.
 
 ``in_blocks`` also keeps a sharded batch's devices apart: the leading axis is first split into the
 ``devices`` shares that a sharding over that many devices gives each device, and each share is
-mapped over its own blocks.
+mapped over its own blocks. ``report`` names a host function called once per block index (the
+progress of a Monte Carlo chunk inside it); it changes no value.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 
 __all__ = ["BLOCK_BYTES", "block_lanes", "in_blocks"]
 
@@ -41,7 +43,7 @@ def block_lanes(lanes: int, itemsize: int) -> int:
     return divisor if 2 * divisor >= limit else lanes
 
 
-def in_blocks(batched: Callable, batch, block: int, devices: int = 1):
+def in_blocks(batched: Callable, batch, block: int, devices: int = 1, report: Callable[[int], None] | None = None):
     """``batched(batch)`` evaluated in blocks of ``block`` lanes (module docstring).
 
     Args:
@@ -50,11 +52,26 @@ def in_blocks(batched: Callable, batch, block: int, devices: int = 1):
         batch: a pytree of arrays with one leading axis of N samples.
         block: lanes of a block (``block_lanes`` of a device's N / ``devices``), dividing N / ``devices``.
         devices: the shares the leading axis is split into first (the devices of a sharding).
+        report: a host function called as ``report(b)`` with the index b (0-based, a NumPy integer) of
+            the block each share is at, once per block (``jax.debug.callback``; on the first device of
+            a sharding); it changes no value.
 
     Returns:
         ``batched``'s pytree with leaves of leading axis N, in sample order.
     """
     size = jax.tree.leaves(batch)[0].shape[0]
-    split = lambda a: a.reshape((devices, size // (devices * block), block) + a.shape[1:])
-    out = jax.vmap(lambda share: jax.lax.map(batched, share))(jax.tree.map(split, batch))
+    n_blocks = size // (devices * block)
+    split = lambda a: a.reshape((devices, n_blocks, block) + a.shape[1:])
+
+    if report is None:
+        share_map = lambda share: jax.lax.map(batched, share)
+    else:
+
+        def reported(item):
+            jax.debug.callback(report, item[0])
+            return batched(item[1])
+
+        # The block indices are made inside the vmap over shares: unbatched, so one callback per block.
+        share_map = lambda share: jax.lax.map(reported, (jnp.arange(n_blocks), share))
+    out = jax.vmap(share_map)(jax.tree.map(split, batch))
     return jax.tree.map(lambda a: a.reshape((size,) + a.shape[3:]), out)

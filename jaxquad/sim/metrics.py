@@ -25,7 +25,7 @@ nested fields get dotted names, e.g. ``estimates_final.psi_hat``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Annotated, NamedTuple, get_type_hints
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +46,7 @@ __all__ = [
     "named_arrays",
     "scalar_fields",
     "stacked",
+    "units",
 ]
 
 
@@ -105,31 +106,34 @@ class Accumulator(NamedTuple):
 
 
 class Metrics(NamedTuple):
-    """Scores of one rollout (units: m, deg, N, N m, s); per-axis ones are (3,) arrays; ``estimates_final``
-    the controller's final state (its own NamedTuple of (3,) arrays). See the module docstring."""
+    """Scores of one rollout; per-axis ones are (3,) arrays; ``estimates_final`` the controller's final
+    state (its own NamedTuple of (3,) arrays). See the module docstring.
 
-    pos_rms: jnp.ndarray
-    pos_rms_axis: jnp.ndarray
-    pos_rms_window: jnp.ndarray
-    pos_rms_window_axis: jnp.ndarray
-    pos_err_max_settled: jnp.ndarray
-    att_rms_deg: jnp.ndarray
-    att_rms_window_deg: jnp.ndarray
-    att_max_deg: jnp.ndarray
-    att_max_window_deg: jnp.ndarray
-    thrust_peak: jnp.ndarray
-    thrust_rms: jnp.ndarray
-    torque_peak: jnp.ndarray
-    torque_rms: jnp.ndarray
-    torque_variation_rate: jnp.ndarray
-    surface_flip_rate: jnp.ndarray
-    guard_fraction: jnp.ndarray
-    speed_peak: jnp.ndarray
-    rate_peak: jnp.ndarray
-    saturation_fraction: jnp.ndarray
+    Each field's type is ``Annotated`` with its unit ("-": none; ``units``); ``estimates_final``'s fields
+    are annotated in the law's state NamedTuple the same way."""
+
+    pos_rms: Annotated[jnp.ndarray, "m"]
+    pos_rms_axis: Annotated[jnp.ndarray, "m"]
+    pos_rms_window: Annotated[jnp.ndarray, "m"]
+    pos_rms_window_axis: Annotated[jnp.ndarray, "m"]
+    pos_err_max_settled: Annotated[jnp.ndarray, "m"]
+    att_rms_deg: Annotated[jnp.ndarray, "deg"]
+    att_rms_window_deg: Annotated[jnp.ndarray, "deg"]
+    att_max_deg: Annotated[jnp.ndarray, "deg"]
+    att_max_window_deg: Annotated[jnp.ndarray, "deg"]
+    thrust_peak: Annotated[jnp.ndarray, "N"]
+    thrust_rms: Annotated[jnp.ndarray, "N"]
+    torque_peak: Annotated[jnp.ndarray, "N m"]
+    torque_rms: Annotated[jnp.ndarray, "N m"]
+    torque_variation_rate: Annotated[jnp.ndarray, "N m/s"]
+    surface_flip_rate: Annotated[jnp.ndarray, "1/s"]
+    guard_fraction: Annotated[jnp.ndarray, "-"]
+    speed_peak: Annotated[jnp.ndarray, "m/s"]
+    rate_peak: Annotated[jnp.ndarray, "rad/s"]
+    saturation_fraction: Annotated[jnp.ndarray, "-"]
     estimates_final: tuple
-    diverged: jnp.ndarray
-    diverge_time: jnp.ndarray
+    diverged: Annotated[jnp.ndarray, "-"]
+    diverge_time: Annotated[jnp.ndarray, "s"]
 
 
 def init_accumulator(dtype) -> Accumulator:
@@ -225,16 +229,30 @@ def scalar_fields() -> tuple:
     )
 
 
+def _named_fields(record, prefix: str = ""):
+    """``(dotted name, value, NamedTuple type, field)`` of each array field of a NamedTuple, nested
+    NamedTuples flattened (``named_arrays``)."""
+    for name, value in record._asdict().items():
+        if hasattr(value, "_asdict"):
+            yield from _named_fields(value, f"{prefix}{name}.")
+        elif not (isinstance(value, tuple) and not value):  # () : a state without fields
+            yield prefix + name, value, type(record), name
+
+
 def named_arrays(record, prefix: str = "") -> dict:
     """The arrays of a NamedTuple (Metrics, Trajectory) by name, nested NamedTuples flattened into dotted
     names (``estimates_final.psi_hat``); an empty one gives no entry."""
-    out = {}
-    for name, value in record._asdict().items():
-        if hasattr(value, "_asdict"):
-            out.update(named_arrays(value, f"{prefix}{name}."))
-        elif not (isinstance(value, tuple) and not value):  # () : a state without fields
-            out[prefix + name] = np.asarray(value)
-    return out
+    return {name: np.asarray(value) for name, value, _, _ in _named_fields(record, prefix)}
+
+
+def units(estimates=()) -> dict:
+    """The unit of each array that ``named_arrays`` gives of a Metrics whose ``estimates_final`` is
+    ``estimates`` (the law's state: ``Controller.init``'s NamedTuple, its Vector3s stacked or not), by
+    the same names: ``{"pos_rms": "m", ..., "estimates_final.mass_hat": "kg", ...}``, "-" for none; each
+    declared once, in the field's ``Annotated`` type (``Metrics``, the law's state)."""
+    skeleton = Metrics._make([0.0] * len(Metrics._fields))._replace(estimates_final=stacked(estimates))
+    unit = lambda owner, field: get_type_hints(owner, include_extras=True)[field].__metadata__[0]
+    return {name: unit(owner, field) for name, _, owner, field in _named_fields(skeleton)}
 
 
 def finalize(acc: Accumulator, window: MetricsWindow, estimates, diverged, diverge_time) -> Metrics:

@@ -17,6 +17,11 @@ Per sample: the drawn parameters, every field of ``metrics.Metrics``, and two se
 ``t_r = r · record_every``: ``pos_err_series`` ‖p − p_d‖ [m] and ``att_err_deg_series`` the attitude
 error [deg] (NaN after a divergence).
 
+Progress: ``progress`` gets a ``ChunkDone`` after each chunk, and ``blocks_progress`` a ``BlockDone``
+as the devices reach each block of a chunk whose blocks are long enough to pay for the host call
+(``REPORT_SAMPLE_STEPS``), so that a study of one chunk shows its progress too; the bits are the
+same with or without the calls.
+
 A ``ChunkStore`` (``load``/``save`` of a chunk's columns) lets a caller keep finished chunks: a
 chunk the store holds is loaded instead of simulated, so a resumed study is bitwise equal to an
 uninterrupted one (``jaxquad.app.study_dir`` keeps them in a directory). The compiled chunk rollout
@@ -28,6 +33,7 @@ other distributions of the same parameters, reuse it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from typing import NamedTuple, Protocol
@@ -46,6 +52,7 @@ from jaxquad.studies import sampling, seeds, statistics
 
 __all__ = [
     "SERIES",
+    "BlockDone",
     "ChunkDone",
     "ChunkStore",
     "Study",
@@ -69,8 +76,8 @@ class Study(NamedTuple):
     Attributes:
         columns: ``{name: (N, ...) array}``: ``index``, the drawn parameters, every metric and the series.
         t: (R,) the series' times [s].
-        summary: ``statistics.summarize`` of the columns with ``dtype``, ``seed``, ``chunk_size`` and
-            ``parameters`` (the dispersions' names).
+        summary: ``statistics.summarize`` of the columns with ``dtype``, ``seed``, ``chunk_size``,
+            ``parameters`` (the dispersions' names) and ``units`` (each metric's, ``metrics.units``).
     """
 
     columns: dict
@@ -88,6 +95,39 @@ class ChunkDone(NamedTuple):
     samples: int
     loaded: bool
     seconds: float
+
+
+class BlockDone(NamedTuple):
+    """Progress inside chunk ``chunk`` (0-based) of ``chunks``: its devices are at their block
+    ``block`` of ``blocks`` (``blocks.in_blocks``), so the study's samples before ``done`` (of
+    ``samples``) are done, those of the chunk's earlier blocks included."""
+
+    chunk: int
+    chunks: int
+    block: int
+    blocks: int
+    done: int
+    samples: int
+
+
+# The fewest sample-steps of a block (its lanes times the run's steps) at which the chunk rollout
+# reports each block (``BlockDone``). A report is a host call from the compiled loop, about 0.15 ms
+# on a loaded 2-core machine: 18 % of a 128-lane block of 36 steps, below 0.1 % of one of this size
+# (some 50 ms at 5e6 sample-steps/s); a chunk of smaller blocks is over before it would show.
+REPORT_SAMPLE_STEPS = 2**18
+
+
+class _BlockListener:
+    """Where the block callback of the chunk rollout (``_block_reached``) goes: the ``BlockDone``
+    callback of the chunk being simulated, set by ``_Chunks.run`` while it runs. The compiled rollout
+    calls one fixed function, so that a study's callback does not make jit compile it again."""
+
+    current: Callable[[int], None] | None = None
+
+
+def _block_reached(index) -> None:
+    if (listener := _BlockListener.current) is not None:
+        listener(int(index))
 
 
 class ChunkStore(Protocol):
@@ -115,13 +155,18 @@ def chunk_size_for(samples: int, chunk_size: int) -> int:
     return min(chunk_size, -(-_integer("samples", samples, 1) // devices) * devices)
 
 
-def record_steps(config: SimConfig, record_every: float) -> int:
-    """Steps between two records of the series; StudyError unless ``record_every`` [s] is a multiple
-    of the step that divides the duration."""
+def record_steps(config: SimConfig, record_every: float, name: str = "record_every") -> int:
+    """Steps between two records of the series; StudyError (naming the argument ``name``) unless
+    ``record_every`` [s] is a multiple of the step that divides the duration."""
     steps = record_every / config.step
-    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1 or config.n_steps % round(steps):
+    if (
+        not math.isfinite(steps)
+        or abs(steps - round(steps)) > 1e-6
+        or round(steps) < 1
+        or config.n_steps % round(steps)
+    ):
         raise StudyError(
-            f"record_every = {record_every!r}: expected a multiple of the step {config.step:g} s that "
+            f"{name} = {record_every!r}: expected a multiple of the step {config.step:g} s that "
             f"divides the duration {config.duration:g} s"
         )
     return int(round(steps))
@@ -162,9 +207,19 @@ def sample_setup(setup: Setup, dispersions: tuple, seed: int, index: int) -> Set
 
 
 def _simulate(
-    controller, config: SimConfig, devices: int, block: int, varies: tuple, structure, shared, varied, reference
+    controller,
+    config: SimConfig,
+    devices: int,
+    block: int,
+    varies: tuple,
+    structure,
+    report: bool,
+    shared,
+    varied,
+    reference,
 ):
-    """A batch's metrics and its two series (module docstring).
+    """A batch's metrics and its two series (module docstring); ``report``: each block calls
+    ``_block_reached`` with its index (which changes no value).
 
     The batch's Sample (tree ``structure``) comes in two parts, by ``varies`` (``sampling.varying``, one
     bool per leaf): ``shared``, the leaves every sample holds alike, unbatched, and ``varied``, the
@@ -178,13 +233,13 @@ def _simulate(
         gains, plant, x0 = jax.tree.unflatten(structure, leaves)
         return rollout(controller, config, gains, plant, reference, x0)
 
-    result = blocks.in_blocks(jax.vmap(one), varied, block, devices)
+    result = blocks.in_blocks(jax.vmap(one), varied, block, devices, _block_reached if report else None)
     traj = result.trajectory
     assert traj is not None  # config.log_every > 0: the records of the series
     return result.metrics, (jnp.linalg.norm(traj.pos - traj.pos_des, axis=-1), jnp.rad2deg(traj.att_err))
 
 
-_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1, 2, 3, 4, 5))
+_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1, 2, 3, 4, 5, 6))
 
 
 class _Chunks:
@@ -207,6 +262,17 @@ class _Chunks:
         self.reference = jax.device_put(setup.reference, self.replicated)  # every chunk's, put there once
         itemsize = jnp.dtype(setup.x0.pos.x.dtype).itemsize
         self.block = blocks.block_lanes(size // mesh.size, itemsize)  # lanes of a block of a device's share
+        # Fixed by the study alone, so that every process runs the same program (listener or not).
+        self.report = self.block * self.config.n_steps >= REPORT_SAMPLE_STEPS
+
+    def reporter(self, chunk: int, chunks: int, samples: int, progress: Callable[[BlockDone], None] | None):
+        """The ``run`` callback of chunk ``chunk`` of ``chunks`` (of a study of ``samples``) that calls
+        ``progress`` with a ``BlockDone``; None without ``progress``."""
+        if progress is None:
+            return None
+        blocks_per_device, lanes = self.size // (self.devices * self.block), self.devices * self.block
+        done = lambda b: min(chunk * self.size + b * lanes, samples)
+        return lambda b: progress(BlockDone(chunk, chunks, b, blocks_per_device, done(b), samples))
 
     def _global(self, array):
         """A host array as one global array sharded on its leading (sample) axis; each process
@@ -214,8 +280,10 @@ class _Chunks:
         array = np.asarray(array)
         return jax.make_array_from_callback(array.shape, self.sharded, lambda index: array[index])
 
-    def run(self, chunk: int, n_samples: int) -> dict:
-        """Columns of chunk ``chunk`` (padding dropped): index, drawn values, metrics, series."""
+    def run(self, chunk: int, n_samples: int, report: Callable[[int], None] | None = None) -> dict:
+        """Columns of chunk ``chunk`` (padding dropped): index, drawn values, metrics, series;
+        ``report(b)`` is called as the devices reach their block b, where the study's blocks report
+        (``self.report``: ``REPORT_SAMPLE_STEPS``)."""
         indices = chunk * self.size + np.arange(self.size)
         duration = self.setup.config.duration
         batch, drawn = sampling.draw_jit(self.key, self.dispersions, self.nominal, indices, duration)
@@ -225,18 +293,23 @@ class _Chunks:
             self.shared = jax.device_put(shared, self.replicated)
         varied_host = jax.device_get([leaf for leaf, v in zip(leaves, self.varies) if v])  # only these to the host
         varied = [self._global(leaf) for leaf in [indices.astype(np.uint32), *varied_host]]
-        out = _simulate_jit(
-            self.setup.controller,
-            self.config,
-            self.devices,
-            self.block,
-            self.varies,
-            self.structure,
-            self.shared,
-            varied,
-            self.reference,
-        )
-        metrics, (pos_err, att_err) = multihost_utils.process_allgather(out, tiled=True)
+        _BlockListener.current = report
+        try:
+            out = _simulate_jit(
+                self.setup.controller,
+                self.config,
+                self.devices,
+                self.block,
+                self.varies,
+                self.structure,
+                self.report,
+                self.shared,
+                varied,
+                self.reference,
+            )
+            metrics, (pos_err, att_err) = multihost_utils.process_allgather(out, tiled=True)
+        finally:
+            _BlockListener.current = None
         keep = indices < n_samples
         columns = {"index": indices[keep]}
         drawn_names = [d.name for d in self.dispersions] + [n for n in (sampling.ATTITUDE_AXIS,) if n in drawn]
@@ -258,6 +331,7 @@ def montecarlo(
     worst: int = 5,
     store: ChunkStore | None = None,
     progress: Callable[[ChunkDone], None] | None = None,
+    blocks_progress: Callable[[BlockDone], None] | None = None,
 ) -> Study:
     """Run a Monte Carlo study of ``setup`` (module docstring).
 
@@ -273,6 +347,9 @@ def montecarlo(
         worst: number of worst samples in the summary.
         store: keeps finished chunks and gives back those of an earlier run (``ChunkStore``).
         progress: called with a ``ChunkDone`` after every chunk.
+        blocks_progress: called with a ``BlockDone`` as a simulated chunk's devices reach each of their
+            blocks, where a block holds ``REPORT_SAMPLE_STEPS`` or more (so that a study of one chunk
+            shows its progress too); the results are the same bits with or without.
 
     StudyError (naming the argument) before anything is compiled for an argument not accepted.
     """
@@ -290,7 +367,7 @@ def montecarlo(
         loaded, seconds = stored is not None, 0.0
         if stored is None:
             tic = time.perf_counter()
-            columns = chunks.run(chunk, samples)
+            columns = chunks.run(chunk, samples, chunks.reporter(chunk, n_chunks, samples, blocks_progress))
             seconds = time.perf_counter() - tic
             if store is not None:
                 store.save(chunk, columns)
@@ -303,11 +380,14 @@ def montecarlo(
 
     columns = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
     t = np.arange(columns[SERIES[0]].shape[1]) * steps * setup.config.step
+    statistics_of = statistics.summarize(columns, rank_by, worst)
+    units = metrics_lib.units(setup.controller.init(setup.gains))
     summary = {
         "dtype": jnp.dtype(setup.x0.pos.x.dtype).name,
         "seed": seed,
         "chunk_size": size,
         "parameters": [d.name for d in dispersions],
-        **statistics.summarize(columns, rank_by, worst),
+        **statistics_of,
+        "units": {name: units[name] for name in statistics_of["metrics"]},
     }
     return Study(columns, t, summary)
