@@ -126,7 +126,9 @@ def test_two_processes_resume_from_the_chunks_they_wrote(studies):
     before = _npz(two / "samples.npz")
     outputs = _finish(_pair(two))
     err0 = outputs["process 0 of 2"][1]
-    assert all(f"chunk {i}/3" in err0 for i in (1, 2, 3)) and err0.count("(loaded from an earlier run)") == 3
+    # A log shows the first and the last chunk (app.progress); none was simulated again.
+    assert "chunk 1/3" in err0 and "chunk 3/3" in err0 and "compiled and ran" not in err0
+    assert err0.count("(loaded from an earlier run)") == err0.count("chunk ") >= 2
     _same_arrays(_npz(two / "samples.npz"), before)
 
 

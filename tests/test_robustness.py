@@ -519,7 +519,7 @@ def test_a_diverged_short_run_says_when_and_shows_n_a_for_what_it_cannot_give(tm
     assert metrics["diverged"] is True and 0.0 < metrics["diverge_time"] < 0.5
     assert f"  diverged at t = {metrics['diverge_time']:.3f} s" in err.splitlines()
     assert metrics["pos_err_max_settled"] == "n/a"
-    assert any(line.split() == ["pos_err_max_settled", "n/a"] for line in out.splitlines())
+    assert any(line.split() == ["pos_err_max_settled", "n/a", "m"] for line in out.splitlines())
     assert not any(word in out for word in ("nan", "None", "inf"))
     assert None not in metrics.values() and "NaN" not in json.dumps(metrics)
     assert json.loads((folder / "run.json").read_text())["complete"] is True

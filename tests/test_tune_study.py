@@ -187,7 +187,7 @@ def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
     ]
     proc = _cli("tune", "--x64", "--out", str(out), *short)
     assert proc.returncode == 0, proc.stderr
-    assert "iteration    2/2" in proc.stderr and "ETA" in proc.stderr and "validation: loss" in proc.stderr
+    assert "iteration=2/2" in proc.stderr and "validation at iteration 2: loss=" in proc.stderr
     history = json.loads((out / "history.json").read_text())
     report = json.loads((out / "report.json").read_text())
     assert [r["iteration"] for r in history] == [1, 2]
@@ -224,17 +224,19 @@ def test_tune_command_end_to_end_and_simulate_flies_its_gains(tmp_path):
     assert summary["config"]["controller"]["attitude"]["mu1"] == mu1
 
 
-def test_the_progress_line_gives_the_eta_once_a_compiled_iteration_has_run():
-    """The first iteration also compiles, so its line promises an ETA (no NaN); the next ones
-    extrapolate the seconds per iteration since the first."""
+def test_the_progress_line_names_its_values_and_gives_the_eta_once_a_compiled_iteration_has_run():
+    """The first iteration also compiles, so its line says nothing of an ETA; the next ones
+    extrapolate the seconds per iteration since the first; the last has none left."""
     from io import StringIO
 
     from jaxquad.app.commands import tune as tune_command
+    from jaxquad.app.progress import INTERVAL, Line
 
-    stream = StringIO()
-    report = tune_command._tune_printer(3, stream)
+    stream, now = StringIO(), [0.0]
+    report = tune_command._tune_printer(3, Line(stream, lambda: now[0]))
     for iteration, seconds in ((1, 40.0), (2, 41.5), (3, 43.0)):
         report({"iteration": iteration, "loss": 1.0, "grad_norm": 0.5, "seconds": seconds})
+        now[0] += INTERVAL
     lines = stream.getvalue().splitlines()
-    assert lines[0].endswith("ETA after the next iteration")
-    assert lines[1].endswith("ETA      2 s") and lines[2].endswith("ETA      0 s")
+    assert lines[0] == "  iteration=1/3  loss=1  |grad|=0.5  elapsed=40.0 s"
+    assert lines[1].endswith("elapsed=41.5 s  ETA=2 s") and lines[2].endswith("elapsed=43.0 s")

@@ -20,6 +20,7 @@ import copy
 import hashlib
 import json
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -29,6 +30,7 @@ import numpy as np
 
 from jaxquad import __version__
 from jaxquad.app import io, memory
+from jaxquad.app.progress import Line
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import dispersion
 from jaxquad.config import scenario as scenario_lib
@@ -195,27 +197,47 @@ def _prepare_directory(out_dir: Path, record: dict, writer: bool) -> None:
 
 
 class ProgressPrinter:
-    """A ``montecarlo`` progress callback: one line per chunk on stderr with the samples done, and
-    samples/s with the ETA once a compiled chunk has run; ``last`` is the latest ChunkDone (None before the first)."""
+    """A ``montecarlo`` progress display on stderr (a ``progress.Line``): called with each ChunkDone,
+    and (``block``) each BlockDone, it shows the chunk, the block and the samples done, with the
+    samples/s and the ETA over the samples simulated since compilation (since the first block, or the
+    end of the first simulated chunk, that was reported); ``last`` is the latest ChunkDone (None
+    before the first)."""
 
-    def __init__(self):
-        self.first, self.done, self.simulated, self.seconds = None, 0, 0, 0.0
+    def __init__(self, stream=None, clock=time.perf_counter) -> None:
+        self.line, self.clock = Line(stream, clock), clock
+        self.start: tuple | None = None  # (clock, samples done) at the first report after compilation
+        self.loaded = 0  # samples loaded from an earlier run since then
+        self.first: float | None = None  # seconds of the first simulated chunk, compilation included
         self.last: montecarlo.ChunkDone | None = None
 
+    def _rate(self, done: int, samples: int) -> str:
+        """`` R samples/s  ETA T s`` over the samples simulated since ``start``, or "" before any."""
+        if self.start is None or (seconds := self.clock() - self.start[0]) <= 0:
+            return ""
+        simulated = done - self.start[1] - self.loaded
+        if simulated <= 0:
+            return ""
+        rate = simulated / seconds
+        return f"  {rate:.1f} samples/s  ETA {(samples - done) / rate:.0f} s"
+
+    def block(self, done: montecarlo.BlockDone) -> None:
+        if self.start is None:
+            self.start = (self.clock(), done.done)
+        text = f"  chunk {done.chunk + 1}/{done.chunks}  block {done.block + 1}/{done.blocks}"
+        self.line.show(text + f"  {done.done}/{done.samples} samples" + self._rate(done.done, done.samples))
+
     def __call__(self, done: montecarlo.ChunkDone) -> None:
-        self.last = done
-        count, self.done = done.done - self.done, done.done
+        previous, self.last = self.last, done
         text = f"  chunk {done.chunk + 1}/{done.chunks}  {done.done}/{done.samples} samples"
         if done.loaded:
             text += "  (loaded from an earlier run)"
+            if self.start is not None:
+                self.loaded += done.done - (previous.done if previous else 0)
         elif self.first is None:
             self.first = done.seconds  # includes compilation
             text += f"  (compiled and ran in {self.first:.1f} s)"
-        else:
-            self.simulated, self.seconds = self.simulated + count, self.seconds + done.seconds
-            rate = self.simulated / self.seconds
-            text += f"  {rate:.1f} samples/s  ETA {(done.samples - done.done) / rate:.0f} s"
-        print(text, file=sys.stderr, flush=True)
+            self.start = self.start or (self.clock(), done.done)
+        self.line.show(text + self._rate(done.done, done.samples), last=done.done == done.samples)
 
 
 def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: bool) -> None:
@@ -288,17 +310,21 @@ def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures
     return study
 
 
-def run(doc: dict, out_dir=None, dtype=jnp.float64, progress=False, figures: bool = True) -> montecarlo.Study:
+def run(
+    doc: dict, out_dir=None, dtype=jnp.float64, progress=False, figures: bool = True, blocks_progress=None
+) -> montecarlo.Study:
     """The Monte Carlo study of a scenario (its ``[montecarlo]`` section), kept in ``out_dir``
     (module docstring; None keeps everything in memory).
 
-    ``progress``: True prints one line per chunk on stderr (a ProgressPrinter, on process 0), a
-    callable is called with each ``montecarlo.ChunkDone``; ``figures`` writes the figures. Raises
+    ``progress``: True shows the progress on stderr (a ProgressPrinter, on process 0), a callable is
+    called with each ``montecarlo.ChunkDone`` (and ``blocks_progress`` with each ``montecarlo.BlockDone``);
+    ``figures`` writes the figures. Raises
     ScenarioError (bad input) and StudyDirError (``out_dir`` holds another study) before anything
     is compiled. Returns the Study with its summary as JSON values (that of ``summary.json``).
     """
     doc, setup, settings = resolved(doc, dtype)
     store = None if out_dir is None else open_store(out_dir, doc, jnp.dtype(dtype).name)
+    printer = ProgressPrinter() if progress is True and jax.process_index() == 0 else None
     study = montecarlo.montecarlo(
         setup,
         dispersion.dispersions(doc, setup.gains),
@@ -309,6 +335,7 @@ def run(doc: dict, out_dir=None, dtype=jnp.float64, progress=False, figures: boo
         rank_by=settings["rank_by"],
         worst=settings["worst"],
         store=store,
-        progress=(ProgressPrinter() if jax.process_index() == 0 else None) if progress is True else progress or None,
+        progress=printer if progress is True else progress or None,
+        blocks_progress=blocks_progress if printer is None else printer.block,
     )
     return finish(study, doc, store, figures)

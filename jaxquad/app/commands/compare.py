@@ -57,19 +57,16 @@ def _settings(config: dict, x64: bool) -> dict:
     return {"compare": table, "dtype": dtype_name(x64)} if table else {"dtype": dtype_name(x64)}
 
 
-def _progress(tic: float, header: str):
-    """A ``progress(i, n, row)`` callback: ``header`` before the first row (every row's study is
-    resolved then), then one line per row."""
+def _progress(tic: float, header: str, line):
+    """A ``progress(i, n, row)`` callback on the ``progress.Line`` ``line``: ``header`` before the
+    first row (every row's study is resolved then), then the row being run."""
 
     def report(i, n, row):
         if i == 0:
-            print(header, file=sys.stderr)
+            line.note(header)
         elapsed = time.perf_counter() - tic
         eta = f", ETA {elapsed / i * (n - i):.0f} s" if i else ""
-        print(
-            f"  [{i + 1}/{n}] {row.scenario}: {row.controller} ({row.gains} gains), {elapsed:.0f} s elapsed{eta}",
-            file=sys.stderr,
-        )
+        line.show(f"  [{i + 1}/{n}] {row.scenario}: {row.controller} ({row.gains} gains), {elapsed:.0f} s elapsed{eta}")
 
     return report
 
@@ -103,6 +100,7 @@ def compare(args) -> int:
     import jax.numpy as jnp
 
     from jaxquad.app import comparison
+    from jaxquad.app.progress import Line
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     header = (
@@ -111,10 +109,13 @@ def compare(args) -> int:
     )
     tic = time.perf_counter()
     samples_as = given_as.get("samples", "compare.samples")
+    line = Line()
     try:
-        result = comparison.run(config, dtype=dtype, progress=_progress(tic, header), samples_as=samples_as)
+        result = comparison.run(config, dtype=dtype, progress=_progress(tic, header, line), samples_as=samples_as)
     except ScenarioError as err:  # a TooLargeError, before anything is compiled
         return error("compare", err)
+    finally:
+        line.end()
     run_dir.finished(config["dir"])
     print(comparison.markdown_table(result.rows))
     print(

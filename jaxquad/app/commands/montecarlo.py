@@ -196,12 +196,12 @@ def _study_table(summary: dict) -> str:
     lines = [
         f"  samples {summary['samples']}, diverged {failed['count']} "
         f"({100 * (failed['rate'] or 0):.2f} %, Wilson 95 % interval {100 * low:.2f}-{100 * high:.2f} %)",
-        f"  {'metric'.ljust(22)}  {'median':>10}  {'p95':>10}  {'max':>10}",
+        f"  {'metric'.ljust(22)}  {'median':>10}  {'p95':>10}  {'max':>10}  unit",
     ]
     for name in TABLE_METRICS:
         stats = summary["metrics"][name]
         cells = [io.number(stats[k], ".4g") for k in ("median", "p95", "max")]
-        lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells))
+        lines.append(f"  {name.ljust(22)}  " + "  ".join(c.rjust(10) for c in cells) + f"  {summary['units'][name]}")
     worst = summary["worst"]
     ranked = f"samples {', '.join(str(i) for i in worst['indices'])}" if worst["indices"] else "none (all diverged)"
     lines.append(f"  worst by {worst['by']}: {ranked}")
@@ -275,7 +275,8 @@ def montecarlo(args) -> int:
     failures.note(f"before its first chunk; {again}")
     _ready_together()
     try:
-        study = study_dir.run(doc, out_dir, dtype, progress=progress)
+        blocks = None if printer is None else printer.block
+        study = study_dir.run(doc, out_dir, dtype, progress=progress, blocks_progress=blocks)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", _as_typed(err, args))
     if jax.process_index() != 0:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -28,31 +29,40 @@ def add_parser(sub) -> None:
         help="a Monte Carlo study directory: simulate one of its samples (with --sample)",
     )
     sim.add_argument("--sample", type=int, default=None, help="index of the study's sample to simulate")
+    sim.add_argument(
+        "--record-every",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="interval of the records in trajectory.npz and the figures, a multiple of the step (sets "
+        "output.log_every; the metrics use every step)",
+    )
     sim.set_defaults(handler=simulate)
 
 
-def _progress_printer(total_steps: int, step_seconds: float, stream=sys.stderr):
-    """A ``progress(step)`` callback printing percent, simulated time, elapsed time and ETA; its
-    clock starts at the first call (step 0), after compilation."""
-    start = None
+def _progress_printer(total_steps: int, step_seconds: float, stream=None, clock=time.perf_counter):
+    """A ``progress(step)`` callback showing percent, simulated time, elapsed time and (after step 0)
+    the ETA on a ``progress.Line``; its clock starts at the first call (step 0), after compilation,
+    and step ``total_steps`` is the last."""
+    from jaxquad.app.progress import Line
+
+    line, start = Line(stream, clock), None
 
     def report(step):
         nonlocal start
         step = int(step)
-        start = time.perf_counter() if start is None else start
-        elapsed = time.perf_counter() - start
+        start = clock() if start is None else start
+        elapsed = clock() - start
         fraction = step / total_steps
-        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float("nan")
-        stream.write(
-            f"\r  simulating {100 * fraction:5.1f} %  t = {step * step_seconds:7.2f} s   "
-            f"elapsed {elapsed:6.1f} s   ETA {eta:6.1f} s "
-        )
-        stream.flush()
+        eta = f"   ETA {elapsed * (1.0 - fraction) / fraction:6.1f} s" if fraction > 0 else ""
+        text = f"  simulating {100 * fraction:5.1f} %  t = {step * step_seconds:7.2f} s   elapsed {elapsed:6.1f} s{eta}"
+        line.show(text, last=step >= total_steps)
 
     return report
 
 
-def _metrics_table(metrics: dict) -> str:
+def _metrics_table(metrics: dict, units: dict) -> str:
+    """One row per metric: its name, value and unit (``metrics.units``; "-": none)."""
     from jaxquad.app import io
 
     def fmt(value):
@@ -60,8 +70,9 @@ def _metrics_table(metrics: dict) -> str:
             return "(" + ", ".join(fmt(v) for v in value) + ")"
         return str(value) if isinstance(value, bool) else io.number(value, ".4g")
 
-    width = max(len(k) for k in metrics)
-    return "\n".join(f"  {k.ljust(width)}  {fmt(v)}" for k, v in metrics.items())
+    values = {k: fmt(v) for k, v in metrics.items()}
+    width, value_width = max(len(k) for k in metrics), max(len(v) for v in values.values())
+    return "\n".join(f"  {k.ljust(width)}  {v.ljust(value_width)}  {units[k]}" for k, v in values.items())
 
 
 def _scenario_and_precision(args):
@@ -87,6 +98,23 @@ def _scenario_and_precision(args):
             f"--sample = {args.sample}: expected an integer in [0, {study['samples']}) (the study's samples)"
         )
     return study["config"], study["dtype"] == "float64", study
+
+
+def _recorded(setup, doc: dict, seconds) -> tuple:
+    """``(setup, doc)`` with ``output.log_every`` the steps of ``--record-every`` ``seconds`` (None:
+    unchanged); ScenarioError unless it is a multiple of the step that divides the duration."""
+    if seconds is None:
+        return setup, doc
+    from jaxquad.config.keys import ScenarioError
+    from jaxquad.studies import montecarlo
+
+    try:
+        steps = montecarlo.record_steps(setup.config, seconds, "--record-every")
+    except montecarlo.StudyError as err:
+        raise ScenarioError(str(err)) from None
+    doc = {**doc, "output": {**doc.get("output", {}), "log_every": steps}}
+    log_every = steps if setup.config.log_every else 0  # output.trajectory = false: no records
+    return setup._replace(config=dataclasses.replace(setup.config, log_every=log_every)), doc
 
 
 def _check_size(lowered, config) -> None:
@@ -133,7 +161,7 @@ def _run(setup, lowered, progress):
     result = jax.block_until_ready(compiled(*arguments))
     run_seconds = time.perf_counter() - tic
     progress(config.n_steps)
-    print(f"\n  compiled in {compile_seconds:.1f} s, simulated in {run_seconds:.2f} s", file=sys.stderr)
+    print(f"  compiled in {compile_seconds:.1f} s, simulated in {run_seconds:.2f} s", file=sys.stderr)
     return result, compile_seconds, run_seconds
 
 
@@ -204,6 +232,7 @@ def simulate(args) -> int:
     name = doc.get("name", "paper")
     try:
         setup = scenario_lib.build(doc, dtype) if study is None else study_dir.sample_setup(study, args.sample, dtype)
+        setup, doc = _recorded(setup, doc, args.record_every)
     except scenario_lib.ScenarioError as err:
         return error("simulate", err)
     if study is not None:
@@ -222,10 +251,12 @@ def simulate(args) -> int:
     )
     result, compile_seconds, run_seconds = _run(setup, lowered, progress)
     metrics = io.available(io.to_jsonable(metrics_lib.named_arrays(result.metrics)))
+    units = metrics_lib.units(result.metrics.estimates_final)
     summary = {
         "scenario": name,
         "dtype": jnp.dtype(dtype).name,
         "metrics": metrics,
+        "units": units,
         "timing_s": {"compile": compile_seconds, "run": run_seconds},
         "config": doc,
     }
@@ -233,7 +264,7 @@ def simulate(args) -> int:
         summary["study"] = {"dir": str(args.study), "sample": args.sample, "seed": study["seed"]}
     written = _write(result, doc, out_dir, name, summary)
     run_dir.finished(out_dir)
-    print(_metrics_table(metrics))
+    print(_metrics_table(metrics, units))
     if metrics["diverged"]:
         print(f"  diverged at t = {metrics['diverge_time']:.3f} s", file=sys.stderr)
     print("  wrote " + ", ".join(str(p) for p in written), file=sys.stderr)

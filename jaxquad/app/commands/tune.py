@@ -15,7 +15,11 @@ __all__ = ["add_parser", "tune"]
 
 
 def add_parser(sub) -> None:
-    tn = sub.add_parser("tune", help="tune gains by gradient descent over the scenario's uncertainty")
+    what = (
+        "tune gains: minimise a loss over samples of the scenario's uncertainty with the optimiser of "
+        "tune.method (CMA-ES, a gradient method or random search)"
+    )
+    tn = sub.add_parser("tune", help=what, description=what)
     tn.add_argument("--config", type=path, action="append", default=None, help=CONFIG_HELP + "; with [tune] sections")
     add_set(tn, "--set tune.iterations=20 --set 'tune.bounds.mu1=[1, 50]'")
     tn.add_argument("--out", type=path, default=None, help="output directory (default: tune.dir)")
@@ -29,9 +33,12 @@ def add_parser(sub) -> None:
     tn.set_defaults(handler=tune)
 
 
-def _tune_printer(iterations: int, stream=sys.stderr):
-    """A ``progress(record)`` callback of ``tune.tune``: iteration, loss, gradient norm, validation
-    and ETA, one line per iteration, and each warning (``app.tune_warnings``) when it first holds."""
+def _tune_printer(iterations: int, line):
+    """A ``progress(record)`` callback of ``tune.tune`` on the ``progress.Line`` ``line``, each value
+    named: the iteration, its loss, the gradient norm (a population's best loss so far), the run's
+    seconds and, from the second iteration after the first of this run (which also compiles), the
+    ETA; each validation and each warning (``app.tune_warnings``) when it first holds, as a line
+    that stays."""
     from jaxquad.app import tune_warnings
 
     first: dict = {}
@@ -43,17 +50,12 @@ def _tune_printer(iterations: int, stream=sys.stderr):
         done, seconds = record["iteration"] - first["start"][0], record["seconds"] - first["start"][1]
         # The first iteration of a run also compiles; later ones give the rate.
         left = iterations - record["iteration"]
-        if left == 0:
-            eta = f"ETA {0:6d} s"
-        elif done > 1:
-            eta = f"ETA {seconds / (done - 1) * left:6.0f} s"
-        else:
-            eta = "ETA after the next iteration"
+        eta = f"  ETA={seconds / (done - 1) * left:.0f} s" if done > 1 and left > 0 else ""
         # A gradient step shows the gradient's norm, a population's generation the best cost so far.
-        shown = f"|grad| {record['grad_norm']:.3g}" if "grad_norm" in record else f"best {record['best_so_far']:.5g}"
-        line = (
-            f"  iteration {record['iteration']:4d}/{iterations}  loss {record['loss']:.5g}  "
-            f"{shown}  {record['seconds']:7.1f} s  {eta}"
+        shown = f"|grad|={record['grad_norm']:.3g}" if "grad_norm" in record else f"best={record['best_so_far']:.5g}"
+        line.show(
+            f"  iteration={record['iteration']}/{iterations}  loss={record['loss']:.5g}  {shown}  "
+            f"elapsed={record['seconds']:.1f} s{eta}"
         )
         if "validation" in record:
             val = record["validation"]
@@ -61,16 +63,15 @@ def _tune_printer(iterations: int, stream=sys.stderr):
                 errors = f"diverged at t = {val['diverge_time']:.3f} s (the first of all {val['diverged']} samples)"
             else:
                 errors = (
-                    f"position RMS run {val['pos_rms']:.4g} m, final window {val['pos_rms_window']:.4g} m  "
-                    f"peak rate {val['rate_peak']:.3g} rad/s  diverged {val['diverged']}"
+                    f"position RMS: run={val['pos_rms']:.4g} m, final window={val['pos_rms_window']:.4g} m  "
+                    f"peak rate={val['rate_peak']:.3g} rad/s  diverged={val['diverged']}"
                 )
-            line += f"\n    validation: loss {val['loss']:.5g}  {errors}"
+            line.note(f"    validation at iteration {record['iteration']}: loss={val['loss']:.5g}  {errors}")
         history.append(record)
         for text in tune_warnings.warnings(history):
             if text not in warned:
                 warned.add(text)
-                line += f"\n    warning: {text}"
-        print(line, file=stream, flush=True)
+                line.note(f"    warning: {text}")
 
     return report
 
@@ -120,6 +121,7 @@ def tune(args) -> int:
     import jax.numpy as jnp
 
     from jaxquad.app import tune_study
+    from jaxquad.app.progress import Line
     from jaxquad.studies import tuning as tune
 
     dtype = jnp.float64 if args.x64 else jnp.float32
@@ -140,12 +142,20 @@ def tune(args) -> int:
     tic = time.perf_counter()
     resumed = args.argv + ([] if args.resume else ["--resume"])
     failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")
+    line = Line()
     try:
         report = tune_study.run(
-            doc, out_dir, dtype, resume=args.resume, progress=_tune_printer(iterations), evaluate=not args.no_evaluate
+            doc,
+            out_dir,
+            dtype,
+            resume=args.resume,
+            progress=_tune_printer(iterations, line),
+            evaluate=not args.no_evaluate,
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
+    finally:
+        line.end()
     run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))
