@@ -8,6 +8,7 @@ import datetime
 import math
 import os
 import re
+import time
 import tomllib
 
 import jax
@@ -562,3 +563,23 @@ def test_a_key_is_shown_as_toml_writes_it(tmp_path, capsys):
         "--gains",
         path,
     )
+
+
+def test_a_library_dict_of_a_huge_array_is_refused_at_once():
+    """``scenario.validate`` of a dict no file limited: a 10-million-element vector or list key is refused
+    in well under a second, with a short message (it took 48 s and printed 50 MB)."""
+    huge = [1.0] * 10_000_000
+    given = {
+        "vehicle.inertia": {**scenario.load(), "vehicle": {"inertia": huge}},
+        "montecarlo.controller.attitude.mu1.values": scenario.apply_overrides(
+            scenario.load(), ["montecarlo.controller.attitude.mu1={kind = 'choice', values = [1.0]}"]
+        ),
+    }
+    given["montecarlo.controller.attitude.mu1.values"]["montecarlo"]["controller"]["attitude"]["mu1"]["values"] = huge
+    for key, doc in given.items():
+        tic = time.perf_counter()
+        with pytest.raises(scenario.ScenarioError) as info:
+            scenario.validate(doc)
+        assert time.perf_counter() - tic < 1.0
+        assert str(info.value).startswith(f"{key} = [1.0, 1.0, ") and len(str(info.value)) < SHORT_LINE
+        assert "(10000000 items)]: expected " in str(info.value)
