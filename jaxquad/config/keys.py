@@ -114,22 +114,23 @@ def fail(name: str, value, key: Key):
     raise ScenarioError(f"{name} = {shown(value)}: expected {key.accepted()}")
 
 
-def _check_number(name: str, value, key: Key, shown) -> None:
+def _check_number(name: str, value, key: Key, given) -> None:
+    """One number in range; ``given``: the whole value, which the message shows."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        fail(name, shown, key)
+        fail(name, given, key)
     if isinstance(value, int) and abs(value) > sys.float_info.max:  # no 64-bit float holds it (10**400)
-        fail(name, shown, key)
+        fail(name, given, key)
     if isinstance(value, float) and (math.isnan(value) or (math.isinf(value) and not (key.allow_inf and value > 0))):
-        fail(name, shown, key)
+        fail(name, given, key)
     if key.low is not None and (value <= key.low if key.open_low else value < key.low):
-        fail(name, shown, key)
+        fail(name, given, key)
     if key.high is not None and value > key.high:
-        fail(name, shown, key)
+        fail(name, given, key)
 
 
 def _check_numbers(name: str, value, key: Key) -> None:
     """list, vec2, vec3 (one number stands for three), vec4: every item a number in range."""
-    shown = value
+    given = value
     if key.type == "list":
         if not isinstance(value, list) or not 0 < len(value) <= MAX_ITEMS:
             fail(name, value, key)
@@ -138,9 +139,9 @@ def _check_numbers(name: str, value, key: Key) -> None:
         if key.type == "vec3" and isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value] * 3
         if not isinstance(value, list) or len(value) != size:
-            fail(name, shown, key)
+            fail(name, given, key)
     for item in value:
-        _check_number(name, item, key, shown)
+        _check_number(name, item, key, given)
 
 
 def check(name: str, value, key: Key) -> None:
