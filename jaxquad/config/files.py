@@ -233,8 +233,9 @@ def merged(path=None, overrides=(), gains=None, option: str = "--config") -> dic
     ``path`` (if any; a list of paths overlays each in turn, later ones over earlier ones), then
     with the gains file ``gains`` (a scenario fragment such as ``jaxquad tune``'s gains.toml, which
     holds gains only, of the law the scenario flies) and with ``overrides`` (strings
-    ``"section.key=value"``, the value in TOML syntax). A file that cannot be read is reported under
-    ``option``, the name the user gave it by."""
+    ``"section.key=value"``, the value in TOML syntax; a single string is one override, as a single
+    path is one file). A file that cannot be read is reported under ``option``, the name the user
+    gave it by."""
     doc = default_scenario()
     paths = [] if path is None else list(path) if isinstance(path, (list, tuple)) else [path]
     for file in paths:
