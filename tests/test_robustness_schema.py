@@ -583,3 +583,15 @@ def test_a_library_dict_of_a_huge_array_is_refused_at_once():
         assert time.perf_counter() - tic < 1.0
         assert str(info.value).startswith(f"{key} = [1.0, 1.0, ") and len(str(info.value)) < SHORT_LINE
         assert "(10000000 items)]: expected " in str(info.value)
+
+
+def test_a_random_walk_shorter_than_the_run_is_refused(tmp_path, capsys):
+    """The walk's expansion holds on [0, horizon] only: at twice the horizon every term's sine vanishes and
+    the walk is back at exactly 0, so a run past the horizon would fly a walk that silently stops."""
+    walk = signals.random_walk(jax.random.key(3), 1.0, 10.0)
+    assert abs(float(signals.value(walk, jnp.asarray(10.0)))) > 0.1
+    assert abs(float(signals.value(walk, jnp.asarray(20.0)))) < 1e-12
+    line = "truth.inertia.horizon = 0.25: the walk holds on [0, horizon] only; expected >= integration.duration = 0.5"
+    sets = _set("truth.inertia={kind = 'random_walk', sigma = 0.1, horizon = 0.25}")
+    _refused(capsys, tmp_path, line, "simulate", *SETS, *sets)
+    scenario.load(overrides=[*SHORT, "truth.inertia={kind = 'random_walk', sigma = 0.1, horizon = 0.5}"])

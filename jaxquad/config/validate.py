@@ -135,6 +135,19 @@ def _check_rotors(doc: dict) -> None:
         )
 
 
+def _check_walks(doc: dict) -> None:
+    """A random walk of ``[truth.mass]`` or ``[truth.inertia]`` spans the run: its expansion holds on
+    [0, horizon] only (``plant.signals.random_walk``; past it the variance falls again)."""
+    duration = values(doc, "integration")["duration"]
+    for path in ("truth.mass", "truth.inertia"):
+        given = values(doc, path)
+        if given["kind"] == "random_walk" and given["horizon"] < duration:
+            raise ScenarioError(
+                f"{path}.horizon = {shown(given['horizon'])}: the walk holds on [0, horizon] only; expected >= "
+                f"integration.duration = {shown(duration)}"
+            )
+
+
 def _check_window(doc: dict) -> None:
     """The metrics window fits in the run."""
     duration = values(doc, "integration")["duration"]
@@ -216,5 +229,6 @@ def validate(doc: dict) -> None:
     _check_integration(doc)
     _check_rotors(doc)
     _check_window(doc)
+    _check_walks(doc)
     _check_attitude(doc)
     _check_log_every(doc)
