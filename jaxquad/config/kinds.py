@@ -33,7 +33,9 @@ def _profile_keys(vector: bool) -> dict:
         },
         "random_walk": {
             "sigma": nonnegative(kind, 0.0, "1/sqrt(s)", "relative random-walk intensity, Var ~ sigma^2 t"),
-            "horizon": positive(100.0, "s", "length over which the walk's expansion is exact"),
+            "horizon": positive(
+                100.0, "s", "length over which the walk's expansion is exact (at least integration.duration)"
+            ),
             "seed": seed(0, "PRNG seed of the walk"),
         },
     }

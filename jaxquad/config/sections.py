@@ -180,7 +180,7 @@ _INTEGRATION = {
         "choice", _SIM["mode"], "-", "controller at every stage, or sampled with zero-order hold", choices=MODES
     ),
     "dt": positive(_SIM["dt"], "s", "plant integration step"),
-    "duration": positive(_SIM["duration"], "s", "simulated time, a multiple of dt"),
+    "duration": positive(_SIM["duration"], "s", "simulated time, a multiple of dt (at most 2**31 - 1 steps)"),
     "control_dt": positive(
         _SIM["dt"] * _SIM["control_substeps"], "s", "controller period in sampled mode, a multiple of dt"
     ),
