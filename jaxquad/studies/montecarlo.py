@@ -111,9 +111,10 @@ class BlockDone(NamedTuple):
 
 
 # The fewest sample-steps of a block (its lanes times the run's steps) at which the chunk rollout
-# reports each block (``BlockDone``). A report is a host call from the compiled loop, about 0.15 ms
-# on a loaded 2-core machine: 18 % of a 128-lane block of 36 steps, below 0.1 % of one of this size
-# (some 50 ms at 5e6 sample-steps/s); a chunk of smaller blocks is over before it would show.
+# reports each block (``BlockDone``). A report is a host call from the compiled loop, about 0.2 ms
+# (paired, float32, one device, same process): 4096 samples of 36 steps (32 blocks of 128 lanes) ran
+# at 0.92x the throughput with a report per block, 1024 samples of 2048 steps (this size) at 0.998x;
+# a chunk of smaller blocks is over before its progress would show.
 REPORT_SAMPLE_STEPS = 2**18
 
 
