@@ -49,6 +49,7 @@ API = {
             "tune_warnings",
             "failures",
             "memory",
+            "progress",
             "io",
             "plotting",
         ],
