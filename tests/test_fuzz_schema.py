@@ -1,20 +1,22 @@
 """Property-based fuzz of the scenario schema: every input is a valid scenario or one line of ScenarioError.
 
 The inputs are drawn from the schema itself (``jaxquad.config.schema``), so that they follow every new
-key: each key of each section and of each kind of a kinded section, with values accepted at and near
-its bounds and values it refuses (another type, NaN, ±inf, out of range, another length, a table for
-a value and a value for a table, very long strings, huge integers), unknown keys and kinds, and deeply
-nested tables. They reach a scenario three ways: as a dict laid over the default scenario
-(``files.overlay``, then ``validate``); as a TOML file and ``--set`` overrides (well formed or not)
-given to ``jaxquad simulate``, through the checks it makes before it imports JAX (``_check_output``,
-``_scenario_and_precision``); and, for a scenario accepted, through ``scenario.build`` in float64 and
-float32. The property: each either gives a valid scenario or raises ScenarioError whose message is one
-line of at most 300 characters beginning with what it is about, ``<dotted key> = `` (a key given, or
-one of the schema's, for a relation between keys), ``--set `` or ``--config = ``; any other exception
-is an error of the project.
+key: each key of each section and of each kind of a kinded section, alone or with others of its
+section, with values accepted at and near its bounds and values it refuses (another type, NaN, ±inf,
+out of range, another length, a table for a value and a value for a table, very long strings and
+lists, huge integers), unknown keys and kinds, and tables nested up to 3000 deep. They reach a
+scenario three ways: as a dict laid over the default scenario (``files.overlay``, then
+``validate``); as a TOML file (``--config`` or ``--gains``) or as ``--set`` overrides, well formed
+or not, given to ``jaxquad simulate`` through the checks it makes before it imports JAX
+(``_check_output``, ``_scenario_and_precision``); and, for a scenario accepted, through
+``scenario.build`` in float64 and float32. The property: each gives a valid scenario (the one
+given, where it was given whole) or raises ScenarioError whose message is one line, of at most 300
+characters besides the schema's own text of what is accepted, that begins with what it is about: a
+key given or one of the schema's (``<dotted key> = ``, ``<dotted key> (in --set)``) or the option
+(``--set``, ``--config``, ``--gains``). Any other exception is an error of the project.
 
-CI runs a fixed number of examples, derandomized (the profile "ci" of ``tests/conftest.py``, the
-default). The long run draws 20 times as many at random:
+CI runs 500 examples of each property, derandomized (the default profile "ci" of
+``tests/conftest.py``; about 30 s). The long run draws 20 times as many at random:
 
     HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest -n 0 -p no:cacheprovider tests/test_fuzz_schema.py
 """
@@ -89,11 +91,13 @@ def _toml_values(max_leaves: int = 6):
         st.times(),
         st.integers(300, 100_000).map(lambda n: "s" * n),  # a very long string
     )
-    return st.recursive(
-        scalars,
-        lambda inner: st.lists(inner, max_size=5) | st.dictionaries(_names(), inner, max_size=3),
-        max_leaves=max_leaves,
-    )
+    return st.recursive(scalars, _containers, max_leaves=max_leaves)
+
+
+def _containers(inner):
+    """Arrays and tables of ``inner`` (a named function: hypothesis reads a lambda's source to check
+    that it recurses, and misreads it here)."""
+    return st.lists(inner, max_size=5) | st.dictionaries(_names(), inner, max_size=3)
 
 
 def _names():
@@ -326,8 +330,8 @@ def _names_a_key(message: str, named: set) -> bool:
     (``vehicle."odd key"``), before `` = value`` or `` (in --set)``; or with a key too long to show
     whole, cut short (``vehicle.'kkk…'…``)."""
     for end in re.finditer(r" = | \(", message):
-        try:
-            tree = tomllib.loads(message[: end.start()] + " = 0")
+        try:  # an array's item, "controller[0][0]", names the array
+            tree = tomllib.loads(re.sub(r"\[\d+\]", "", message[: end.start()]) + " = 0")
         except tomllib.TOMLDecodeError:
             continue
         parts = []
@@ -503,10 +507,13 @@ BIG = "1" + "0" * 200  # an integer that a float holds, whose square it does not
     [
         ((*SAMPLED, "integration.control_dt=1e308"), "integration.control_dt"),  # round(inf): OverflowError
         ((*SAMPLED, "integration.delay=1e308"), "integration.delay"),
+        (("integration.dt=1e8",), "integration.dt"),  # a run of 0 steps was accepted, and built
+        ((*SAMPLED, "integration.control_dt=1e8"), "integration.control_dt"),  # ... of 0 control periods
         (("initial.quaternion=[1e-200, 0, 0, 0]",), "initial.quaternion"),  # a norm of 1e-200 is 0
     ],
 )
 def test_relations_of_extreme_values_are_refused_in_one_line(overrides, key):
+    """Each raised OverflowError before, or was accepted (a run of no steps)."""
     with pytest.raises(scenario.ScenarioError) as err:
         scenario.load(overrides=list(overrides))
     _check_refusal(err.value, set())

@@ -90,10 +90,10 @@ def _check_integration(doc: dict) -> None:
             f"integration.duration = {shown(duration)}: gives {duration / dt:.3g} steps of integration.dt = "
             f"{shown(dt)}; expected at most {MAX_STEPS} (2**31 - 1) steps"
         )
-    if not _whole(duration / dt, 1e-6 * max(1.0, duration / dt)):
+    if not _whole(duration / dt, 1e-6 * max(1.0, duration / dt)) or round(duration / dt) < 1:  # dt = 1e8: 0 steps
         raise ScenarioError(
             f"integration.dt = {shown(dt)}: must divide integration.duration = {shown(duration)} into a whole "
-            "number of steps"
+            "number of steps (at least 1)"
         )
     if integ["mode"] == "sampled":
         if not _whole(control_dt / dt, 1e-6) or round(control_dt / dt) < 1:
@@ -101,9 +101,11 @@ def _check_integration(doc: dict) -> None:
                 f"integration.control_dt = {shown(control_dt)}: must be a whole multiple of integration.dt = "
                 f"{shown(dt)}"
             )
-        if not _whole(duration / control_dt, 1e-6 * max(1.0, duration / control_dt)):
+        periods = duration / control_dt
+        if not _whole(periods, 1e-6 * max(1.0, periods)) or round(periods) < 1:
             raise ScenarioError(
                 f"integration.control_dt = {shown(control_dt)}: must divide integration.duration = {shown(duration)}"
+                " (at least once)"
             )
     if delay > 0.0 and (integ["mode"] != "sampled" or not _whole(delay / control_dt, 1e-6)):
         raise ScenarioError(
