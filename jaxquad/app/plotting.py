@@ -21,6 +21,7 @@ What every figure keeps (``tests/test_figures.py`` checks it):
 from __future__ import annotations
 
 from pathlib import Path
+from typing import get_type_hints
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -29,6 +30,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 from jaxquad.app.io import atomic_path
 from jaxquad.config.gain_keys import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
+from jaxquad.controllers import cascade, euler_fts, pid
 from jaxquad.controllers.gains import ALIASES
 from jaxquad.math import euler, quaternion
 
@@ -38,6 +40,7 @@ __all__ = [
     "ecdf_figure",
     "envelope_figure",
     "error_figure",
+    "estimate_unit",
     "euler_errors",
     "euler_quaternion_figure",
     "gain_key",
@@ -50,15 +53,24 @@ __all__ = [
 ]
 
 AXES = ("x (north)", "y (east)", "z (down)")
-# Each adaptive estimate's symbol (mathtext) and unit, as its law's state documents them
-# (cascade.CascadeState, euler_fts.EulerFTSState, pid.PIDState).
+# Each adaptive estimate's symbol (mathtext); its unit is the one its law's state declares.
 ESTIMATES = {
-    "psi_hat": (r"\hat{\psi}", "1/s"),
-    "Lambda_hat": (r"\hat{\Lambda}", "N m"),
-    "mass_hat": (r"\hat{m}", "kg"),
-    "k_hat": (r"\hat{k}", "rad/s^2"),
-    "integral": (r"\xi", "m s"),
+    "psi_hat": r"\hat{\psi}",
+    "Lambda_hat": r"\hat{\Lambda}",
+    "mass_hat": r"\hat{m}",
+    "k_hat": r"\hat{k}",
+    "integral": r"\xi",
 }
+_STATES = (cascade.CascadeState, euler_fts.EulerFTSState, pid.PIDState)
+
+
+def estimate_unit(name: str) -> str:
+    """The unit of the adaptive estimate ``name``, as the ``Annotated`` type of its law's state declares it."""
+    for state in _STATES:
+        hints = get_type_hints(state, include_extras=True)
+        if name in hints:
+            return hints[name].__metadata__[0]
+    raise KeyError(name)
 
 
 def _subplots(nrows=1, ncols=1, figsize=None, **grid):
@@ -202,13 +214,13 @@ def input_figure(traj: dict, title: str = ""):
 def adaptation_figure(traj: dict, title: str = ""):
     """The controller's adaptive estimates, one panel per ``estimates.*`` entry of ``traj`` (the
     cascade's psi_hat, Lambda_hat and mass_hat, the Euler FTSMC's psi_hat, k_hat and mass_hat, the PID's
-    integral), each in its unit (``ESTIMATES``)."""
+    integral), each in the unit its law's state declares (``estimate_unit``)."""
     names = [key.removeprefix("estimates.") for key in traj if key.startswith("estimates.")]
     rows = max(len(names), 1)
     fig, axes = _subplots(rows, 1, figsize=(10, 3 * rows), sharex=True, squeeze=False)
     axes = axes[:, 0]
     for ax, name in zip(axes, names):
-        symbol, unit = ESTIMATES[name]
+        symbol, unit = ESTIMATES[name], estimate_unit(name)
         values = np.reshape(traj[f"estimates.{name}"], (len(traj["t"]), -1))
         held = " (constant: not adapted)" if np.all(values == values[:1]) else ""  # e.g. m̂ with γm = 0
         for i in range(values.shape[1]):
