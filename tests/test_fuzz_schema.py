@@ -311,8 +311,18 @@ def _laid(updates: list) -> dict:
 
 
 def _given_paths(tree: dict) -> set:
-    """Every dotted path of a fragment, its tables' too."""
-    return {".".join(path) for path, _ in _leaves(tree, tables=True)}
+    """Every dotted path of a fragment, its tables' too, and those of tables in its arrays (an item's
+    index left out: ``a.b[0].c`` is ``a.b.c``)."""
+    out, stack = set(), [((), tree)]
+    while stack:
+        prefix, node = stack.pop()
+        items = node.items() if isinstance(node, dict) else [((), item) for item in node]
+        for name, value in items:
+            path = (*prefix, name) if isinstance(node, dict) else prefix
+            out.add(".".join(path))
+            if isinstance(value, (dict, list)) and len(out) < 100_000:
+                stack.append((path, value))
+    return out
 
 
 def _check_refusal(err: Exception, given: set, options: tuple = ()) -> None:
