@@ -360,16 +360,16 @@ def landscape_figure(found, title: str = ""):
     return fig
 
 
-def loss_figure(history: list, title: str = ""):
+def loss_figure(history: list, title: str = "", flights: tuple = ("", "")):
     """Training loss per iteration and, on an axis of its own, the validation loss where validated:
     the two fly different samples, horizons and steps (``tune.train`` against ``tune.validation``
     and ``integration.dt``) and the validation the flown switching law, so their values do not
-    compare."""
+    compare. ``flights`` says what each flies (``("64 samples of 10 s at dt = 0.01 s", ...)``)."""
     fig, (train, valid) = _subplots(2, 1, figsize=(9, 6.5), sharex=True)
     iterations, losses = [r["iteration"] for r in history], [r["loss"] for r in history]
     train.plot(iterations, losses, "C0", lw=1.2)
     train.set_ylabel("training loss [-]")
-    train.set_title("mean objective of the tune.train samples, over its duration at its dt", fontsize="medium")
+    train.set_title(_flown("mean objective of the tune.train samples", flights[0]), fontsize="medium")
     validated = [r for r in history if "validation" in r]
     if validated:
         checks = [r["validation"]["loss"] for r in validated]
@@ -379,8 +379,7 @@ def loss_figure(history: list, title: str = ""):
         valid.text(0.5, 0.5, "not validated (tune.validate_every)", ha="center", va="center", transform=valid.transAxes)
     valid.set_ylabel("validation loss [-]")
     valid.set_title(
-        "mean objective of the held-out tune.validation samples, over its duration at integration.dt, flown law",
-        fontsize="medium",
+        _flown("mean objective of the held-out tune.validation samples, flown law", flights[1]), fontsize="medium"
     )
     valid.set_xlabel("iteration [-]")
     _magnitude_scale(train, losses)
@@ -388,6 +387,11 @@ def loss_figure(history: list, title: str = ""):
         ax.grid(alpha=0.3, which="both")
     _title(fig, "Tuning loss", title)
     return fig
+
+
+def _flown(what: str, flights: str) -> str:
+    """``what: flights``, or ``what`` alone where ``flights`` is not given."""
+    return f"{what}: {flights}" if flights else what
 
 
 def gain_key(name: str) -> tuple:
@@ -473,12 +477,15 @@ def before_after_trajectory(runs: dict, title: str = ""):
     return fig
 
 
-def save_tuning_figures(history: list, studies: dict, runs: dict, out_dir, title: str = "") -> list:
-    """Write ``loss.png``, ``gains.png``, ``envelopes.png`` (``studies``) and ``trajectory.png``
-    (``runs``) to ``out_dir``; returns the paths written."""
+def save_tuning_figures(
+    history: list, studies: dict, runs: dict, out_dir, title: str = "", flights: tuple = ("", "")
+) -> list:
+    """Write ``loss.png`` (what training and validation fly: ``flights``, as ``loss_figure`` takes it),
+    ``gains.png``, ``envelopes.png`` (``studies``) and ``trajectory.png`` (``runs``) to ``out_dir``;
+    returns the paths written."""
     out_dir = Path(out_dir)
     return [
-        save_figure(loss_figure(history, title), out_dir / "loss.png"),
+        save_figure(loss_figure(history, title, flights), out_dir / "loss.png"),
         save_figure(gains_figure(history, title), out_dir / "gains.png"),
         save_figure(before_after_envelopes(studies, title), out_dir / "envelopes.png"),
         save_figure(before_after_trajectory(runs, title), out_dir / "trajectory.png"),

@@ -255,6 +255,10 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
         {label: (studies[f"{label}_flown"].columns, studies[f"{label}_flown"].t) for label in ("default", "tuned")},
         trajectories,
         out_dir,
+        flights=(
+            _flights(tune_config.training_document(doc), scenario_lib.values(doc, "tune.train")["samples"]),
+            _flights(tune_config.validation_document(doc), scenario_lib.values(doc, "tune.validation")["samples"]),
+        ),
     )
     return {
         "laws": {"flown": flown, "smooth": smooth},
@@ -262,6 +266,12 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
         "ratios_flown": ratios,
         "figures": [p.name for p in figures],
     }
+
+
+def _flights(doc: dict, samples: int) -> str:
+    """What the runs of ``doc`` fly, for a figure: ``64 samples of 10 s at dt = 0.01 s``."""
+    integration = scenario_lib.values(doc, "integration")
+    return f"{samples} samples of {integration['duration']:g} s at dt = {integration['dt']:g} s"
 
 
 def _row(columns: dict) -> dict:

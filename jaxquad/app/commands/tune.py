@@ -77,13 +77,16 @@ def _tune_printer(iterations: int, line):
 
 
 def _report_table(report: dict) -> str:
-    """The before/after validation table of ``jaxquad tune``'s report."""
+    """The before/after validation table of ``jaxquad tune``'s report, each metric with its unit
+    (``metrics.units``; "-": none)."""
     from jaxquad.app import io
+    from jaxquad.sim import metrics as metrics_lib
 
     rows = report["validation"]
     names = list(rows)
     metrics = [m for m in rows[names[0]] if m != "samples"]
-    lines = ["  " + "metric".ljust(20) + "".join(n.rjust(16) for n in names) + "tuned/default".rjust(15)]
+    units = metrics_lib.units()
+    lines = ["  " + "metric".ljust(20) + "".join(n.rjust(16) for n in names) + "tuned/default".rjust(15) + "  unit"]
     for metric in metrics:
         ratio = report["ratios_flown"].get(metric)
         lines.append(
@@ -91,6 +94,7 @@ def _report_table(report: dict) -> str:
             + metric.ljust(20)
             + "".join(io.number(rows[n][metric], ".5g").rjust(16) for n in names)
             + (io.number(ratio, ".3f").rjust(15) if ratio is not None else "".rjust(15))
+            + f"  {units[metric]}"
         )
     return "\n".join(lines)
 
