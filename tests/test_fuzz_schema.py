@@ -75,6 +75,11 @@ def _at(path: str, value) -> dict:
     return value
 
 
+def _put(path: str, name: str, value) -> dict:
+    """``{name: value}`` in the table at the dotted ``path`` ("" is the top level)."""
+    return _at(path, {name: value}) if path else {name: value}
+
+
 # ----------------------------------------------------------------------------- values
 
 
@@ -271,10 +276,6 @@ def _with_deep(tree: dict, deep) -> dict:
     return tree
 
 
-def _put(path: str, name: str, value) -> dict:
-    return _at(path, {name: value}) if path else {name: value}
-
-
 # The sections and kinds with keys: (section, kind or None), each with its keys.
 TABLE_KEYS = {
     **{(path, None): keys for path, keys in SECTIONS.items() if keys},
@@ -349,7 +350,7 @@ def _names_a_key(message: str, named: set) -> bool:
             (name, tree), *_ = tree.items()
             parts.append(name)
         return ".".join(parts) in named
-    head = message.split("…")[0]
+    head = re.sub(r"\[\d+\]", "", message.split("…")[0])
     return "…" in message and any(head.startswith(n + ".") or (len(n) > 40 and n[:20] in head) for n in named)
 
 
@@ -415,6 +416,13 @@ def _set_items(fragment: dict) -> list:
     return [f"{'.'.join(p)}={_toml(v)}" for p, v in _leaves(fragment)]
 
 
+def _set_paths(sets: list) -> set:
+    """The dotted keys that ``--set`` overrides give, as the project reads them: the text before the
+    first "=", stripped (so the key " 0" of a fragment is "0" there), and its tables."""
+    dotted = [item.split("=", 1)[0].strip().split(".") for item in sets if "=" in item]
+    return {".".join(parts[:i]) for parts in dotted for i in range(1, len(parts) + 1)}
+
+
 # ``--set`` forms ill-written: without "=", with an empty part, a value cut short, any text.
 ILL_FORMED_SETS = st.lists(
     st.one_of(
@@ -460,7 +468,7 @@ def test_a_scenario_file_and_sets_are_valid_or_refused_in_one_line(tmp_path_fact
     option = data.draw(st.sampled_from(("--config", "--gains")), "file given as")
     argv = ["simulate", option, str(config), *(f"--set={item}" for item in sets), "--out", str(folder / "out")]
     args = cli.build_parser().parse_args(argv)
-    given = _given_paths(fragment)
+    given = _given_paths(fragment) | _set_paths(sets)
     try:
         simulate._check_output(args)
         doc, _, _ = simulate._scenario_and_precision(args)
