@@ -341,7 +341,7 @@ def test_cli_study_sharded_over_two_devices_equals_one_device_and_reruns_a_sampl
     [
         (
             ("montecarlo", "--samples", "0"),
-            "jaxquad montecarlo: error: montecarlo.samples = 0: expected an integer >= 1",
+            "jaxquad montecarlo: error: --samples = 0: expected an integer >= 1",  # the option as typed
         ),
         (("montecarlo", "--devices", "0"), "jaxquad montecarlo: error: --devices = 0: expected an integer >= 1"),
         (

@@ -47,7 +47,9 @@ def settings_of(doc: dict, dtype_name: str) -> dict:
 
 _NAME_MAX, _PATH_MAX = 255, 4096  # Linux's limits, in bytes, of a file name and of a path (with its NUL)
 _ROOM = 64  # bytes that a command's own paths inside its directory take (``chunks/.chunk_000000.npz.XXXXXXXX.tmp``)
-_SHOWN = 80  # a longer path is shown by its start and its end
+# A longer path is shown by its start and its end: one too long to be a file name, not a deep but ordinary one
+# (a pytest or home directory's path runs to about 150 characters).
+_SHOWN = 240
 
 
 def _excerpt(text: str) -> str:
