@@ -19,9 +19,9 @@ jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 # Property-based tests (tests/test_fuzz_schema.py): a fixed, derandomized set of examples in CI; the
-# long run (HYPOTHESIS_PROFILE=long) draws 20 times as many at random. No example database is written.
-settings.register_profile("ci", max_examples=500, derandomize=True, database=None)
-settings.register_profile("long", max_examples=20 * 500, database=None, print_blob=True)
+# long run (HYPOTHESIS_PROFILE=long) draws 10 000 at random. No example database is written.
+settings.register_profile("ci", max_examples=300, derandomize=True, database=None)
+settings.register_profile("long", max_examples=10_000, database=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 

@@ -15,8 +15,8 @@ characters besides the schema's own text of what is accepted, that begins with w
 key given or one of the schema's (``<dotted key> = ``, ``<dotted key> (in --set)``) or the option
 (``--set``, ``--config``, ``--gains``). Any other exception is an error of the project.
 
-CI runs 500 examples of each property, derandomized (the default profile "ci" of
-``tests/conftest.py``; about 30 s). The long run draws 20 times as many at random:
+CI runs 300 examples of each property, derandomized (the default profile "ci" of
+``tests/conftest.py``; about 20 s). The long run draws 10 000 at random (about 10 minutes):
 
     HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest -n 0 -p no:cacheprovider tests/test_fuzz_schema.py
 """
