@@ -2,6 +2,7 @@
 float64 and strict dtype promotion everywhere, and shared fixtures."""
 
 import os
+import tempfile
 from pathlib import Path
 
 import jax
@@ -41,3 +42,14 @@ def paper_setup():
     from jaxquad.config import scenario
 
     return scenario.build(scenario.load(), jax.numpy.float64)
+
+
+@pytest.fixture
+def no_log(tmp_path, monkeypatch):
+    """The system's temporary directory, where an internal error writes its log, moved to an empty
+    folder that must stay empty."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(logs))
+    yield
+    assert list(logs.iterdir()) == []

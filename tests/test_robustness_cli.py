@@ -7,7 +7,6 @@ import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 import warnings
 
@@ -17,17 +16,6 @@ from cli_helpers import SETS, _float64_after_each_command  # noqa: F401 (an auto
 
 from jaxquad import __version__
 from jaxquad.app import cli
-
-
-@pytest.fixture
-def no_log(tmp_path, monkeypatch):
-    """The system's temporary directory, where an internal error writes its log, moved to an empty
-    folder that must stay empty."""
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(logs))
-    yield
-    assert list(logs.iterdir()) == []
 
 
 def _main(capsys, *args) -> tuple:

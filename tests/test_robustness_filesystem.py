@@ -10,7 +10,6 @@ import os
 import shlex
 import subprocess
 import sys
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -67,17 +66,6 @@ def _fill(mount: Path) -> None:
         assert err.errno == errno.ENOSPC
     finally:
         os.close(fd)
-
-
-@pytest.fixture
-def no_log(tmp_path, monkeypatch):
-    """The system's temporary directory, where an internal error writes its log, moved to an empty
-    folder that must stay empty."""
-    logs = tmp_path / "logs"
-    logs.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(logs))
-    yield
-    assert list(logs.iterdir()) == []
 
 
 def _main(capsys, *args) -> tuple:
