@@ -28,10 +28,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from jaxquad.app.io import atomic_path
-from jaxquad.config.gain_keys import TUNABLE
-from jaxquad.config.sections import SCENARIO_SECTIONS
+from jaxquad.config.gain_keys import DECLARED
 from jaxquad.controllers import cascade, euler_fts, pid
-from jaxquad.controllers.gains import ALIASES
 from jaxquad.math import euler, quaternion
 
 __all__ = [
@@ -396,11 +394,10 @@ def _flown(what: str, flights: str) -> str:
 
 def gain_key(name: str) -> tuple:
     """``(key, unit)`` of the tuned gain ``name`` (its path in the gains pytree: ``attitude.lam``): its
-    scenario key (``config.gain_keys.TUNABLE``: ``lambda``) and that key's unit; the fractional power
-    c = c1/c2 is a pure number."""
+    scenario key (``lambda``) and unit, as its law declares them (``config.gain_keys.DECLARED``)."""
     field = name.split(".")[-1]
-    key = field if field in TUNABLE else next(k for k, f in ALIASES.items() if f == field and k in TUNABLE)
-    return key, "-" if key == "power" else SCENARIO_SECTIONS[TUNABLE[key]][key].unit
+    gain = next(gain for table in DECLARED.values() for gain in table.gains() if gain.name == field)
+    return gain.key, gain.unit
 
 
 def gains_figure(history: list, title: str = ""):

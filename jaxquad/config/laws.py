@@ -10,8 +10,9 @@ Each law's gains and static options are scenario sections (``Law.sections``; ``L
 
 A gain is addressed by the name of its scenario key (``theta``, ``k_R``, ``lambda``): the names are
 unique across laws, and each names one field of the law's gains pytree (``lambda`` is the field
-``lam``; ``power`` is the field of c = c1/c2, which the file gives as ``c1`` and ``c2``).
-``tables`` turns a gains pytree back into the scenario's tables (``jaxquad tune``'s gains.toml).
+``lam``; ``power`` is the field of c = c1/c2, which the file gives as ``c1`` and ``c2``). Each law's
+gains are built field by field from their declaration (``gain_keys.DECLARED``), and ``tables`` turns
+a gains pytree back into the scenario's tables (``jaxquad tune``'s gains.toml).
 """
 
 from __future__ import annotations
@@ -23,9 +24,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config.gain_keys import LAW_SECTIONS, TUNABLE
-from jaxquad.controllers import cascade, euler_fts, pid, qabc, qasmc, se3
+from jaxquad.config.gain_keys import DECLARED, LAW_SECTIONS, TUNABLE, declared
+from jaxquad.controllers import cascade, euler_fts, euler_fts_gains, pid, qabc, qabc_gains, qasmc, qasmc_gains, se3
 from jaxquad.controllers import gains as gain_paths
+from jaxquad.controllers.gain_spec import Gain
 from jaxquad.math.vector import Vector3
 
 __all__ = ["LAWS", "LAW_SECTIONS", "TUNABLE", "Law", "tables", "tunable"]
@@ -59,37 +61,36 @@ def _guard(section: dict) -> dict:
     }
 
 
+def _value(gain: Gain, section: dict, dtype):
+    """The leaf of a declared gain from its section's values: a Vector3 or a scalar array; a ratio gain
+    is the quotient of its two keys."""
+    value = section[gain.key] if gain.ratio is None else section[gain.ratio[0].key] / section[gain.ratio[1].key]
+    return _vec(value, dtype) if gain.type == "vec3" else jnp.asarray(value, dtype)
+
+
+def _gains(cls, section: str, values, dtype):
+    """The gains NamedTuple ``cls`` of a section, field by field from its declaration (``DECLARED``)."""
+    given = values(section)
+    return cls(**{gain.name: _value(gain, given, dtype) for gain in DECLARED[section].gains()})
+
+
 def _position(values, dtype):
     pos = values("controller.position")
-    gains = qabc.PositionGains(
-        theta=_vec(pos["theta"], dtype),
-        eta=_vec(pos["eta"], dtype),
-        psi_hat0=_vec(pos["psi_hat0"], dtype),
-        gamma_m=jnp.asarray(pos["gamma_m"], dtype),
-    )
+    gains = _gains(qabc.PositionGains, "controller.position", values, dtype)
     options = qabc.PositionOptions(
         law=pos["law"],
         attitude_command=pos["attitude_command"],
         feedforward=pos["feedforward"],
-        adapt_mass=pos["gamma_m"] > 0.0,  # γm = 0 is the paper's loop, bit for bit
+        adapt_mass=pos[qabc_gains.POSITION.gamma_m.key] > 0.0,  # γm = 0 is the paper's loop, bit for bit
         **_guard(pos),
     )
     return gains, options
 
 
 def _qabc_qasmc(values, vehicle, dtype):
-    f = lambda v: jnp.asarray(v, dtype)
     position, position_options = _position(values, dtype)
     att = values("controller.attitude")
-    attitude = qasmc.AttitudeGains(
-        gamma1=f(att["gamma1"]),
-        mu1=f(att["mu1"]),
-        lam=f(att["lambda"]),
-        Lambda_hat0=_vec(att["Lambda_hat0"], dtype),
-        eps=f(att["eps"]),
-        phi=f(att["phi"]),
-        power=f(att["c1"] / att["c2"]),
-    )
+    attitude = _gains(qasmc.AttitudeGains, "controller.attitude", values, dtype)
     options = cascade.CascadeOptions(
         position=position_options,
         attitude=qasmc.AttitudeOptions(surface=att["surface"], rho_patch=att["rho_patch"], switching=att["switching"]),
@@ -98,33 +99,20 @@ def _qabc_qasmc(values, vehicle, dtype):
 
 
 def _euler_fts(values, vehicle, dtype):
-    f = lambda v: jnp.asarray(v, dtype)
     position, position_options = _position(values, dtype)
-    eul = values("controller.euler")
-    attitude = euler_fts.EulerAttitudeGains(
-        alpha=_vec(eul["alpha"], dtype),
-        beta=_vec(eul["beta"], dtype),
-        gamma=f(eul["gamma"]),
-        k_s=_vec(eul["k_s"], dtype),
-        rho=_vec(eul["rho"], dtype),
-        k_hat0=_vec(eul["k_hat0"], dtype),
-        width=f(eul["width"]),
-        threshold=f(eul["threshold"]),
-    )
-    options = euler_fts.EulerFTSOptions(position=position_options, switching=eul["switching"])
+    attitude = _gains(euler_fts.EulerAttitudeGains, "controller.euler", values, dtype)
+    options = euler_fts.EulerFTSOptions(position=position_options, switching=values("controller.euler")["switching"])
     return euler_fts.euler_fts(vehicle, options), euler_fts.EulerFTSGains(position=position, attitude=attitude)
 
 
 def _se3(values, vehicle, dtype):
-    sec = values("controller.se3")
-    gains = se3.SE3Gains(**{name: _vec(sec[name], dtype) for name in se3.SE3Gains._fields})
-    return se3.se3(vehicle, qabc.GuardOptions(**_guard(sec))), gains
+    gains = _gains(se3.SE3Gains, "controller.se3", values, dtype)
+    return se3.se3(vehicle, qabc.GuardOptions(**_guard(values("controller.se3")))), gains
 
 
 def _pid(values, vehicle, dtype):
-    sec = values("controller.pid")
-    gains = pid.PIDGains(**{name: _vec(sec[name], dtype) for name in pid.PIDGains._fields})
-    return pid.pid(vehicle, qabc.GuardOptions(**_guard(sec))), gains
+    gains = _gains(pid.PIDGains, "controller.pid", values, dtype)
+    return pid.pid(vehicle, qabc.GuardOptions(**_guard(values("controller.pid")))), gains
 
 
 LAWS = {
@@ -133,14 +121,14 @@ LAWS = {
         LAW_SECTIONS["qabc_qasmc"],
         "controller.position.guard",
         switching="controller.attitude.switching",
-        width="phi",
+        width=qasmc_gains.ATTITUDE.phi.key,
     ),
     "euler_fts": Law(
         _euler_fts,
         LAW_SECTIONS["euler_fts"],
         "controller.position.guard",
         switching="controller.euler.switching",
-        width="width",
+        width=euler_fts_gains.EULER.width.key,
     ),
     "se3": Law(_se3, LAW_SECTIONS["se3"], "controller.se3.guard"),
     "pid": Law(_pid, LAW_SECTIONS["pid"], "controller.pid.guard"),
@@ -152,17 +140,21 @@ def tunable(kind: str) -> tuple:
     return tuple(name for name, section in TUNABLE.items() if section in LAW_SECTIONS[kind])
 
 
-def tables(kind: str, gains, c2: float) -> dict:
-    """``{section: {key: value}}`` of a law's gains pytree in the scenario's keys (floats, lists of 3);
-    ``power`` becomes ``c1 = power · c2`` with the scenario's ``c2``."""
+def tables(kind: str, gains, values) -> dict:
+    """``{section: {key: value}}`` of a law's gains pytree in the scenario's keys (floats, lists of 3),
+    from its sections' declarations; a ratio gain c = c1/c2 becomes ``c1 = c · c2`` with the scenario's
+    ``c2`` (``values(section) -> dict``: the scenario's values of a section)."""
     out: dict = {}
     for section in LAW_SECTIONS[kind]:
         for name, key_section in TUNABLE.items():
             if key_section != section:
                 continue
-            value = gain_paths.get(gains, gain_paths.parse(gains, name))
-            if name == "power":
-                out.setdefault(section, {}).update({"c1": float(value) * c2, "c2": c2})
+            gain = declared(section, name)
+            value = gain_paths.get(gains, gain_paths.parse(gains, gain.name))
+            if gain.ratio is not None:
+                numerator, denominator = (part.key for part in gain.ratio)
+                given = values(section)[denominator]
+                out.setdefault(section, {}).update({numerator: float(value) * given, denominator: given})
             else:
                 out.setdefault(section, {})[name] = (
                     [float(c) for c in value] if isinstance(value, Vector3) else float(value)

@@ -10,9 +10,9 @@ from __future__ import annotations
 import inspect
 
 from jaxquad.config.files import OUTPUT_DIRS
+from jaxquad.config.gain_keys import DISPERSIBLE
 from jaxquad.config.keys import Key, nonnegative, positive, seed
 from jaxquad.config.kinds import KINDED
-from jaxquad.config.laws import TUNABLE
 from jaxquad.config.sections import SCENARIO_SECTIONS
 from jaxquad.sim import metrics
 from jaxquad.studies import montecarlo
@@ -82,10 +82,9 @@ def _disturbance_parameters(part: str, unit: str, frame: str) -> dict:
     }
 
 
-def _gains(section: str, names=None) -> dict:
-    """The Keys of the gains of a controller section (``names``, or all its TUNABLE ones)."""
-    names = names if names is not None else [name for name, owner in TUNABLE.items() if owner == section]
-    return {name: SCENARIO_SECTIONS[section][name] for name in names}
+def _gains(section: str) -> dict:
+    """The Keys of the dispersible gains of a controller section (their declaration's ``dispersible``)."""
+    return {name: SCENARIO_SECTIONS[section][name] for name in DISPERSIBLE[section]}
 
 
 # Dispersed parameters: group -> {parameter: Key giving its type, unit, meaning and accepted range}.
@@ -106,11 +105,7 @@ DISPERSED = {
     },
     "disturbance.force": _disturbance_parameters("force", "N", "{I}"),
     "disturbance.torque": _disturbance_parameters("torque", "N m", "{B}"),
-    "controller.position": _gains("controller.position", ("theta", "eta", "psi_hat0", "gamma_m")),
-    "controller.attitude": _gains("controller.attitude", ("gamma1", "mu1", "lambda", "Lambda_hat0")),
-    "controller.euler": _gains("controller.euler"),
-    "controller.se3": _gains("controller.se3"),
-    "controller.pid": _gains("controller.pid"),
+    **{section: _gains(section) for section in DISPERSIBLE},
 }
 OFFSET_GROUPS = ("initial",)
 

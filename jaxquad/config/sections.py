@@ -2,9 +2,10 @@
 metrics, sensors and output.
 
 Each choice list and each default that the code defines is read from it, not written again: the
-laws from ``laws.LAWS``, the integrators from ``sim.integrators.INTEGRATORS``, the modes from
-``sim.rollout.MODES``, the controllers' options and their defaults from their option dataclasses, and
-the rollout's defaults from ``sim.rollout.SimConfig``.
+gains from the laws' declarations (``gain_keys.schema_keys``), the laws from ``laws.LAWS``, the
+integrators from ``sim.integrators.INTEGRATORS``, the modes from ``sim.rollout.MODES``, the
+controllers' options and their defaults from their option dataclasses, and the rollout's defaults
+from ``sim.rollout.SimConfig``.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ import math
 
 from jaxquad.config import limits
 from jaxquad.config.files import OUTPUT_DIRS
+from jaxquad.config.gain_keys import schema_keys
 from jaxquad.config.keys import INF, Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.config.laws import LAWS
-from jaxquad.controllers import euler_fts, feedforward, qabc, qasmc
+from jaxquad.controllers import euler_fts, euler_fts_gains, feedforward, qabc, qasmc, qasmc_gains
 from jaxquad.math import smooth
 from jaxquad.sim.integrators import INTEGRATORS
 from jaxquad.sim.rollout import MODES, SimConfig
@@ -91,12 +93,7 @@ _CONTROLLER = {
 }
 
 _POSITION_LOOP = {
-    "theta": Key("vec3", [0.8, 0.5, 0.4], "1/s", "backstepping gains theta", low=0.0),
-    "eta": nonnegative("vec3", 0.5, "1/m^2", "adaptation rates eta of psi_hat"),
-    "psi_hat0": nonnegative("vec3", 2.0, "1/s", "initial adaptive gain psi_hat(0)"),
-    "gamma_m": nonnegative(
-        "float", 0.0, "kg s^2/m^2", "mass adaptation rate (0: none, the paper's law; not in the paper, D31)"
-    ),
+    **schema_keys("controller.position"),
     "law": Key(
         "choice", _POSITION["law"], "-", "outer law: exact backstepping or eq19 as printed", choices=qabc.OUTER_LAWS
     ),
@@ -118,15 +115,8 @@ _POSITION_LOOP = {
 }
 
 _ATTITUDE_LOOP = {
-    "gamma1": positive(10.0, "rad/s", "surface weight gamma1"),
-    "c1": positive(3.0, "-", "numerator of the fractional power c = c1/c2 < 1"),
-    "c2": positive(5.0, "-", "denominator of c = c1/c2"),
-    "mu1": positive(10.0, "N m s/rad", "linear surface feedback mu1"),
-    "lambda": positive(0.2, "N m/rad", "adaptation rate lambda of Lambda_hat"),
-    "Lambda_hat0": nonnegative("vec3", 1.0, "N m", "initial switching gain Lambda_hat(0)"),
-    "eps": Key("float", 0.01, "-", "threshold epsilon of the fractional power", low=0.0, high=1.0),
-    "phi": positive(0.05, "rad/s", "boundary-layer width of the switching surrogate"),
-    "switching": _switching_key(_ATTITUDE["switching"], "phi"),
+    **schema_keys("controller.attitude"),
+    "switching": _switching_key(_ATTITUDE["switching"], qasmc_gains.ATTITUDE.phi.key),
     "surface": Key(
         "choice",
         _ATTITUDE["surface"],
@@ -144,35 +134,13 @@ _ATTITUDE_LOOP = {
 }
 
 _EULER_LOOP = {
-    "alpha": Key("vec3", 5.0, "1/s", "euler_fts: linear weight alpha of the Euler-angle error in s", low=0.0),
-    "beta": nonnegative("vec3", 3.0, "rad^(1-gamma)/s", "euler_fts: fast-terminal weight beta of sig(e)^gamma in s"),
-    "gamma": Key("float", 0.6, "-", "euler_fts: fast-terminal power gamma", low=0.0, high=0.999),
-    "k_s": Key("vec3", 5.0, "1/s", "euler_fts: linear reaching gain k_s", low=0.0),
-    "rho": nonnegative("vec3", 1.0, "1/s^2", "euler_fts: adaptation rate rho of k_hat"),
-    "k_hat0": nonnegative("vec3", 0.5, "rad/s^2", "euler_fts: initial switching gain k_hat(0)"),
-    "width": positive(0.05, "rad/s", "euler_fts: boundary-layer width of the switching surrogate"),
-    "threshold": Key("float", 0.01, "rad", "euler_fts: threshold eps of the fractional power", low=0.0, high=1.0),
-    "switching": _switching_key(_EULER["switching"], "width", "euler_fts: "),
+    **schema_keys("controller.euler"),
+    "switching": _switching_key(_EULER["switching"], euler_fts_gains.EULER.width.key, "euler_fts: "),
 }
 
-_SE3 = {
-    "k_x": Key("vec3", 21.875, "N/m", "se3: position gain k_x (m0 wn^2, wn = 2.5 rad/s)", low=0.0),
-    "k_v": Key("vec3", 15.75, "N s/m", "se3: velocity gain k_v (2 zeta m0 wn, zeta = 0.9)", low=0.0),
-    "k_R": Key("vec3", [128.0, 128.0, 224.0], "N m/rad", "se3: attitude gain k_R (J0 wa^2, wa = 8 rad/s)", low=0.0),
-    "k_omega": Key(
-        "vec3", [28.8, 28.8, 50.4], "N m s/rad", "se3: body-rate gain k_omega (2 zeta_a J0 wa, zeta_a = 0.9)", low=0.0
-    ),
-    **_guard_keys(_GUARD, "se3: "),
-}
+_SE3 = {**schema_keys("controller.se3"), **_guard_keys(_GUARD, "se3: ")}
 
-_PID = {
-    "kp": nonnegative("vec3", 6.75, "1/s^2", "pid: position gain kp (poles at -1.5 rad/s: 3 x 1.5^2)"),
-    "ki": nonnegative("vec3", 3.375, "1/s^3", "pid: integral gain ki (1.5^3)"),
-    "kd": nonnegative("vec3", 4.5, "1/s", "pid: velocity gain kd (3 x 1.5)"),
-    "k_att": Key("vec3", 6.0, "1/s", "pid: attitude gain k_att (rate setpoint per rad of error)", low=0.0),
-    "k_rate": Key("vec3", 25.0, "1/s", "pid: body-rate gain k_rate (angular acceleration per rad/s)", low=0.0),
-    **_guard_keys(_GUARD, "pid: "),
-}
+_PID = {**schema_keys("controller.pid"), **_guard_keys(_GUARD, "pid: ")}
 
 _INTEGRATION = {
     "method": Key("choice", _SIM["integrator"], "-", "integrator", choices=tuple(INTEGRATORS)),

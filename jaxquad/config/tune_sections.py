@@ -8,10 +8,10 @@ The defaults of the settings and of the objective are those of ``studies.tuning.
 from __future__ import annotations
 
 from jaxquad.config.files import OUTPUT_DIRS
+from jaxquad.config.gain_keys import TUNABLE, declared, key_of
 from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, seed
-from jaxquad.config.laws import TUNABLE
-from jaxquad.config.sections import SCENARIO_SECTIONS
 from jaxquad.controllers import qabc
+from jaxquad.controllers.gain_spec import Gain
 from jaxquad.math import smooth
 from jaxquad.studies import tuning
 
@@ -132,27 +132,25 @@ _TUNE = {
     ),
 }
 
-# The power c = c1/c2 of the fractional power, which the scenario gives as c1 and c2 (c1 < c2).
-_POWER = Key("float", None, "-", "power c = c1/c2", low=0.0, high=1.0)
 
-
-def _bound(section: str, name: str) -> Key:
+def _bound(section: str, gain: Gain) -> Key:
     """``[low, high]`` of a gain: inside the gain's own accepted range (tuning keeps the gain strictly
     between them, and a bound is >= 0: ``studies.tuning.check_bounds``), so the tuned gains always load."""
-    gain = _POWER if name == "power" else SCENARIO_SECTIONS[section][name]
+    key = key_of(gain)
+    ratio = "" if gain.ratio is None else f" ({gain.key} = {'/'.join(part.key for part in gain.ratio)})"
     return Key(
         "vec2",
         None,
-        gain.unit,
-        f"[low, high] of {section}.{name}" + (" (power = c1/c2)" if name == "power" else "") + ", inside its range",
-        low=max(0.0, gain.low or 0.0),
+        key.unit,
+        f"[low, high] of {section}.{gain.key}{ratio}, inside its range",
+        low=max(0.0, key.low or 0.0),
         open_low=False,
-        high=gain.high,
-        allow_inf=gain.high is None,
+        high=key.high,
+        allow_inf=key.high is None,
     )
 
 
-_BOUNDS = {name: _bound(section, name) for name, section in TUNABLE.items()}
+_BOUNDS = {name: _bound(section, declared(section, name)) for name, section in TUNABLE.items()}
 
 _TRAIN = {
     "samples": _count(64, "training samples, drawn from the [montecarlo] distributions"),

@@ -25,6 +25,7 @@ from jaxquad.config import dispersion, laws
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config.shown import shown
 from jaxquad.controllers import gains as gain_paths
+from jaxquad.controllers import qabc_gains
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import sampling
 from jaxquad.studies import tuning as tune
@@ -181,7 +182,7 @@ def draw_batch(doc: dict, setup: Setup, seed: int, n_samples: int) -> tune.Batch
 def gains_tables(gains, doc: dict) -> dict:
     """``{section: {key: value}}`` of a gains pytree of the scenario's law, in the scenario file's keys
     (``laws.tables``; ``power`` becomes ``c1``/``c2`` with the scenario's ``c2``)."""
-    return laws.tables(_kind(doc), gains, scenario_lib.values(doc, "controller.attitude")["c2"])
+    return laws.tables(_kind(doc), gains, lambda section: scenario_lib.values(doc, section))
 
 
 def check(doc: dict) -> None:
@@ -204,10 +205,11 @@ def check(doc: dict) -> None:
             "switching width to anneal; expected none"
         )
     given = _given_bounds(doc)
-    if "gamma_m" in given and scenario_lib.values(doc, "controller.position")["gamma_m"] == 0.0:
+    mass = qabc_gains.POSITION.gamma_m.key
+    if mass in given and scenario_lib.values(doc, "controller.position")[mass] == 0.0:
         raise tune.TuneError(
-            f"tune.bounds.gamma_m = {shown(given['gamma_m'])}: controller.position.gamma_m = 0 builds the loop without "
-            "mass adaptation; expected a starting controller.position.gamma_m > 0 to tune it from"
+            f"tune.bounds.{mass} = {shown(given[mass])}: controller.position.{mass} = 0 builds the loop without "
+            f"mass adaptation; expected a starting controller.position.{mass} > 0 to tune it from"
         )
     training_document(doc)
     validation_document(doc)

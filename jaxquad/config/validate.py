@@ -15,6 +15,7 @@ from jaxquad.config.keys import ScenarioError, check
 from jaxquad.config.lookup import section, values
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS
 from jaxquad.config.shown import shown, shown_key
+from jaxquad.controllers import qasmc_gains
 
 __all__ = ["MAX_STEPS", "validate"]
 
@@ -173,10 +174,11 @@ def _check_log_every(doc: dict) -> None:
 def _check_attitude(doc: dict) -> None:
     """The fractional power c1/c2 lies in (0, 1); the initial attitude is a rotation."""
     att = values(doc, "controller.attitude")
-    if not att["c1"] < att["c2"]:
+    c1, c2 = (part.key for part in qasmc_gains.ATTITUDE.power.ratio or ())
+    if not att[c1] < att[c2]:
         raise ScenarioError(
-            f"controller.attitude.c1 = {shown(att['c1'])}: expected c1 < c2 = {shown(att['c2'])} "
-            "(the power c1/c2 must lie in (0, 1))"
+            f"controller.attitude.{c1} = {shown(att[c1])}: expected {c1} < {c2} = {shown(att[c2])} "
+            f"(the power {c1}/{c2} must lie in (0, 1))"
         )
     init = values(doc, "initial")
     q = init["quaternion"]

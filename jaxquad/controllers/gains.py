@@ -4,7 +4,8 @@ A law's gains are nested ``NamedTuple``s whose leaves are arrays or ``Vector3``s
 gain of three components). A gain is named by its path, written with dots, optionally led by
 ``gains.``: ``gains.attitude.mu1``, ``attitude.mu1``, or a unique tail such as ``mu1``.
 ``ALIASES`` is the one table of other spellings (scenario keys that are not field names, and the
-paper's notation); dispersions, tuning bounds and gains files all resolve names here.
+paper's notation), generated from the laws' declarations (``gain_spec``); dispersions, tuning bounds
+and gains files all resolve names here.
 """
 
 from __future__ import annotations
@@ -12,15 +13,29 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
+from jaxquad.controllers import euler_fts_gains, pid_gains, qabc_gains, qasmc_gains, se3_gains
+from jaxquad.controllers.gain_spec import Gain
 from jaxquad.math.vector import Vector3
 
 __all__ = ["ALIASES", "GainPath", "GainPathError", "get", "leaves", "parse", "replace"]
 
 GainPath = tuple[str, ...]
 
-# Spelling -> field name: ``lambda`` is a Python keyword (field ``lam``); ``c1/c2`` is the
-# fractional power (the scenario gives c1 and c2); the others are the paper's notation.
-ALIASES = {"lambda": "lam", "c1/c2": "power", "psi_hat(0)": "psi_hat0", "Lambda_hat(0)": "Lambda_hat0"}
+
+def _aliases(gain: Gain) -> tuple[str, ...]:
+    """A gain's other spellings: its scenario key where that is not the field (``lambda``), its ratio
+    (``c1/c2``) and the paper's notation."""
+    ratio = () if gain.ratio is None else ("/".join(part.key for part in gain.ratio),)
+    return (*((gain.key,) if gain.key != gain.name else ()), *ratio, *gain.aliases)
+
+
+# Spelling -> field name, from the laws' declarations (``gain_spec``).
+ALIASES = {
+    alias: gain.name
+    for table in (qabc_gains.POSITION, qasmc_gains.ATTITUDE, euler_fts_gains.EULER, se3_gains.SE3, pid_gains.PID)
+    for gain in table.gains()
+    for alias in _aliases(gain)
+}
 
 
 class GainPathError(ValueError):
