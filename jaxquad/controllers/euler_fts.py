@@ -64,6 +64,8 @@ __all__ = [
 class EulerAttitudeGains(NamedTuple):
     """Gains of the Euler attitude loop; Vector3s over (φ, θ, ψ) and scalars.
 
+    Their scenario keys, units, defaults and ranges are declared once, in ``euler_fts_gains.EULER``.
+
     Attributes:
         alpha: α, linear weight of e in s [1/s].
         beta: β, weight of sig(e)^γ in s [rad^(1−γ)/s].

@@ -34,6 +34,8 @@ __all__ = ["PIDGains", "PIDState", "attitude_torque", "pid", "position_command",
 class PIDGains(NamedTuple):
     """Gains of the cascade, Vector3s (per inertial axis for kp, ki, kd; per body axis for k_att, k_rate).
 
+    Their scenario keys, units, defaults and ranges are declared once, in ``pid_gains.PID``.
+
     Attributes:
         kp: position gain [1/s²].
         ki: integral gain [1/s³].

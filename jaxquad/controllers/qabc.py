@@ -69,6 +69,8 @@ ATTITUDE_COMMANDS = tuple(THRUST_SIGNS)
 class PositionGains(NamedTuple):
     """Gains of the position loop, Vector3s over the inertial axes.
 
+    Their scenario keys, units, defaults and ranges are declared once, in ``qabc_gains.POSITION``.
+
     Attributes:
         theta: backstepping gains θ [1/s].
         eta: adaptation rates η of ψ̂ [1/m²] (ψ̂̇ = η ṽ² in 1/s², ṽ in m/s).

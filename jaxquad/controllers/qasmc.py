@@ -36,6 +36,8 @@ RHO_PATCHES = ("c1", "paper")
 class AttitudeGains(NamedTuple):
     """Gains of the attitude loop (all scalars).
 
+    Their scenario keys, units, defaults and ranges are declared once, in ``qasmc_gains.ATTITUDE``.
+
     Attributes:
         gamma1: γ1 > 0, weight of the attitude error in s̄ [rad/s].
         mu1: μ1 > 0, linear feedback gain on s̄ [N m s/rad].

@@ -59,7 +59,10 @@ __all__ = [
 
 class SE3Gains(NamedTuple):
     """Vector3 gains: ``k_x`` [N/m], ``k_v`` [N s/m] per axis of {I}; ``k_R`` [N m/rad], ``k_omega``
-    [N m s/rad] per axis of {B}."""
+    [N m s/rad] per axis of {B}.
+
+    Their scenario keys, units, defaults and ranges are declared once, in ``se3_gains.SE3``.
+    """
 
     k_x: Vector3
     k_v: Vector3
