@@ -18,14 +18,25 @@ these). With step index k, step length h and N steps:
   NamedTuple, each Vector3 as a (3,) array).
 * steps after a divergence are not counted.
 
+Composition, in the manner of optax's ``GradientTransformation`` and ``chain``: a ``Metric`` (one
+metric or a family that shares sums) is ``(init, update, finalize, scores)``, pure functions of its own
+state; ``scores`` is the NamedTuple that ``finalize`` returns, each field ``Annotated`` with its unit.
+``chain(*metrics)`` is one ``Metric`` whose state is the tuple of their states and whose scores are
+all of their fields, in order. The rollout carries an ``Accumulator`` (the step ``Counts`` that every
+mean divides by, and the state) and derives each step's ``Weights`` once for every metric. ``SHIPPED``
+is the chain that every rollout runs; ``Metrics`` is generated from it (its scores, then ``Outcome``).
+Adding a metric is one ``Metric`` and one entry of ``SHIPPED``.
+
 ``named_arrays`` flattens a Metrics (or a Trajectory) into named arrays for tables and files:
 nested fields get dotted names, e.g. ``estimates_final.psi_hat``.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, NamedTuple, get_type_hints
+from typing import TYPE_CHECKING, Annotated, Any, NamedTuple, get_type_hints
 
 import jax
 import jax.numpy as jnp
@@ -36,16 +47,31 @@ from jaxquad.math.smooth import safe_sqrt
 from jaxquad.math.vector import Vector3, norm
 
 __all__ = [
+    "SHIPPED",
     "Accumulator",
+    "Counts",
+    "Metric",
     "Metrics",
     "MetricsWindow",
+    "Outcome",
     "Sample",
+    "Weights",
     "accumulate",
+    "attitude",
+    "chain",
+    "chattering",
     "finalize",
-    "init_accumulator",
+    "guard",
+    "init",
     "named_arrays",
+    "peaks",
+    "position",
+    "saturation",
     "scalar_fields",
+    "scores_type",
     "stacked",
+    "thrust",
+    "torque",
     "units",
 ]
 
@@ -58,6 +84,11 @@ class MetricsWindow:
     window_start: int
     settle_start: int
     step: float
+
+    @property
+    def seconds(self) -> float:
+        """The window's length [s]: ``(n_steps − window_start)·h``."""
+        return (self.n_steps - self.window_start) * self.step
 
 
 class Sample(NamedTuple):
@@ -78,133 +109,320 @@ class Sample(NamedTuple):
     saturated: jnp.ndarray
 
 
-class Accumulator(NamedTuple):
-    """Running sums (``sq_*``), maxima (``max_*``, ``*_peak``) and counts of the metrics; per-axis
-    ones are Vector3s."""
+class Weights(NamedTuple):
+    """How one step counts, each (): ``valid`` bool (False after a divergence); ``use`` 1 while valid;
+    ``window`` 1 for a valid step in the window; ``pair`` 1 when k − 1 and k both are; ``settled`` bool,
+    a valid step with k ≥ settle_start. ``use``, ``window``, ``pair`` in the run's dtype."""
 
-    count_all: jnp.ndarray
-    count_window: jnp.ndarray
-    sq_pos_all: Vector3
-    sq_pos_window: Vector3
-    max_pos_settled: jnp.ndarray
-    sq_att_all: jnp.ndarray
-    sq_att_window: jnp.ndarray
-    max_att_all: jnp.ndarray
-    max_att_window: jnp.ndarray
-    thrust_peak: jnp.ndarray
-    sq_thrust: jnp.ndarray
-    torque_peak: Vector3
-    sq_torque: Vector3
-    torque_variation: Vector3
-    surface_flips: jnp.ndarray
-    guard_count: jnp.ndarray
-    prev_torque: Vector3
-    prev_surface: Vector3
-    speed_peak: jnp.ndarray
-    rate_peak: jnp.ndarray
-    saturation_count: jnp.ndarray
+    valid: jnp.ndarray
+    use: jnp.ndarray
+    window: jnp.ndarray
+    pair: jnp.ndarray
+    settled: jnp.ndarray
 
 
-class Metrics(NamedTuple):
-    """Scores of one rollout; per-axis ones are (3,) arrays; ``estimates_final`` the controller's final
-    state (its own NamedTuple of (3,) arrays). See the module docstring.
+class Counts(NamedTuple):
+    """Steps counted (each () in the run's dtype): over the whole run and in the window."""
 
-    Each field's type is ``Annotated`` with its unit ("-": none; ``units``); ``estimates_final``'s fields
-    are annotated in the law's state NamedTuple the same way."""
+    all: jnp.ndarray
+    window: jnp.ndarray
 
-    pos_rms: Annotated[jnp.ndarray, "m"]
-    pos_rms_axis: Annotated[jnp.ndarray, "m"]
-    pos_rms_window: Annotated[jnp.ndarray, "m"]
-    pos_rms_window_axis: Annotated[jnp.ndarray, "m"]
-    pos_err_max_settled: Annotated[jnp.ndarray, "m"]
-    att_rms_deg: Annotated[jnp.ndarray, "deg"]
-    att_rms_window_deg: Annotated[jnp.ndarray, "deg"]
-    att_max_deg: Annotated[jnp.ndarray, "deg"]
-    att_max_window_deg: Annotated[jnp.ndarray, "deg"]
-    thrust_peak: Annotated[jnp.ndarray, "N"]
-    thrust_rms: Annotated[jnp.ndarray, "N"]
-    torque_peak: Annotated[jnp.ndarray, "N m"]
-    torque_rms: Annotated[jnp.ndarray, "N m"]
-    torque_variation_rate: Annotated[jnp.ndarray, "N m/s"]
-    surface_flip_rate: Annotated[jnp.ndarray, "1/s"]
-    guard_fraction: Annotated[jnp.ndarray, "-"]
-    speed_peak: Annotated[jnp.ndarray, "m/s"]
-    rate_peak: Annotated[jnp.ndarray, "rad/s"]
-    saturation_fraction: Annotated[jnp.ndarray, "-"]
+
+class Metric(NamedTuple):
+    """One metric or family: ``init(dtype) -> state``; ``update(state, sample, weights) -> state``;
+    ``finalize(state, counts, window) -> scores`` (a ``scores`` NamedTuple, each field ``Annotated`` with
+    its unit)."""
+
+    init: Callable[[Any], Any]
+    update: Callable[[Any, Sample, Weights], Any]
+    finalize: Callable[[Any, Counts, MetricsWindow], Any]
+    scores: type
+
+
+class Outcome(NamedTuple):
+    """What the rollout adds to the scores: the controller's final state (the law's NamedTuple, its
+    fields annotated there), whether and when [s] the run diverged."""
+
     estimates_final: tuple
     diverged: Annotated[jnp.ndarray, "-"]
     diverge_time: Annotated[jnp.ndarray, "s"]
 
 
-def init_accumulator(dtype) -> Accumulator:
-    """All-zero accumulator of the given float dtype."""
+def _zeros(dtype, *shapes: str):
+    """A zero () for each "s" of ``shapes``, a zero Vector3 for each "v"."""
     zero = jnp.zeros((), dtype)
-    three = Vector3(zero, zero, zero)
-    return Accumulator(
-        zero,
-        zero,
-        three,
-        three,
-        zero,
-        zero,
-        zero,
-        zero,
-        zero,
-        zero,
-        zero,
-        three,
-        three,
-        three,
-        zero,
-        zero,
-        three,
-        three,
-        zero,
-        zero,
-        zero,
-    )
+    return tuple(Vector3(zero, zero, zero) if s == "v" else zero for s in shapes)
 
 
-def accumulate(acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -> Accumulator:
-    """Add one step's sample; ``valid`` () bool is False after a divergence (nothing is added)."""
-    dtype = acc.count_all.dtype
-    use = valid.astype(dtype)
-    in_window = (sample.step >= window.window_start).astype(dtype) * use
-    pair = (sample.step > window.window_start).astype(dtype) * use  # both k−1 and k in the window
-    settled = jnp.logical_and(sample.step >= window.settle_start, valid)
-    sq_pos = sample.pos_err * sample.pos_err
-    sq_att = sample.att_err * sample.att_err
-    flips = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.surface, acc.prev_surface))
-    keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)
-    maximum = lambda a, b: jax.tree.map(jnp.maximum, a, b)
-    magnitude = lambda v: v.map(jnp.abs)
-    return Accumulator(
-        count_all=acc.count_all + use,
-        count_window=acc.count_window + in_window,
-        sq_pos_all=acc.sq_pos_all + use * sq_pos,
-        sq_pos_window=acc.sq_pos_window + in_window * sq_pos,
-        max_pos_settled=jnp.where(settled, jnp.maximum(acc.max_pos_settled, norm(sample.pos_err)), acc.max_pos_settled),
-        sq_att_all=acc.sq_att_all + use * sq_att,
-        sq_att_window=acc.sq_att_window + in_window * sq_att,
-        max_att_all=keep(jnp.maximum(acc.max_att_all, sample.att_err), acc.max_att_all),
-        max_att_window=jnp.where(in_window > 0, jnp.maximum(acc.max_att_window, sample.att_err), acc.max_att_window),
-        thrust_peak=keep(jnp.maximum(acc.thrust_peak, jnp.abs(sample.thrust)), acc.thrust_peak),
-        sq_thrust=acc.sq_thrust + use * sample.thrust * sample.thrust,
-        torque_peak=keep(maximum(acc.torque_peak, magnitude(sample.torque)), acc.torque_peak),
-        sq_torque=acc.sq_torque + use * sample.torque * sample.torque,
-        torque_variation=acc.torque_variation + pair * magnitude(sample.torque - acc.prev_torque),
-        surface_flips=acc.surface_flips + pair * flips,
-        guard_count=acc.guard_count + use * sample.guard,
-        prev_torque=keep(sample.torque, acc.prev_torque),
-        prev_surface=keep(sample.surface, acc.prev_surface),
-        speed_peak=keep(jnp.maximum(acc.speed_peak, sample.speed), acc.speed_peak),
-        rate_peak=keep(jnp.maximum(acc.rate_peak, sample.rate), acc.rate_peak),
-        saturation_count=acc.saturation_count + use * sample.saturated,
-    )
+def _keep(weights: Weights, new, old):
+    """``new`` while the step is valid, else ``old`` (leaf by leaf)."""
+    return jax.tree.map(lambda a, b: jnp.where(weights.valid, a, b), new, old)
+
+
+def _maximum(a, b):
+    return jax.tree.map(jnp.maximum, a, b)
+
+
+def _magnitude(v: Vector3) -> Vector3:
+    return v.map(jnp.abs)
+
+
+def _total(v: Vector3):
+    return v.x + v.y + v.z
 
 
 def _rms(total, count):
     return safe_sqrt(total / jnp.maximum(count, 1.0))
+
+
+def _fraction(count, counts: Counts):
+    return count / jnp.maximum(counts.all, 1.0)
+
+
+_DEGREES = 180.0 / jnp.pi
+
+
+# position: sums of p̃² over the run and the window, the largest ‖p̃‖ once settled
+class PositionScores(NamedTuple):
+    pos_rms: Annotated[jnp.ndarray, "m"]
+    pos_rms_axis: Annotated[jnp.ndarray, "m"]
+    pos_rms_window: Annotated[jnp.ndarray, "m"]
+    pos_rms_window_axis: Annotated[jnp.ndarray, "m"]
+    pos_err_max_settled: Annotated[jnp.ndarray, "m"]
+
+
+def _position_update(state, sample: Sample, w: Weights):
+    sq_all, sq_window, max_settled = state
+    sq = sample.pos_err * sample.pos_err
+    return (
+        sq_all + w.use * sq,
+        sq_window + w.window * sq,
+        jnp.where(w.settled, jnp.maximum(max_settled, norm(sample.pos_err)), max_settled),
+    )
+
+
+def _position_finalize(state, counts: Counts, window: MetricsWindow) -> PositionScores:
+    sq_all, sq_window, max_settled = state
+    return PositionScores(
+        pos_rms=_rms(_total(sq_all), counts.all),
+        pos_rms_axis=_rms(sq_all.stack(), counts.all),
+        pos_rms_window=_rms(_total(sq_window), counts.window),
+        pos_rms_window_axis=_rms(sq_window.stack(), counts.window),
+        # No step after settle_time (a run shorter than it): the metric has no value.
+        pos_err_max_settled=max_settled
+        if window.settle_start < window.n_steps
+        else jnp.full_like(max_settled, jnp.nan),
+    )
+
+
+position = Metric(lambda dtype: _zeros(dtype, "v", "v", "s"), _position_update, _position_finalize, PositionScores)
+
+
+# attitude: sums of the error angle² and its maxima, over the run and the window
+class AttitudeScores(NamedTuple):
+    att_rms_deg: Annotated[jnp.ndarray, "deg"]
+    att_rms_window_deg: Annotated[jnp.ndarray, "deg"]
+    att_max_deg: Annotated[jnp.ndarray, "deg"]
+    att_max_window_deg: Annotated[jnp.ndarray, "deg"]
+
+
+def _attitude_update(state, sample: Sample, w: Weights):
+    sq_all, sq_window, max_all, max_window = state
+    sq = sample.att_err * sample.att_err
+    return (
+        sq_all + w.use * sq,
+        sq_window + w.window * sq,
+        _keep(w, jnp.maximum(max_all, sample.att_err), max_all),
+        jnp.where(w.window > 0, jnp.maximum(max_window, sample.att_err), max_window),
+    )
+
+
+def _attitude_finalize(state, counts: Counts, window: MetricsWindow) -> AttitudeScores:
+    sq_all, sq_window, max_all, max_window = state
+    return AttitudeScores(
+        att_rms_deg=_DEGREES * _rms(sq_all, counts.all),
+        att_rms_window_deg=_DEGREES * _rms(sq_window, counts.window),
+        att_max_deg=_DEGREES * max_all,
+        att_max_window_deg=_DEGREES * max_window,
+    )
+
+
+attitude = Metric(lambda dtype: _zeros(dtype, "s", "s", "s", "s"), _attitude_update, _attitude_finalize, AttitudeScores)
+
+
+# thrust: its peak |T| and RMS over the run
+class ThrustScores(NamedTuple):
+    thrust_peak: Annotated[jnp.ndarray, "N"]
+    thrust_rms: Annotated[jnp.ndarray, "N"]
+
+
+def _thrust_update(state, sample: Sample, w: Weights):
+    peak, sq = state
+    return _keep(w, jnp.maximum(peak, jnp.abs(sample.thrust)), peak), sq + w.use * sample.thrust * sample.thrust
+
+
+thrust = Metric(
+    lambda dtype: _zeros(dtype, "s", "s"),
+    _thrust_update,
+    lambda state, counts, window: ThrustScores(state[0], _rms(state[1], counts.all)),
+    ThrustScores,
+)
+
+
+# torque: per-axis peak |τ_i| and RMS over the run
+class TorqueScores(NamedTuple):
+    torque_peak: Annotated[jnp.ndarray, "N m"]
+    torque_rms: Annotated[jnp.ndarray, "N m"]
+
+
+def _torque_update(state, sample: Sample, w: Weights):
+    peak, sq = state
+    return _keep(w, _maximum(peak, _magnitude(sample.torque)), peak), sq + w.use * sample.torque * sample.torque
+
+
+torque = Metric(
+    lambda dtype: _zeros(dtype, "v", "v"),
+    _torque_update,
+    lambda state, counts, window: TorqueScores(state[0].stack(), _rms(state[1].stack(), counts.all)),
+    TorqueScores,
+)
+
+
+# chattering over the window: Σ|τ_k − τ_{k−1}| and sign flips of the sliding variable, per second
+class ChatteringScores(NamedTuple):
+    torque_variation_rate: Annotated[jnp.ndarray, "N m/s"]
+    surface_flip_rate: Annotated[jnp.ndarray, "1/s"]
+
+
+def _chattering_update(state, sample: Sample, w: Weights):
+    variation, flips, prev_torque, prev_surface = state
+    dtype = flips.dtype
+    flipped = sum((s * prev < 0.0).astype(dtype) for s, prev in zip(sample.surface, prev_surface))
+    return (
+        variation + w.pair * _magnitude(sample.torque - prev_torque),
+        flips + w.pair * flipped,
+        _keep(w, sample.torque, prev_torque),
+        _keep(w, sample.surface, prev_surface),
+    )
+
+
+chattering = Metric(
+    lambda dtype: _zeros(dtype, "v", "s", "v", "v"),
+    _chattering_update,
+    lambda state, counts, window: ChatteringScores(state[0].stack() / window.seconds, state[1] / window.seconds),
+    ChatteringScores,
+)
+
+
+# the fraction of steps at which the law's guard acted
+class GuardScores(NamedTuple):
+    guard_fraction: Annotated[jnp.ndarray, "-"]
+
+
+guard = Metric(
+    lambda dtype: _zeros(dtype, "s"),
+    lambda state, sample, w: (state[0] + w.use * sample.guard,),
+    lambda state, counts, window: GuardScores(_fraction(state[0], counts)),
+    GuardScores,
+)
+
+
+# peaks of ‖v‖ and ‖ω‖ over the run (what the divergence bounds test)
+class PeakScores(NamedTuple):
+    speed_peak: Annotated[jnp.ndarray, "m/s"]
+    rate_peak: Annotated[jnp.ndarray, "rad/s"]
+
+
+peaks = Metric(
+    lambda dtype: _zeros(dtype, "s", "s"),
+    lambda state, sample, w: _keep(w, _maximum(state, (sample.speed, sample.rate)), state),
+    lambda state, counts, window: PeakScores(*state),
+    PeakScores,
+)
+
+
+# the fraction of steps at which an actuator limit acted
+class SaturationScores(NamedTuple):
+    saturation_fraction: Annotated[jnp.ndarray, "-"]
+
+
+saturation = Metric(
+    lambda dtype: _zeros(dtype, "s"),
+    lambda state, sample, w: (state[0] + w.use * sample.saturated,),
+    lambda state, counts, window: SaturationScores(_fraction(state[0], counts)),
+    SaturationScores,
+)
+
+
+def _fields(types) -> list:
+    """``(name, Annotated type)`` of every field of the NamedTuple types ``types``, in order."""
+    return [item for t in types for item in get_type_hints(t, include_extras=True).items()]
+
+
+def chain(*metrics: Metric) -> Metric:
+    """One Metric of ``metrics``: its state the tuple of theirs, its scores all of their fields in order."""
+    scores = NamedTuple("Scores", _fields(m.scores for m in metrics))  # type: ignore[misc]
+    return Metric(
+        init=lambda dtype: tuple(m.init(dtype) for m in metrics),
+        update=lambda states, sample, w: tuple(m.update(s, sample, w) for m, s in zip(metrics, states)),
+        finalize=lambda states, counts, window: scores(
+            *(v for m, s in zip(metrics, states) for v in m.finalize(s, counts, window))
+        ),
+        scores=scores,
+    )
+
+
+SHIPPED = chain(position, attitude, thrust, torque, chattering, guard, peaks, saturation)
+
+
+class Accumulator(NamedTuple):
+    """What a rollout carries for a Metric: the step Counts and the Metric's state."""
+
+    counts: Counts
+    state: Any
+
+
+def init(metric: Metric, dtype) -> Accumulator:
+    """Zero counts and ``metric``'s initial state, in the float dtype ``dtype``."""
+    zero = jnp.zeros((), dtype)
+    return Accumulator(Counts(zero, zero), metric.init(dtype))
+
+
+def accumulate(metric: Metric, acc: Accumulator, sample: Sample, window: MetricsWindow, valid) -> Accumulator:
+    """Add one step's sample; ``valid`` () bool is False after a divergence (nothing is added)."""
+    dtype = acc.counts.all.dtype
+    use = valid.astype(dtype)
+    w = Weights(
+        valid=valid,
+        use=use,
+        window=(sample.step >= window.window_start).astype(dtype) * use,
+        pair=(sample.step > window.window_start).astype(dtype) * use,  # both k−1 and k in the window
+        settled=jnp.logical_and(sample.step >= window.settle_start, valid),
+    )
+    counts = Counts(acc.counts.all + w.use, acc.counts.window + w.window)
+    return Accumulator(counts, metric.update(acc.state, sample, w))
+
+
+@functools.cache
+def scores_type(metric: Metric) -> Any:
+    """The NamedTuple a rollout that runs ``metric`` (a chain) gives: its scores, then ``Outcome``'s."""
+    return NamedTuple("Metrics", _fields((metric.scores, Outcome)))
+
+
+if TYPE_CHECKING:
+    Metrics = Any
+else:
+    Metrics = scores_type(SHIPPED)
+    Metrics.__doc__ = """Scores of one rollout (``SHIPPED``'s, then ``Outcome``); per-axis ones are (3,)
+    arrays; ``estimates_final`` the controller's final state (its own NamedTuple of (3,) arrays). See the
+    module docstring. Each field's type is ``Annotated`` with its unit ("-": none; ``units``)."""
+
+
+def finalize(metric: Metric, acc: Accumulator, window: MetricsWindow, estimates, diverged, diverge_time):
+    """The ``scores_type(metric)`` of a run: ``metric``'s scores and the Outcome; ``estimates`` is the
+    controller's final state (a NamedTuple of Vector3s)."""
+    scores = metric.finalize(acc.state, acc.counts, window)
+    return scores_type(metric)(*scores, stacked(estimates), diverged, diverge_time)
 
 
 def stacked(tree):
@@ -216,17 +434,10 @@ def stacked(tree):
 def scalar_fields() -> tuple:
     """The fields of ``Metrics`` that hold one number per run (shape ``()``) and score it: every
     field but the nested ``estimates_final`` and the outcome (``diverged``, ``diverge_time``)."""
-    scalar = jax.ShapeDtypeStruct((), jnp.float32)
     window = MetricsWindow(n_steps=2, window_start=1, settle_start=0, step=1.0)
-    shapes = jax.eval_shape(
-        lambda diverged, time: finalize(init_accumulator(jnp.float32), window, (), diverged, time),
-        jax.ShapeDtypeStruct((), jnp.bool_),
-        scalar,
-    )
-    outcome = ("diverged", "diverge_time")
-    return tuple(
-        name for name, shape in shapes._asdict().items() if getattr(shape, "shape", None) == () and name not in outcome
-    )
+    acc = init(SHIPPED, jnp.float32)
+    shapes = jax.eval_shape(lambda: SHIPPED.finalize(acc.state, acc.counts, window))
+    return tuple(name for name, shape in shapes._asdict().items() if shape.shape == ())
 
 
 def _named_fields(record, prefix: str = ""):
@@ -245,45 +456,13 @@ def named_arrays(record, prefix: str = "") -> dict:
     return {name: np.asarray(value) for name, value, _, _ in _named_fields(record, prefix)}
 
 
-def units(estimates=()) -> dict:
-    """The unit of each array that ``named_arrays`` gives of a Metrics whose ``estimates_final`` is
-    ``estimates`` (the law's state: ``Controller.init``'s NamedTuple, its Vector3s stacked or not), by
-    the same names: ``{"pos_rms": "m", ..., "estimates_final.mass_hat": "kg", ...}``, "-" for none; each
-    declared once, in the field's ``Annotated`` type (``Metrics``, the law's state)."""
-    skeleton = Metrics._make([0.0] * len(Metrics._fields))._replace(estimates_final=stacked(estimates))
+def units(estimates=(), metric: Metric = SHIPPED) -> dict:
+    """The unit of each array that ``named_arrays`` gives of the scores of a run of ``metric`` whose
+    ``estimates_final`` is ``estimates`` (the law's state: ``Controller.init``'s NamedTuple, its Vector3s
+    stacked or not), by the same names: ``{"pos_rms": "m", ..., "estimates_final.mass_hat": "kg", ...}``,
+    "-" for none; each declared once, in the field's ``Annotated`` type (a Metric's scores, ``Outcome``,
+    the law's state)."""
+    kind = scores_type(metric)
+    skeleton = kind._make([0.0] * len(kind._fields))._replace(estimates_final=stacked(estimates))
     unit = lambda owner, field: get_type_hints(owner, include_extras=True)[field].__metadata__[0]
     return {name: unit(owner, field) for name, _, owner, field in _named_fields(skeleton)}
-
-
-def finalize(acc: Accumulator, window: MetricsWindow, estimates, diverged, diverge_time) -> Metrics:
-    """Turn the sums into metrics; ``estimates`` is the controller's final state (a NamedTuple of Vector3s)."""
-    degrees = 180.0 / jnp.pi
-    window_seconds = (window.n_steps - window.window_start) * window.step
-    total = lambda v: v.x + v.y + v.z
-    return Metrics(
-        pos_rms=_rms(total(acc.sq_pos_all), acc.count_all),
-        pos_rms_axis=_rms(acc.sq_pos_all.stack(), acc.count_all),
-        pos_rms_window=_rms(total(acc.sq_pos_window), acc.count_window),
-        pos_rms_window_axis=_rms(acc.sq_pos_window.stack(), acc.count_window),
-        # No step after settle_time (a run shorter than it): the metric has no value.
-        pos_err_max_settled=acc.max_pos_settled
-        if window.settle_start < window.n_steps
-        else jnp.full_like(acc.max_pos_settled, jnp.nan),
-        att_rms_deg=degrees * _rms(acc.sq_att_all, acc.count_all),
-        att_rms_window_deg=degrees * _rms(acc.sq_att_window, acc.count_window),
-        att_max_deg=degrees * acc.max_att_all,
-        att_max_window_deg=degrees * acc.max_att_window,
-        thrust_peak=acc.thrust_peak,
-        thrust_rms=_rms(acc.sq_thrust, acc.count_all),
-        torque_peak=acc.torque_peak.stack(),
-        torque_rms=_rms(acc.sq_torque.stack(), acc.count_all),
-        torque_variation_rate=acc.torque_variation.stack() / window_seconds,
-        surface_flip_rate=acc.surface_flips / window_seconds,
-        guard_fraction=acc.guard_count / jnp.maximum(acc.count_all, 1.0),
-        speed_peak=acc.speed_peak,
-        rate_peak=acc.rate_peak,
-        saturation_fraction=acc.saturation_count / jnp.maximum(acc.count_all, 1.0),
-        estimates_final=stacked(estimates),
-        diverged=diverged,
-        diverge_time=diverge_time,
-    )

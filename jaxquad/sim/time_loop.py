@@ -166,7 +166,7 @@ def clock(loop: ClosedLoop, k, dtype):
     return rebased, (k - index * per_epoch).astype(dtype) * step
 
 
-def _step(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
+def _step(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, k):
     """One step of the scan: ``(next carry, record (Trajectory, component form), valid () bool)``."""
     t = k.astype(y0.plant.pos.x.dtype) * loop.config.step
     y_in = where(carry.diverged, y0, carry.y)
@@ -180,16 +180,16 @@ def _step(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
     diverged = carry.diverged | bad
     carry = _Carry(
         y=where(diverged, carry.y, y_next),
-        acc=metrics_lib.accumulate(carry.acc, sample, loop.config.window, valid),
+        acc=metrics_lib.accumulate(metric, carry.acc, sample, loop.config.window, valid),
         diverged=diverged,
         diverge_time=jnp.where(valid & bad, t, carry.diverge_time),
     )
     return carry, record, valid
 
 
-def _step_row(loop: ClosedLoop, y0: LoopState, carry: _Carry, k):
+def _step_row(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, k):
     """``_step`` with its record as one row of leaves (one store per step), NaN after a divergence."""
-    carry, record, valid = _step(loop, y0, carry, k)
+    carry, record, valid = _step(loop, metric, y0, carry, k)
     return carry, jnp.where(valid, jnp.stack(jax.tree.leaves(record), axis=-1), jnp.nan)
 
 
@@ -249,7 +249,14 @@ def _trajectory(rows, structure) -> Trajectory:
 
 
 def rollout(
-    controller, config: SimConfig, gains, plant: Plant, ref, x0: PlantState, progress: Callable | None = None
+    controller,
+    config: SimConfig,
+    gains,
+    plant: Plant,
+    ref,
+    x0: PlantState,
+    progress: Callable | None = None,
+    metric: metrics_lib.Metric = metrics_lib.SHIPPED,
 ) -> Result:
     """Simulate one sample of the closed loop (module docstring); pure and jit/vmap/grad-able.
 
@@ -262,21 +269,24 @@ def rollout(
         x0: PlantState at t = 0 (component form).
         progress: optional host function ``progress(step_index)``, called at the start of each of
             (up to) 100 equal chunks of the run.
+        metric: the metrics accumulated (static): a ``metrics.Metric``, by default ``metrics.SHIPPED``.
 
     Returns:
-        Result(trajectory, metrics).
+        Result(trajectory, metrics): ``metrics`` a ``metrics.Metrics``, or ``metrics.scores_type(metric)``.
     """
     dtype = x0.pos.x.dtype
     loop = ClosedLoop(controller, config, gains, plant, ref)
     y0 = initial_state(loop, x0)
-    carry0 = _Carry(y0, metrics_lib.init_accumulator(dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
+    carry0 = _Carry(y0, metrics_lib.init(metric, dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
     # reverse mode stores only the carry per step and recomputes the rest
-    step = jax.checkpoint(functools.partial(_step_row, loop, y0))
+    step = jax.checkpoint(functools.partial(_step_row, loop, metric, y0))
     carry, rows = _scan(step, config, carry0, progress)
     trajectory = None
     if rows is not None:  # the record's tree structure, from an abstract evaluation of one step
-        structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, y0, carry0, jnp.int32(0))[1]))
+        structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, metric, y0, carry0, jnp.int32(0))[1]))
         trajectory = _trajectory(rows, structure)
     final_estimates = _estimates(carry.y.controller, dtype)
-    metrics = metrics_lib.finalize(carry.acc, config.window, final_estimates, carry.diverged, carry.diverge_time)
+    metrics = metrics_lib.finalize(
+        metric, carry.acc, config.window, final_estimates, carry.diverged, carry.diverge_time
+    )
     return Result(trajectory=trajectory, metrics=metrics)
