@@ -314,17 +314,23 @@ chattering = Metric(
 )
 
 
+def _fraction_of_steps(flag: str, scores) -> Metric:
+    """The fraction of the run's steps at which the () flag ``Sample.<flag>`` was set, as the one field
+    of ``scores``."""
+    return Metric(
+        lambda dtype: _zeros(dtype, "s"),
+        lambda state, sample, w: (state[0] + w.use * getattr(sample, flag),),
+        lambda state, counts, window: scores(_fraction(state[0], counts)),
+        scores,
+    )
+
+
 # the fraction of steps at which the law's guard acted
 class GuardScores(NamedTuple):
     guard_fraction: Annotated[jnp.ndarray, "-"]
 
 
-guard = Metric(
-    lambda dtype: _zeros(dtype, "s"),
-    lambda state, sample, w: (state[0] + w.use * sample.guard,),
-    lambda state, counts, window: GuardScores(_fraction(state[0], counts)),
-    GuardScores,
-)
+guard = _fraction_of_steps("guard", GuardScores)
 
 
 # peaks of ‖v‖ and ‖ω‖ over the run (what the divergence bounds test)
@@ -346,12 +352,7 @@ class SaturationScores(NamedTuple):
     saturation_fraction: Annotated[jnp.ndarray, "-"]
 
 
-saturation = Metric(
-    lambda dtype: _zeros(dtype, "s"),
-    lambda state, sample, w: (state[0] + w.use * sample.saturated,),
-    lambda state, counts, window: SaturationScores(_fraction(state[0], counts)),
-    SaturationScores,
-)
+saturation = _fraction_of_steps("saturated", SaturationScores)
 
 
 def _fields(types) -> list:
