@@ -436,8 +436,12 @@ def scalar_fields() -> tuple:
     """The fields of ``Metrics`` that hold one number per run (shape ``()``) and score it: every
     field but the nested ``estimates_final`` and the outcome (``diverged``, ``diverge_time``)."""
     window = MetricsWindow(n_steps=2, window_start=1, settle_start=0, step=1.0)
-    acc = init(SHIPPED, jnp.float32)
-    shapes = jax.eval_shape(lambda: SHIPPED.finalize(acc.state, acc.counts, window))
+
+    def scores():  # traced only (no array is made): importing the schema must not start JAX's backend
+        acc = init(SHIPPED, jnp.float32)
+        return SHIPPED.finalize(acc.state, acc.counts, window)
+
+    shapes = jax.eval_shape(scores)
     return tuple(name for name, shape in shapes._asdict().items() if shape.shape == ())
 
 
