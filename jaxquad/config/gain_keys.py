@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from jaxquad.config.keys import Key
 from jaxquad.controllers import euler_fts_gains, pid_gains, qabc_gains, qasmc_gains, se3_gains
-from jaxquad.controllers.gain_spec import FileKey, Gain, GainTable
+from jaxquad.controllers.gain_spec import Gain, GainTable, ScenarioKey
 
 __all__ = ["DECLARED", "DISPERSIBLE", "LAW_SECTIONS", "TUNABLE", "declared", "file_keys", "key_of", "schema_keys"]
 
@@ -43,7 +43,7 @@ LAW_SECTIONS = {
 }
 
 
-def key_of(entry: Gain | FileKey) -> Key:
+def key_of(entry: ScenarioKey) -> Key:
     """The scenario Key of a declared gain or file key (a ratio gain's: the range of its quotient)."""
     return Key(
         entry.type, entry.default, entry.unit, entry.doc, low=entry.low, high=entry.high, open_low=entry.open_low

@@ -12,32 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["FileKey", "Gain", "GainTable"]
+__all__ = ["FileKey", "Gain", "GainTable", "ScenarioKey"]
 
 
 @dataclass(frozen=True)
-class FileKey:
-    """A scenario key that is no gain itself but part of one (``Gain.ratio``): ``type`` float, unit,
-    default, doc and accepted range in the terms of ``config.keys.Key``."""
-
-    key: str
-    default: Any
-    unit: str
-    doc: str
-    low: float | None = 0.0
-    high: float | None = None
-    open_low: bool = True
-    type: str = "float"
-
-
-@dataclass(frozen=True)
-class Gain:
-    """One field of a law's gains: ``key`` its scenario key (``field`` the NamedTuple's field where the
-    key is not a Python name: ``lambda`` is ``lam``); ``type`` float (a scalar) or vec3 (a Vector3);
-    ``default``, ``unit``, ``doc``, ``low``/``high``/``open_low``: the key's default and accepted range
-    (``config.keys.Key``). ``ratio``: the file gives the gain as the quotient of two keys (c = c1/c2),
-    and ``key`` names it in ``[tune.bounds]`` only; ``default`` is then None. ``aliases``: other
-    spellings of the gain (the paper's notation), which ``controllers.gains.parse`` accepts."""
+class ScenarioKey:
+    """A scenario key as ``config.keys.Key`` states it: ``key``, ``type`` (float: a scalar, vec3: a
+    Vector3), ``default``, ``unit``, ``doc`` and the accepted range ``low``/``high``/``open_low``."""
 
     key: str
     type: str
@@ -47,6 +28,21 @@ class Gain:
     low: float | None = 0.0
     high: float | None = None
     open_low: bool = True
+
+
+@dataclass(frozen=True)
+class FileKey(ScenarioKey):
+    """A scenario key that is no gain itself but part of one (``Gain.ratio``)."""
+
+
+@dataclass(frozen=True)
+class Gain(ScenarioKey):
+    """One field of a law's gains, its scenario key (``ScenarioKey``) and: ``field`` the NamedTuple's
+    field where the key is not a Python name (``lambda`` is ``lam``); ``ratio``: the file gives the gain
+    as the quotient of two keys (c = c1/c2), and ``key`` names it in ``[tune.bounds]`` only; ``default``
+    is then None. ``aliases``: other spellings of the gain (the paper's notation), which
+    ``controllers.gains.parse`` accepts."""
+
     tunable: bool = True
     dispersible: bool = True
     field: str = ""

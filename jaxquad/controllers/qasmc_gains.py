@@ -7,8 +7,8 @@ from jaxquad.controllers.gain_spec import FileKey, Gain, GainTable
 
 __all__ = ["ATTITUDE"]
 
-_C1 = FileKey("c1", 3.0, "-", "numerator of the fractional power c = c1/c2 < 1")
-_C2 = FileKey("c2", 5.0, "-", "denominator of c = c1/c2")
+_C1 = FileKey("c1", "float", 3.0, "-", "numerator of the fractional power c = c1/c2 < 1")
+_C2 = FileKey("c2", "float", 5.0, "-", "denominator of c = c1/c2")
 
 ATTITUDE = GainTable(
     (
