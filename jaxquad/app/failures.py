@@ -21,17 +21,8 @@ import time
 import traceback
 from pathlib import Path
 
-__all__ = [
-    "INTERRUPTED",
-    "WriteError",
-    "cannot_write",
-    "internal_error",
-    "interrupted",
-    "note",
-    "stop_at_once_on_interrupt",
-]
+__all__ = ["WriteError", "cannot_write", "internal_error", "interrupted", "note", "stop_at_once_on_interrupt"]
 
-INTERRUPTED = 130  # the exit code of a command stopped by SIGINT (128 + 2), as a shell reports it
 _STOPPING = (signal.SIGINT, signal.SIGTERM)  # the signals that stop a command with the interrupt line
 
 
