@@ -2,8 +2,8 @@
 
 XLA:CPU emits ``pow``, ``sin``, ``cos`` and ``atan2`` as calls into the C library, one element at a
 time (``powf``, ``sinf``, ``cosf``, ``atan2f``), while ``exp``, ``log``, rounding and arithmetic become
-vector code. In a batched float32 rollout those calls took a fifth of the compiled loop's time
-(``docs/performance.md``). In float32 this module computes them from vector operations:
+vector code, so that a batched rollout evaluates them lane by lane (their share of its time:
+``docs/performance.md``). In float32 this module computes them from vector operations:
 
 * ``power(x, c) = exp(c log x)`` for ``x > 0``: relative error at most
   ``(2 + |c log x|) · POWER_REL_ERROR_FLOAT32``, ``POWER_REL_ERROR_FLOAT32 = 2⁻²²``.

@@ -25,10 +25,9 @@ import jax.numpy as jnp
 
 __all__ = ["BLOCK_BYTES", "block_lanes", "in_blocks"]
 
-# The most bytes of one array of a block (its lanes times the dtype's size). Timed in turn in
-# processes of both settings (the default scenario, 2 devices, docs/performance.md): 128 float32
-# lanes, each block's loop one kernel, ran continuous Monte Carlo 1.4x and float64's 64 lanes 1.8x as
-# fast as 512-lane blocks launched kernel by kernel, which had run 1.17-1.41x as fast as one vmap.
+# The most bytes of one array of a block (its lanes times the dtype's size): 128 float32 or 64 float64
+# lanes, whose time loop compiles into one kernel and whose arrays stay in the cache (module docstring;
+# the timings that chose it: docs/performance.md).
 BLOCK_BYTES = 512
 
 

@@ -29,23 +29,23 @@ def euler_step(field, y, t, dt):
 def rk4_step(field, y, t, dt):
     """One classical RK4 step of size ``dt`` [s] from ``(y, t)``; the field is evaluated 4 times.
 
+    Returns ``(y⁺, aux)``: ``y⁺ = y + dt/6 (k1 + 2k2 + 2k3 + k4)``, a pytree like ``y``, and the
+    first stage's ``aux`` (the field's at ``(y, t)``).
+
     The four stages run as a ``lax.scan`` over their Butcher coefficients (nodes ``0, ½, ½, 1``,
     weights ``1, 2, 2, 1``; stage i starts from ``y + c_i dt k_(i−1)``), so the field, which
     dominates the cost, is compiled once rather than four times. The first stage's ``aux`` rides in
     the loop's carry (each later stage keeps it by a select) rather than leaving the loop stacked
     four times: a [4, batch] stack is larger than the 512 bytes under which XLA:CPU runs a loop
-    body's kernels in order rather than through its thread pool, which cost a batch of 64 samples
-    a third of its time (``docs/performance.md``).
+    body's kernels in order rather than through its thread pool.
 
     The field is ``jax.checkpoint``-ed, so that reverse mode keeps only each stage's input and
     recomputes the field's linearisation in the transposed stage loop, instead of stacking the
     residuals of every operation of the field over the four stages and reading them back by dynamic
-    slices; the tuning objective's reverse-mode gradient takes 0.60 s instead of 1.49 s and compiles
-    in 22 s instead of 27 s (``benchmarks/gradients.py``, ``docs/tuning.md``). A forward evaluation,
-    or a jvp, computes what it did.
+    slices. A forward evaluation, or a jvp, computes the same values as without the checkpoint.
     ``prevent_cse=False``: the scan already keeps the recomputation apart (JAX's advice for a
     checkpoint inside a scan), and the barrier that would otherwise guard it would hold forward mode's
-    fusions apart too.
+    fusions apart too. What each choice costs and saves: ``docs/performance.md``.
     """
     field = jax.checkpoint(field, prevent_cse=False)
     dtype = jax.tree.leaves(y)[0].dtype

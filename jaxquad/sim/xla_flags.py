@@ -11,9 +11,8 @@ A rollout is one ``lax.scan`` over 10⁴–10⁵ small steps. XLA:CPU's defaults
       scenario)
 
   A whole batch in one ``vmap`` keeps XLA's separate kernels, which vectorise across it: hoisted
-  into one kernel, a batch of 1024 ran at 0.54× the speed and compiled 2× slower, because its arrays
-  no longer fit the cache. Monte Carlo and ``Simulator.run_batch`` therefore run blocks small enough
-  to be hoisted.
+  into one kernel, its arrays would no longer fit the cache. Monte Carlo and ``Simulator.run_batch``
+  therefore run blocks small enough to be hoisted.
 * **Recomputation.** XLA:CPU fuses a producer into each of its consumers by duplicating it, so a
   value that the plant, both control loops and the metrics use is computed once per consuming
   fusion: a step's HLO holds about 4.3× the multiplications and 5× the sines of the traced step.
@@ -23,10 +22,7 @@ A rollout is one ``lax.scan`` over 10⁴–10⁵ small steps. XLA:CPU's defaults
 
   after which the compiled step holds each operation of the traced step once.
 
-On the 2-core machine of ``docs/performance.md`` (jax and jaxlib 0.10.2, ``benchmarks/simulate.py``)
-multi-output fusion makes the default 100 s run 3.2× and a batch of 1024 3.3× faster than the
-one-kernel option alone; with both, the float32 run takes 0.27 s, 35× less than under XLA's defaults
-with the feed-forward by nested jvps.
+``docs/performance.md`` times a run and a batch under each option (``benchmarks/simulate.py``).
 
 The options are XLA *backend extra options*, which
 jaxlib does not accept per compilation (``jax.jit(..., compiler_options=...)`` refuses map-valued

@@ -111,10 +111,9 @@ class BlockDone(NamedTuple):
 
 
 # The fewest sample-steps of a block (its lanes times the run's steps) at which the chunk rollout
-# reports each block (``BlockDone``). A report is a host call from the compiled loop, about 0.2 ms
-# (paired, float32, one device, same process): 4096 samples of 36 steps (32 blocks of 128 lanes) ran
-# at 0.92x the throughput with a report per block, 1024 samples of 2048 steps (this size) at 0.998x;
-# a chunk of smaller blocks is over before its progress would show.
+# reports each block (``BlockDone``). A report is a host call from the compiled loop, a fixed cost per
+# block that a block of this size makes negligible (docs/performance.md); a chunk of smaller blocks
+# is over before its progress would show.
 REPORT_SAMPLE_STEPS = 2**18
 
 

@@ -14,8 +14,8 @@ from jax.flatten_util import ravel_pytree
 
 __all__ = ["FORWARD_MAX", "make_gradient", "resolved_mode"]
 
-# benchmarks/results/gradients.json, 15 components (64 samples × 30 s, float32, one core): forward mode
-# ran in 1.74 s after a 16.3 s compile, reverse mode in 1.64 s after 25.5 s: about even at 15
+# ``"auto"`` takes forward mode (one jvp per component) up to this many tuned components, reverse mode
+# (one backward pass) above; the timings that set it: docs/performance.md
 FORWARD_MAX = 16
 
 

@@ -113,9 +113,8 @@ def make_loss(controller, config, bounds, objective: Objective, reference, gains
 
     ``gains_per_sample`` hands each sample its own copy of the gains, which is what reverse mode
     wants: a gain's cotangents then add up per sample and are summed over the samples once, after
-    the time loop, instead of in every step (64 samples × 30 s: 1.44 s against 1.53 s). Forward mode
-    wants the shared gains: with copies its tangents are per sample too (15 tangents: 2.62 s,
-    against 1.48 s without, in two consecutive runs of ``benchmarks/gradients.py``).
+    the time loop, instead of in every step. Forward mode wants the shared gains: with copies its
+    tangents are per sample too (both timed in ``docs/performance.md``).
     """
 
     def loss(params, base_gains, plants, x0s):
