@@ -63,7 +63,7 @@ def test_the_default_comparison_flies_every_law_on_each_default_scenario():
     scenario (same loop, truth, reference and initial state as the scenario under its own law) flown
     by that law (the law's gains pytree)."""
     config = compare.settings()
-    rows = compare.documents(config)
+    rows = compare.row_scenarios(config)
     assert sorted(config["controllers"]) == sorted(laws.LAWS)
     assert len(set(config["scenarios"])) == len(config["scenarios"])
     assert set(config["scenarios"]) <= set(scenario.builtin_names())

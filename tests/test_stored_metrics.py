@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from jaxquad.config import scenario
+from jaxquad.studies import compare
 
 STORED = json.loads((Path(__file__).parent / "data" / "stored_metrics_float64.json").read_text())
 ORACLE = "controller.position.feedforward='nested_jvp'"
@@ -46,7 +47,8 @@ def run_case(case: str, feedforward: str) -> dict[str, list[float]]:
     stored = STORED["cases"][case]
     kind = stored["kind"]
     overrides = STORED["overrides"] + [feedforward] + ([f"controller.kind='{kind}'"] if kind else [])
-    _, metrics = scenario.own_run(scenario.load([stored["config"]], overrides), jnp.float64)
+    setup = scenario.build(scenario.load([stored["config"]], overrides), jnp.float64)
+    _, metrics = compare.own_run(setup, setup.config.log_every)
     return {
         name: np.ravel(np.asarray(value, np.float64)).tolist() for name, value in _with_stored_names(metrics).items()
     }

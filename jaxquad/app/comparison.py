@@ -22,6 +22,8 @@ import numpy as np
 from jaxquad.app import io, plotting, study_dir
 from jaxquad.config import compare as compare_config
 from jaxquad.config import dispersion
+from jaxquad.config import scenario as scenario_lib
+from jaxquad.config.typed import Scenario
 from jaxquad.studies import compare as compare_lib
 
 __all__ = ["markdown_table", "run"]
@@ -49,23 +51,23 @@ def markdown_table(rows: list) -> str:
     return "\n".join(lines)
 
 
-def _row(entry: compare_config.RowDocument, resolved: tuple, dtype, out_dir: Path) -> tuple:
-    """``(Row, doc, store)`` of one table row: its typed row, resolved scenario and study directory."""
-    doc, setup, mc = resolved
+def _row(entry: compare_config.RowScenario, resolved: Scenario, dtype, out_dir: Path) -> tuple:
+    """``(Row, store)`` of one table row: its typed row (of the resolved scenario) and study directory."""
+    setup, mc = scenario_lib.build(resolved, dtype), resolved.montecarlo
     row = compare_lib.Row(
         entry.scenario,
         entry.controller,
         entry.gains,
         setup,
-        dispersion.dispersions(doc, setup.gains),
-        mc["seed"],
-        mc["chunk_size"],
-        mc["record_every"],
-        mc["rank_by"],
-        mc["worst"],
+        dispersion.dispersions(resolved, setup.gains),
+        mc.seed,
+        mc.chunk_size,
+        mc.record_every,
+        mc.rank_by,
+        mc.worst,
     )
     directory = out_dir / "studies" / Path(row.scenario).stem / row.label.replace(" (tuned)", "_tuned")
-    return row, doc, study_dir.open_store(directory, doc, jnp.dtype(dtype).name)
+    return row, study_dir.open_store(directory, resolved, jnp.dtype(dtype).name)
 
 
 def _figures(trajectories: dict, out_dir: Path) -> None:
@@ -87,16 +89,16 @@ def run(
     resolved before anything is written: a study whose results would not fit in memory is a
     TooLargeError (``app.memory``) naming ``samples_as`` (how the user gave the sample count)."""
     out_dir = Path(config["dir"])
-    entries = compare_config.documents(config)
+    entries = compare_config.row_scenarios(config)
     resolved = [
-        study_dir.resolved(e.doc, dtype, (samples_as, f"integration.duration (of {e.scenario!r})")) for e in entries
+        study_dir.resolved(e.run, dtype, (samples_as, f"integration.duration (of {e.scenario!r})")) for e in entries
     ]
-    rows, docs, stores = zip(*(_row(e, r, dtype, out_dir) for e, r in zip(entries, resolved)))
+    rows, stores = zip(*(_row(e, r, dtype, out_dir) for e, r in zip(entries, resolved)))
     result = compare_lib.compare(
         rows, config["samples"], log_every=config["log_every"], stores=stores, progress=progress
     )
-    for study, doc, store in zip(result.studies, docs, stores):
-        study_dir.finish(study, doc, store, figures=False)
+    for study, scenario, store in zip(result.studies, resolved, stores):
+        study_dir.finish(study, scenario, store, figures=False)
     io.write_json(
         out_dir / "comparison.json", {"dtype": jnp.dtype(dtype).name, "settings": config, "rows": result.rows}
     )

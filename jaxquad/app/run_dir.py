@@ -1,7 +1,7 @@
 """The output directory of a command, checked before anything is compiled.
 
 A command's directory holds one run, marked by ``run.json``: the command, the jaxquad version, the
-run's settings (``settings_of``) and whether it finished. ``prepare`` refuses, with one line naming
+run's settings (``config.identity.settings``) and whether it finished. ``prepare`` refuses, with one line naming
 the directory and what to do, a path that is a file or cannot be written, a directory holding
 files that git tracks (the project's committed results: never replaced), files of no run, a run
 of another command, and a run of the same command with other settings or from another version. A
@@ -25,24 +25,18 @@ from pathlib import Path
 
 from jaxquad import __version__
 from jaxquad.app import io
-from jaxquad.app.settings_diff import differences, flat
+from jaxquad.config.settings_diff import differences, flat
 
-__all__ = ["MARKER", "PROGRESS", "RunDirError", "check", "finished", "prepare", "settings_of"]
+__all__ = ["MARKER", "PROGRESS", "RunDirError", "check", "finished", "prepare"]
 
 MARKER = "run.json"
 # The entries of an unfinished run, by command, that hold results to continue from (``prepare``'s ``progress``).
 PROGRESS = {"montecarlo": ("chunks",), "tune": ("checkpoint.npz",), "compare": ("studies",)}
 _AGAIN = "pass --overwrite to replace it"
-_LOCATIONS = ("output.dir", "montecarlo.dir", "tune.dir")  # where results go: not part of a run's settings
 
 
 class RunDirError(ValueError):
     """An output location that a command cannot use; the message is one line."""
-
-
-def settings_of(doc: dict, dtype_name: str) -> dict:
-    """The settings of a run of scenario ``doc`` in ``dtype_name``: every key but the output locations."""
-    return {**{k: v for k, v in flat(doc).items() if k not in _LOCATIONS}, "dtype": dtype_name}
 
 
 _NAME_MAX, _PATH_MAX = 255, 4096  # Linux's limits, in bytes, of a file name and of a path (with its NUL)

@@ -1,11 +1,12 @@
 """A Monte Carlo study of a scenario in a directory: what ``jaxquad montecarlo`` runs.
 
-``run(doc, out_dir)`` builds the scenario (``scenario.build``), its dispersions
+``run(scenario, out_dir)`` builds the scenario (``scenario.build``), its dispersions
 (``config.dispersion``) and its ``[montecarlo]`` settings, and runs ``studies.montecarlo`` with the
 chunk files of ``out_dir`` as its chunk store. Files in ``out_dir`` (process 0 writes them):
 
-* ``study.json``: the scenario, seed, dtype, platform (``platform``), N, C and their fingerprint (written first);
-  a rerun into a directory of another study is refused, naming the keys that differ;
+* ``study.json``: the scenario's document, seed, dtype, platform (``platform``), N, C, the study's
+  settings and their fingerprint (``config.identity``: written first); a rerun into a directory of
+  another study is refused, naming the keys that differ;
 * ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint, its number and a checksum;
   a rerun with the same directory and study loads them instead of simulating again, and recomputes
   a chunk file that is truncated, corrupt, another chunk's or another study's (``ChunkFiles``);
@@ -16,7 +17,6 @@ chunk files of ``out_dir`` as its chunk store. Files in ``out_dir`` (process 0 w
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import sys
@@ -31,9 +31,11 @@ import numpy as np
 from jaxquad import __version__
 from jaxquad.app import io, memory
 from jaxquad.app.progress import Line
-from jaxquad.app.settings_diff import differences
-from jaxquad.config import dispersion
+from jaxquad.config import dispersion, identity
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config.build import sim_config
+from jaxquad.config.settings_diff import differences
+from jaxquad.config.typed import Scenario
 from jaxquad.sim import xla_flags
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
@@ -43,9 +45,7 @@ __all__ = [
     "ProgressPrinter",
     "StudyDirError",
     "checksum",
-    "fingerprint",
     "finish",
-    "identity",
     "open_store",
     "platform",
     "read_study",
@@ -65,21 +65,7 @@ def platform() -> dict:
     return {"devices": jax.device_count(), "xla_flags": xla_flags.options()}
 
 
-def identity(doc: dict, dtype_name: str, platform: dict) -> dict:
-    """Everything that determines the bits of a study's results: the scenario (less output
-    locations), the dtype and the ``platform``."""
-    relevant = {k: v for k, v in doc.items() if k != "output"}
-    relevant["montecarlo"] = {k: v for k, v in doc["montecarlo"].items() if k != "dir"}
-    return {"config": relevant, "dtype": dtype_name, **platform}
-
-
-def fingerprint(doc: dict, dtype_name: str, platform: dict) -> str:
-    """SHA-256 of the study's ``identity``."""
-    text = json.dumps(identity(doc, dtype_name, platform), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-_RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "platform", "jaxquad_version", "config")
+_RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "platform", "jaxquad_version", "config", "settings")
 
 
 def _read_record(path: Path, shown: str) -> dict:
@@ -111,12 +97,11 @@ def read_study(study_dir) -> dict:
     return _read_record(path, shown)
 
 
-def sample_setup(study: dict, index: int, dtype) -> Setup:
-    """The Setup of sample ``index`` of a study (its ``study.json``), built in ``dtype``."""
-    doc = study["config"]
-    setup = scenario_lib.build(doc, dtype)
-    seed = scenario_lib.values(doc, "montecarlo")["seed"]
-    return montecarlo.sample_setup(setup, dispersion.dispersions(doc, setup.gains), seed, index)
+def sample_setup(scenario: Scenario, setup: Setup, index: int) -> Setup:
+    """The Setup of sample ``index`` of the study of ``scenario`` (its ``study.json``'s), whose nominal
+    Setup is ``setup``."""
+    dispersions = dispersion.dispersions(scenario, setup.gains)
+    return montecarlo.sample_setup(setup, dispersions, scenario.montecarlo.seed, index)
 
 
 def checksum(columns: dict) -> str:
@@ -184,10 +169,7 @@ def _prepare_directory(out_dir: Path, record: dict, writer: bool) -> None:
     if path.is_file():
         found = _read_record(path, f"--out = {str(out_dir)!r}")
         if found["fingerprint"] != record["fingerprint"]:
-            changed = differences(
-                identity(found["config"], found["dtype"], found["platform"]),
-                identity(record["config"], record["dtype"], record["platform"]),
-            )
+            changed = differences(found["settings"], record["settings"])
             raise StudyDirError(
                 f"--out = {str(out_dir)!r}: holds a study of another configuration, seed, dtype or platform "
                 f"({changed}); choose another directory or delete it"
@@ -252,57 +234,54 @@ def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: 
         plotting.save_study_figures(columns, study.t, worst, out_dir, title)
 
 
-def resolved(doc: dict, dtype, sized_by: tuple = ("montecarlo.samples", "integration.duration")) -> tuple:
-    """``(doc, setup, settings)``: the validated scenario with its effective chunk size, its Setup
-    and its ``[montecarlo]`` values; a study argument not accepted is a ScenarioError naming its key,
-    a study whose results would not fit in memory a TooLargeError (``app.memory``) naming the keys
-    ``sized_by`` (the sample count's and the duration's, as the user gives them) that reduce it."""
-    scenario_lib.validate(doc)
-    doc = copy.deepcopy(doc)
-    settings = scenario_lib.values(doc, "montecarlo")
-    setup = scenario_lib.build(doc, dtype)
+def resolved(scenario: Scenario, dtype, sized_by: tuple = ("montecarlo.samples", "integration.duration")) -> Scenario:
+    """The scenario with its effective chunk size; a study argument not accepted is a ScenarioError
+    naming its key, a study whose results would not fit in memory a TooLargeError (``app.memory``)
+    naming the keys ``sized_by`` (the sample count's and the duration's, as the user gives them)
+    that reduce it. Nothing is built."""
+    settings, config = scenario.montecarlo, sim_config(scenario)
     try:
-        settings["chunk_size"] = montecarlo.chunk_size_for(settings["samples"], settings["chunk_size"])
-        steps = montecarlo.record_steps(setup.config, settings["record_every"])
+        chunk_size = montecarlo.chunk_size_for(settings.samples, settings.chunk_size)
+        steps = montecarlo.record_steps(config, settings.record_every)
     except montecarlo.StudyError as err:
         raise scenario_lib.ScenarioError(f"montecarlo.{err}") from None
-    records = setup.config.n_steps // steps + 1
+    records = config.n_steps // steps + 1
     memory.check_fits(
-        f"the error series of the study ({settings['samples']} samples x {records} records)",
-        settings["samples"] * records * len(montecarlo.SERIES) * jnp.dtype(dtype).itemsize,
-        f"use fewer {sized_by[0]}, a larger montecarlo.record_every (now {settings['record_every']!r}) or a "
+        f"the error series of the study ({settings.samples} samples x {records} records)",
+        settings.samples * records * len(montecarlo.SERIES) * jnp.dtype(dtype).itemsize,
+        f"use fewer {sized_by[0]}, a larger montecarlo.record_every (now {settings.record_every!r}) or a "
         f"shorter {sized_by[1]}",
     )
-    doc.setdefault("montecarlo", {})["chunk_size"] = settings["chunk_size"]
-    return doc, setup, settings
+    return scenario.with_({"montecarlo.chunk_size": chunk_size})
 
 
-def open_store(out_dir, doc: dict, dtype_name: str) -> ChunkFiles:
-    """The chunk store of ``out_dir`` for the resolved scenario ``doc`` (``resolved``): writes
+def open_store(out_dir, scenario: Scenario, dtype_name: str) -> ChunkFiles:
+    """The chunk store of ``out_dir`` for the resolved scenario (``resolved``): writes
     ``study.json``, or StudyDirError when the one there is of another study."""
     out_dir = Path(out_dir)
-    settings = scenario_lib.values(doc, "montecarlo")
-    here = platform()
+    settings, here = scenario.montecarlo, platform()
+    study_settings = identity.settings(scenario, dtype=dtype_name, **here)
     record = {
-        "fingerprint": fingerprint(doc, dtype_name, here),
-        "samples": settings["samples"],
-        "seed": settings["seed"],
-        "chunk_size": settings["chunk_size"],
+        "fingerprint": identity.fingerprint(study_settings),
+        "samples": settings.samples,
+        "seed": settings.seed,
+        "chunk_size": settings.chunk_size,
         "dtype": dtype_name,
         "platform": here,
         "jaxquad_version": __version__,
-        "config": doc,
+        "config": scenario.document(),
+        "settings": study_settings,
     }
     writer = jax.process_index() == 0
     _prepare_directory(out_dir, record, writer)
-    return ChunkFiles(out_dir, record["fingerprint"], writer, settings["samples"], settings["chunk_size"])
+    return ChunkFiles(out_dir, record["fingerprint"], writer, settings.samples, settings.chunk_size)
 
 
-def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:
+def finish(study: montecarlo.Study, scenario: Scenario, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:
     """The study with the scenario's name and the fingerprint (if kept in ``store``'s directory)
     in its summary, as JSON values (a statistic without a value, NaN or inf, as ``io.NOT_AVAILABLE``);
     writes the files of the module docstring there."""
-    name = doc.get("name", "paper")
+    name = scenario.name
     extra = {"scenario": name} if store is None else {"scenario": name, "fingerprint": store.fingerprint}
     study = study._replace(summary=io.available(io.to_jsonable({**extra, **study.summary})))
     if store is not None and store.writer:
@@ -311,31 +290,40 @@ def finish(study: montecarlo.Study, doc: dict, store: ChunkFiles | None, figures
 
 
 def run(
-    doc: dict, out_dir=None, dtype=jnp.float64, progress=False, figures: bool = True, blocks_progress=None
+    scenario: Scenario,
+    out_dir=None,
+    dtype=jnp.float64,
+    progress=False,
+    figures: bool = True,
+    blocks_progress=None,
+    setup: Setup | None = None,
 ) -> montecarlo.Study:
     """The Monte Carlo study of a scenario (its ``[montecarlo]`` section), kept in ``out_dir``
     (module docstring; None keeps everything in memory).
 
     ``progress``: True shows the progress on stderr (a ProgressPrinter, on process 0), a callable is
     called with each ``montecarlo.ChunkDone`` (and ``blocks_progress`` with each ``montecarlo.BlockDone``);
-    ``figures`` writes the figures. Raises
-    ScenarioError (bad input) and StudyDirError (``out_dir`` holds another study) before anything
-    is compiled. Returns the Study with its summary as JSON values (that of ``summary.json``).
+    ``figures`` writes the figures; ``setup``: the scenario's Setup in ``dtype`` where the caller has
+    built it already. Raises ScenarioError (bad input) and StudyDirError (``out_dir`` holds another
+    study) before anything is compiled. Returns the Study with its summary as JSON values (that of
+    ``summary.json``).
     """
-    doc, setup, settings = resolved(doc, dtype)
-    store = None if out_dir is None else open_store(out_dir, doc, jnp.dtype(dtype).name)
+    scenario = resolved(scenario, dtype)
+    setup = scenario_lib.build(scenario, dtype) if setup is None else setup
+    store = None if out_dir is None else open_store(out_dir, scenario, jnp.dtype(dtype).name)
     printer = ProgressPrinter() if progress is True and jax.process_index() == 0 else None
+    settings = scenario.montecarlo
     study = montecarlo.montecarlo(
         setup,
-        dispersion.dispersions(doc, setup.gains),
-        settings["samples"],
-        settings["seed"],
-        chunk_size=settings["chunk_size"],
-        record_every=settings["record_every"],
-        rank_by=settings["rank_by"],
-        worst=settings["worst"],
+        dispersion.dispersions(scenario, setup.gains),
+        settings.samples,
+        settings.seed,
+        chunk_size=settings.chunk_size,
+        record_every=settings.record_every,
+        rank_by=settings.rank_by,
+        worst=settings.worst,
         store=store,
         progress=printer if progress is True else progress or None,
         blocks_progress=blocks_progress if printer is None else printer.block,
     )
-    return finish(study, doc, store, figures)
+    return finish(study, scenario, store, figures)

@@ -1,7 +1,8 @@
 """A gain-tuning study of a scenario file: what ``jaxquad tune`` runs, and its files.
 
-``jaxquad.config.tuning`` turns the scenario's ``[tune]`` sections into a typed Problem and
-Settings; ``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in ``out_dir``:
+``jaxquad.config.tuning.plan`` turns the Scenario's ``[tune]`` sections into a typed Plan (the
+derived scenarios, their set-ups, the Problem and the optimiser's Settings, each made once);
+``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in ``out_dir``:
 
 * ``checkpoint.npz`` (NpzCheckpoints, with a checksum and the set-up's fingerprint: rerunning
   with ``resume`` continues, or is refused, naming the file, when the checkpoint is not usable) and
@@ -20,8 +21,6 @@ Settings; ``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in 
 
 from __future__ import annotations
 
-import copy
-import hashlib
 import json
 import sys
 import zipfile
@@ -34,15 +33,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad.app import io, plotting, study_dir, tune_warnings
-from jaxquad.app.run_dir import PROGRESS, settings_of
-from jaxquad.app.settings_diff import differences
+from jaxquad.app.run_dir import PROGRESS
+from jaxquad.config import identity
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
+from jaxquad.config.settings_diff import differences
+from jaxquad.config.typed import Scenario
 from jaxquad.sim import xla_flags
-from jaxquad.studies import statistics
+from jaxquad.studies import compare, statistics
 from jaxquad.studies import tuning as tune
 
-__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "fingerprint", "run", "setup_of"]
+__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of"]
 
 CHECKPOINT = PROGRESS["tune"][0]  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
@@ -61,11 +62,6 @@ REPORTED = (
 _AGAIN = "pass --overwrite to start again"
 _STAMPS = ("fingerprint", "checksum")  # what a checkpoint file holds beside its contents
 _CONTENTS = ("iteration", "history", "setup")  # and beside the leaves of the state
-
-
-def fingerprint(setup: dict) -> str:
-    """SHA-256 of a tuning set-up (``setup_of``)."""
-    return hashlib.sha256(json.dumps(setup, sort_keys=True).encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -90,7 +86,7 @@ class NpzCheckpoints:
         arrays["iteration"] = np.asarray(checkpoint.iteration)
         arrays["history"] = np.asarray(json.dumps(io.to_jsonable(checkpoint.history)))
         arrays["setup"] = np.asarray(json.dumps(self.setup, sort_keys=True))
-        arrays["fingerprint"] = np.asarray(fingerprint(self.setup))
+        arrays["fingerprint"] = np.asarray(identity.fingerprint(self.setup))
         arrays["checksum"] = np.asarray(study_dir.checksum(arrays))
         io.write_npz(self.path, arrays)
 
@@ -115,7 +111,7 @@ class NpzCheckpoints:
             raise self._refused(f"not a tuning checkpoint (it holds no checksum or no set-up); {_AGAIN}")
         if str(arrays.pop("checksum")) != study_dir.checksum(arrays):
             raise self._refused(f"the checkpoint is corrupt (its contents do not match its checksum); {_AGAIN}")
-        if str(arrays["fingerprint"]) != fingerprint(self.setup):
+        if str(arrays["fingerprint"]) != identity.fingerprint(self.setup):
             changed = differences(json.loads(str(arrays["setup"])), self.setup)
             raise self._refused(f"a checkpoint of another tuning set-up ({changed}); resume refused, {_AGAIN}")
         iteration, history = arrays["iteration"], json.loads(str(arrays["history"]))
@@ -139,49 +135,54 @@ class NpzCheckpoints:
         return tune.Checkpoint(iteration, jax.tree.unflatten(structure, restored), history)
 
 
-def setup_of(doc: dict, dtype) -> dict:
-    """The whole tuning set-up of a scenario in ``dtype`` (scenario, bounds, optimiser, objective,
-    samples: every key but the output locations) and the XLA options this process runs with
-    (``sim.xla_flags``: they change the last bits), as a checkpoint records it."""
-    return json.loads(json.dumps({**settings_of(doc, jnp.dtype(dtype).name), "xla_flags": xla_flags.options()}))
+def setup_of(scenario: Scenario, dtype) -> dict:
+    """The whole tuning set-up of a scenario in ``dtype`` (``identity.settings``: scenario, bounds,
+    optimiser, objective, samples) and the XLA options this process runs with (``sim.xla_flags``: they
+    change the last bits), as a checkpoint records it."""
+    return identity.settings(scenario, dtype=jnp.dtype(dtype).name, xla_flags=xla_flags.options())
 
 
-def check(doc: dict, dtype=jnp.float32, evaluate: bool = True, resume_from=None) -> None:
-    """Raise ScenarioError or TuneError, naming the key, at the first ``[tune]`` setting that is not
-    accepted (``config.tuning.check``), TooLargeError (``app.memory``) when the validation studies'
-    results (``evaluate``) would not fit in memory, and TuneError when the checkpoint in the output
-    directory ``resume_from`` (a run to resume; None: none) is not usable (``NpzCheckpoints.check``);
-    nothing is compiled or written."""
-    tune_config.check(doc)
+def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_from=None) -> tune_config.Plan:
+    """The tuning Plan of a scenario (``config.tuning.plan``); ScenarioError or TuneError, naming the
+    key, at the first ``[tune]`` setting that is not accepted, TooLargeError (``app.memory``) when the
+    validation studies' results (``evaluate``) would not fit in memory, and TuneError when the
+    checkpoint in the output directory ``resume_from`` (a run to resume; None: none) is not usable
+    (``NpzCheckpoints.check``); nothing is compiled or written."""
+    plan = tune_config.plan(scenario, dtype)
     if evaluate:
         sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
-        study_dir.resolved(tune_config.validation_document(doc), dtype, sized_by)
+        study_dir.resolved(plan.validation, dtype, sized_by)
     if resume_from is not None:
-        NpzCheckpoints(Path(resume_from) / CHECKPOINT, setup_of(doc, dtype)).check()
+        NpzCheckpoints(Path(resume_from) / CHECKPOINT, setup_of(scenario, dtype)).check()
+    return plan
 
 
 def run(
-    doc: dict, out_dir, dtype=jnp.float32, resume: bool = False, progress: Callable | None = None, evaluate: bool = True
+    plan: tune_config.Plan,
+    out_dir,
+    dtype=jnp.float32,
+    resume: bool = False,
+    progress: Callable | None = None,
+    evaluate: bool = True,
 ) -> dict:
-    """Tune the gains of a scenario (module docstring) and return the report (``report.json``).
+    """Tune the gains of a scenario by its Plan (``check``; module docstring) and return the report
+    (``report.json``).
 
-    Raises ScenarioError or TuneError, naming the key (or the checkpoint file, ``resume``), before
-    anything is compiled. Prints on stderr, and reports, each setting given that has no effect
-    (``tune_warnings.unread``).
+    Raises TuneError naming the checkpoint file (``resume``) before anything is compiled. Prints on
+    stderr, and reports, each setting given that has no effect (``tune_warnings.unread``).
     """
-    doc = copy.deepcopy(doc)
+    scenario, problem, settings = plan.scenario, plan.problem, plan.settings
     out_dir = Path(out_dir)
-    checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, setup_of(doc, dtype))
+    checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, setup_of(scenario, dtype))
     if resume:
         checkpoints.check()
-    problem, settings = tune_config.problem(doc, dtype), tune_config.settings_of(doc)
-    unread = tune_warnings.unread(doc)
+    unread = tune_warnings.unread(scenario)
     for text in unread:
         print(f"  warning: {text}", file=sys.stderr, flush=True)
-    diagnosis = _diagnose(problem, settings, out_dir) if scenario_lib.values(doc, "tune")["diagnose"] else None
+    diagnosis = _diagnose(problem, settings, out_dir) if scenario.tune.diagnose else None
     result = tune.tune(problem, settings, checkpoints=checkpoints, resume=resume, progress=progress)
     io.write_json(out_dir / "history.json", result.history)
-    tables = tune_config.gains_tables(result.best.gains, doc)
+    tables = tune_config.gains_tables(result.best.gains, scenario)
     tuned = [b.name for b in problem.bounds]
     header = (
         f"Gains tuned by `jaxquad tune` (iteration {result.best.iteration} of {settings.iterations}, the best "
@@ -200,7 +201,7 @@ def run(
     if diagnosis is not None:
         report["diagnostics"] = diagnosis
     if evaluate:
-        report.update(_evaluate(doc, tables, dtype, out_dir, result.history))
+        report.update(_evaluate(plan, tables, dtype, out_dir, result.history))
     io.write_json(out_dir / "report.json", report)
     return report
 
@@ -226,20 +227,25 @@ def _diagnose(problem: tune.Problem, settings: tune.Settings, out_dir: Path) -> 
     return summary
 
 
-def _scenario_trajectory(doc: dict, dtype) -> dict:
+def _scenario_trajectory(scenario: Scenario, dtype) -> dict:
     """The trajectory of the scenario's own run, as NumPy arrays."""
-    return scenario_lib.own_run(tune_config.with_changes(doc, {"output.trajectory": True}), dtype)[0]
+    setup = scenario_lib.build(scenario.with_({"output.trajectory": True}), dtype)
+    return compare.own_run(setup, setup.config.log_every)[0]
 
 
-def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> dict:
+def _evaluate(plan: tune_config.Plan, tables: dict, dtype, out_dir: Path, history: list) -> dict:
     """Monte Carlo studies of the validation samples (module docstring) and the figures."""
-    flown, smooth = tune_config.switching_laws(doc)
-    runs = [("default", {}, "flown", None), ("tuned", tables, "flown", None)]
+    scenario = plan.scenario
+    flown, smooth = tune_config.switching_laws(scenario)
+    runs = [("default", plan.validation), ("tuned", tune_config.with_gains(plan.validation, tables))]
     studies, rows = {}, {}
-    for label, gains_tables, law, switching in runs + ([("tuned", tables, "smooth", smooth)] if smooth else []):
-        name = f"{label}_{law}"
-        study_doc = tune_config.with_gains(tune_config.validation_document(doc, switching), gains_tables)
-        studies[name] = study_dir.run(study_doc, out_dir / "validation" / name, dtype, figures=False)
+    if smooth:
+        smooth_run = tune_config.validation_scenario(scenario, smooth)
+        runs.append(("tuned_smooth", tune_config.with_gains(smooth_run, tables)))
+    for label, study_scenario in runs:
+        name = label if label.endswith("_smooth") else f"{label}_flown"
+        setup = plan.flown if study_scenario is plan.validation else None  # built once, by the plan
+        studies[name] = study_dir.run(study_scenario, out_dir / "validation" / name, dtype, figures=False, setup=setup)
         rows[name] = _row(studies[name].columns)
     ratios = {
         metric: rows["tuned_flown"][metric] / rows["default_flown"][metric]
@@ -247,8 +253,8 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
         if metric != "diverged" and rows["default_flown"][metric]
     }
     trajectories = {
-        "default": _scenario_trajectory(doc, dtype),
-        "tuned": _scenario_trajectory(tune_config.with_gains(doc, tables), dtype),
+        "default": _scenario_trajectory(scenario, dtype),
+        "tuned": _scenario_trajectory(tune_config.with_gains(scenario, tables), dtype),
     }
     figures = plotting.save_tuning_figures(
         history,
@@ -256,8 +262,8 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
         trajectories,
         out_dir,
         flights=(
-            _flights(tune_config.training_document(doc), scenario_lib.values(doc, "tune.train")["samples"]),
-            _flights(tune_config.validation_document(doc), scenario_lib.values(doc, "tune.validation")["samples"]),
+            _flights(plan.training, scenario.tune.train.samples),
+            _flights(plan.validation, scenario.tune.validation.samples),
         ),
     )
     return {
@@ -268,10 +274,10 @@ def _evaluate(doc: dict, tables: dict, dtype, out_dir: Path, history: list) -> d
     }
 
 
-def _flights(doc: dict, samples: int) -> str:
-    """What the runs of ``doc`` fly, for a figure: ``64 samples of 10 s at dt = 0.01 s``."""
-    integration = scenario_lib.values(doc, "integration")
-    return f"{samples} samples of {integration['duration']:g} s at dt = {integration['dt']:g} s"
+def _flights(scenario: Scenario, samples: int) -> str:
+    """What the runs of ``scenario`` fly, for a figure: ``64 samples of 10 s at dt = 0.01 s``."""
+    integration = scenario.integration
+    return f"{samples} samples of {integration.duration:g} s at dt = {integration.dt:g} s"
 
 
 def _row(columns: dict) -> dict:

@@ -9,8 +9,8 @@ import dataclasses
 import json
 
 from jaxquad.config import laws
-from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import tuning as tune_config
+from jaxquad.config.typed import Scenario
 from jaxquad.studies import tuning as tune
 
 __all__ = ["ZERO_GRADIENT_ITERATIONS", "unread", "warnings"]
@@ -47,41 +47,42 @@ def _zero_gradient(history: list) -> str | None:
     return None
 
 
-def unread(doc: dict) -> list:
-    """One line for each ``[tune]`` key that the scenario ``doc`` gives and the run does not read: a
+def unread(scenario: Scenario) -> list:
+    """One line for each ``[tune]`` key that the scenario's files give and the run does not read: a
     setting of another method given a value other than its default (``tune.READS``, ``tune.unread``;
     ``tune.diagnose`` reads ``learning_rate`` too), ``tune.switching`` for a law without switching,
     ``tune.objective.alpha`` unless ``tune.objective.aggregate = "cvar"`` and a bound of a gain of
     another law than ``controller.kind`` (a study may bound several laws' gains)."""
-    given, settings = doc.get("tune", {}), tune_config.settings_of(doc)
+    given, settings = scenario.given, tune_config.optimizer_settings(scenario)
     default = {f.name: f.default for f in dataclasses.fields(tune.Settings)}
-    diagnosed = ("learning_rate",) if scenario_lib.values(doc, "tune")["diagnose"] else ()
+    diagnosed = ("learning_rate",) if scenario.tune.diagnose else ()
     readers = lambda name: (
         ", ".join(m for m in tune.METHODS if name in tune.READS[m])
         + (", and the gradient methods with tune.starts > 1" if name in tune.SPREAD else "")
     )
+    shown = lambda value: json.dumps(list(value) if isinstance(value, tuple) else value)
     lines = [
-        f"tune.{name} = {json.dumps(given[name])} has no effect with tune.method = {json.dumps(settings.method)} "
+        f"tune.{name} = {shown(value)} has no effect with tune.method = {json.dumps(settings.method)} "
         f"(read by {readers(name)})"
         for name in tune.unread(settings)
-        if name in given and given[name] != default[name] and name not in diagnosed
+        if f"tune.{name}" in given and (value := scenario.tune.value(name)) != default[name] and name not in diagnosed
     ]
-    kind = scenario_lib.values(doc, "controller")["kind"]
+    kind = scenario.controller.kind
     lines += [
-        f"tune.bounds.{name} = {json.dumps(value)} has no effect with controller.kind = {json.dumps(kind)} "
+        f"tune.bounds.{name} = {shown(value)} has no effect with controller.kind = {json.dumps(kind)} "
         "(a gain of another law)"
-        for name, value in given.get("bounds", {}).items()
+        for name, value in tune_config.given_bounds(scenario).items()
         if name not in laws.tunable(kind)
     ]
-    if "switching" in given and tune_config.switching_laws(doc)[1] is None:
+    if "tune.switching" in given and tune_config.switching_laws(scenario)[1] is None:
         lines.append(
-            f"tune.switching = {json.dumps(given['switching'])} has no effect with controller.kind = "
+            f"tune.switching = {json.dumps(scenario.tune.switching)} has no effect with controller.kind = "
             f"{json.dumps(kind)} (a law without switching)"
         )
-    alpha = given.get("objective", {}).get("alpha")
-    if alpha is not None and scenario_lib.values(doc, "tune.objective")["aggregate"] != "cvar":
+    if "tune.objective.alpha" in given and scenario.tune.objective.aggregate != "cvar":
         lines.append(
-            f'tune.objective.alpha = {json.dumps(alpha)} has no effect unless tune.objective.aggregate = "cvar"'
+            f"tune.objective.alpha = {json.dumps(scenario.tune.objective.alpha)} has no effect unless "
+            'tune.objective.aggregate = "cvar"'
         )
     return lines
 

@@ -17,8 +17,9 @@ from jaxquad.config import scenario as scenario_lib
 from jaxquad.config.files import OUTPUT_DIRS
 from jaxquad.config.keys import Key, check
 from jaxquad.config.shown import shown, shown_path
+from jaxquad.config.typed import Scenario
 
-__all__ = ["DEFAULTS", "CompareError", "RowDocument", "documents", "settings"]
+__all__ = ["DEFAULTS", "CompareError", "RowScenario", "row_scenarios", "settings"]
 
 DEFAULTS = {
     "controllers": list(laws.LAWS),
@@ -37,14 +38,14 @@ class CompareError(ValueError):
     """A comparison setting that is not accepted; the message is one line naming it."""
 
 
-class RowDocument(NamedTuple):
+class RowScenario(NamedTuple):
     """One table row: ``scenario`` (name or file), ``controller`` (kind), ``gains`` (``"default"`` or
-    ``"tuned"``) and ``doc``, its validated scenario with ``montecarlo.samples`` set to the comparison's."""
+    ``"tuned"``) and ``run``, its Scenario with ``montecarlo.samples`` set to the comparison's."""
 
     scenario: str
     controller: str
     gains: str
-    doc: dict
+    run: Scenario
 
 
 def _check_lists(out: dict, names: dict) -> None:
@@ -99,12 +100,12 @@ def settings(given: dict | None = None, given_as: dict | None = None) -> dict:
         if isinstance(out[key], bool) or not isinstance(out[key], int) or out[key] < 1:
             raise CompareError(f"{names[key]} = {shown(out[key])}: expected an integer >= 1")
     check(names["dir"], out["dir"], _DIR)
-    documents(out, names["scenarios"])  # every scenario file, gains file and override must load
+    row_scenarios(out, names["scenarios"])  # every scenario file, gains file and override must load
     return out
 
 
-def documents(config: dict, scenarios_as: str = "compare.scenarios") -> list:
-    """The RowDocument of every table row of checked settings, in table order (scenario by scenario,
+def row_scenarios(config: dict, scenarios_as: str = "compare.scenarios") -> list:
+    """The RowScenario of every table row of checked settings, in table order (scenario by scenario,
     each law with its default gains, then its tuned ones where ``gains`` names it); a scenario file
     that cannot be read is reported under ``scenarios_as``."""
     rows = []
@@ -114,7 +115,7 @@ def documents(config: dict, scenarios_as: str = "compare.scenarios") -> list:
                 gains = config["gains"][kind] if label == "tuned" else None
                 overrides = [f"controller.kind='{kind}'", f"montecarlo.samples={config['samples']}"]
                 rows.append(
-                    RowDocument(
+                    RowScenario(
                         name, kind, label, scenario_lib.load([name], overrides, gains=gains, option=scenarios_as)
                     )
                 )

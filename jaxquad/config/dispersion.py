@@ -13,35 +13,39 @@ from __future__ import annotations
 import math
 
 from jaxquad.config.schema import DISPERSED
+from jaxquad.config.typed import Scenario, Section
 from jaxquad.studies import sampling
 
 __all__ = ["dispersions"]
 
 
-def _distribution(spec: dict, base):
-    """The Uniform, Normal or Choice of one validated ``[montecarlo...]`` table, or None for ``fixed``."""
-    kind = spec.get("kind", "fixed")
-    if kind == "uniform":
-        return sampling.Uniform(spec["low"], spec["high"])
-    if kind == "normal":
-        low = spec.get("low", -math.inf if base.low is None else base.low)
-        high = spec.get("high", math.inf if base.high is None else base.high)
-        return sampling.Normal(spec["mean"], spec["std"], low, high)
-    if kind == "choice":
-        return sampling.Choice(spec["values"], spec.get("weights"))
+def _listed(value):
+    """A list key's value (a tuple in the Scenario) as the list the file gives, or None."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _distribution(spec: Section, base):
+    """The Uniform, Normal or Choice of one ``[montecarlo...]`` section, or None for ``fixed``."""
+    if spec.kind == "uniform":
+        return sampling.Uniform(_listed(spec.low), _listed(spec.high))
+    if spec.kind == "normal":
+        low = -math.inf if base.low is None else base.low
+        high = math.inf if base.high is None else base.high
+        low, high = (low if spec.low is None else spec.low), (high if spec.high is None else spec.high)
+        return sampling.Normal(_listed(spec.mean), _listed(spec.std), _listed(low), _listed(high))
+    if spec.kind == "choice":
+        return sampling.Choice(_listed(spec.values), _listed(spec.weights))
     return None
 
 
-def dispersions(doc: dict, gains) -> tuple:
-    """The dispersions of a validated scenario, in the order of ``schema.DISPERSED``; ``gains`` is the
-    gains pytree of its law (``scenario.build(doc).gains``)."""
+def dispersions(scenario: Scenario, gains) -> tuple:
+    """The dispersions of a Scenario, in the order of ``schema.DISPERSED``; ``gains`` is the gains
+    pytree of its law (``scenario.build(scenario).gains``)."""
     out = []
     for group, parameters in DISPERSED.items():
-        node = doc.get("montecarlo", {})
-        for part in group.split("."):
-            node = node.get(part, {})
+        node = scenario.montecarlo.section(group)
         for name, base in parameters.items():
-            distribution = _distribution(node.get(name, {}), base)
+            distribution = _distribution(node.value(name), base)
             if distribution is None:
                 continue
             if group.startswith("controller."):

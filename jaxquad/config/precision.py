@@ -13,6 +13,7 @@ import numpy as np
 
 from jaxquad.config.keys import ScenarioError
 from jaxquad.config.shown import shown
+from jaxquad.config.typed import Scenario
 
 __all__ = ["check_representable"]
 
@@ -50,9 +51,9 @@ def _check(node: dict, path: str, info: np.finfo) -> None:
             raise ScenarioError(f"{dotted} = {shown(value)}: {problem} in {info.dtype}; run in float64 (--x64)")
 
 
-def check_representable(doc: dict, dtype) -> None:
-    """Raise ScenarioError at the first number of ``doc`` that ``dtype`` cannot hold (module docstring)."""
+def check_representable(scenario: Scenario, dtype) -> None:
+    """Raise ScenarioError at the first number of ``scenario`` that ``dtype`` cannot hold (module docstring)."""
     info = np.finfo(dtype)
     if info.bits < 64:
         with np.errstate(over="ignore"):
-            _check(doc, "", info)
+            _check(scenario.document(), "", info)

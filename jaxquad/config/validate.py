@@ -11,13 +11,15 @@ import math
 
 import numpy as np
 
+from jaxquad.config import typed
 from jaxquad.config.keys import ScenarioError, check
 from jaxquad.config.lookup import section, values
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS
 from jaxquad.config.shown import shown, shown_key
+from jaxquad.config.typed import Scenario
 from jaxquad.controllers import qasmc_gains
 
-__all__ = ["MAX_STEPS", "validate"]
+__all__ = ["MAX_STEPS", "relations", "validate"]
 
 MAX_STEPS = 2**31 - 1  # plant steps of a run: the rollout counts its steps in int32 (sim.time_loop)
 
@@ -81,11 +83,11 @@ def _whole(ratio: float, tolerance: float) -> bool:
     return math.isfinite(ratio) and abs(ratio - round(ratio)) <= tolerance  # inf: control_dt = 1e308
 
 
-def _check_integration(doc: dict) -> None:
+def _check_integration(scenario: Scenario) -> None:
     """dt divides the run; in sampled mode control_dt is a multiple of dt and divides the run, and the
     delay a multiple of control_dt."""
-    integ = values(doc, "integration")
-    dt, duration, control_dt, delay = integ["dt"], integ["duration"], integ["control_dt"], integ["delay"]
+    integ = scenario.integration
+    dt, duration, control_dt, delay = integ.dt, integ.duration, integ.control_dt, integ.delay
     if duration / dt > MAX_STEPS:
         raise ScenarioError(
             f"integration.duration = {shown(duration)}: gives {duration / dt:.3g} steps of integration.dt = "
@@ -96,7 +98,7 @@ def _check_integration(doc: dict) -> None:
             f"integration.dt = {shown(dt)}: must divide integration.duration = {shown(duration)} into a whole "
             "number of steps (at least 1)"
         )
-    if integ["mode"] == "sampled":
+    if integ.mode == "sampled":
         if not _whole(control_dt / dt, 1e-6) or round(control_dt / dt) < 1:
             raise ScenarioError(
                 f"integration.control_dt = {shown(control_dt)}: must be a whole multiple of integration.dt = "
@@ -108,86 +110,87 @@ def _check_integration(doc: dict) -> None:
                 f"integration.control_dt = {shown(control_dt)}: must divide integration.duration = {shown(duration)}"
                 " (at least once)"
             )
-    if delay > 0.0 and (integ["mode"] != "sampled" or not _whole(delay / control_dt, 1e-6)):
+    if delay > 0.0 and (integ.mode != "sampled" or not _whole(delay / control_dt, 1e-6)):
         raise ScenarioError(
             f"integration.delay = {shown(delay)}: expected 0, or with integration.mode = "
             f"'sampled' a whole multiple of integration.control_dt = {shown(control_dt)}"
         )
 
 
-def _check_rotors(doc: dict) -> None:
+def _check_rotors(scenario: Scenario) -> None:
     """The rotor speed range is not empty, and the rotors can lift the vehicle at the largest mass of a
     sinusoidal or step ``[truth.mass]`` (a random walk is unbounded and not checked)."""
-    given = values(doc, "vehicle.rotors")
-    if given["kind"] == "none":
+    given = scenario.vehicle.rotors
+    if given.kind == "none":
         return
-    if not given["speed_max"] > given["speed_min"]:
+    if not given.speed_max > given.speed_min:
         raise ScenarioError(
-            f"vehicle.rotors.speed_max = {shown(given['speed_max'])}: expected > vehicle.rotors.speed_min "
-            f"= {shown(given['speed_min'])}"
+            f"vehicle.rotors.speed_max = {shown(given.speed_max)}: expected > vehicle.rotors.speed_min "
+            f"= {shown(given.speed_min)}"
         )
-    vehicle, mass = values(doc, "vehicle"), values(doc, "truth.mass")
-    growth = abs(mass["amplitude"]) if mass["kind"] == "sinusoid" else mass["size"] if mass["kind"] == "step" else 0.0
-    weight = vehicle["mass"] * (1.0 + max(0.0, growth)) * vehicle["gravity"]
-    lift = 4.0 * given["k_f"] * float(given["speed_max"]) * given["speed_max"]  # inf, not OverflowError, at 1e300
+    vehicle, mass = scenario.vehicle, scenario.truth.mass
+    growth = abs(mass.amplitude) if mass.kind == "sinusoid" else mass.size if mass.kind == "step" else 0.0
+    weight = vehicle.mass * (1.0 + max(0.0, growth)) * vehicle.gravity
+    lift = 4.0 * given.k_f * float(given.speed_max) * given.speed_max  # inf, not OverflowError, at 1e300
     if lift <= weight:
         raise ScenarioError(
-            f"vehicle.rotors.speed_max = {shown(given['speed_max'])}: the rotors' most thrust, 4 k_f "
+            f"vehicle.rotors.speed_max = {shown(given.speed_max)}: the rotors' most thrust, 4 k_f "
             f"speed_max^2 = {lift:.4g} N, must exceed the heaviest weight of [truth.mass], "
             f"{weight:.4g} N"
         )
 
 
-def _check_walks(doc: dict) -> None:
+def _check_walks(scenario: Scenario) -> None:
     """A random walk of ``[truth.mass]`` or ``[truth.inertia]`` spans the run: its expansion holds on
     [0, horizon] only (``plant.signals.random_walk``; past it the variance falls again)."""
-    duration = values(doc, "integration")["duration"]
-    for path in ("truth.mass", "truth.inertia"):
-        given = values(doc, path)
-        if given["kind"] == "random_walk" and given["horizon"] < duration:
+    duration = scenario.integration.duration
+    for given in (scenario.truth.mass, scenario.truth.inertia):
+        if given.kind == "random_walk" and given.horizon < duration:
             raise ScenarioError(
-                f"{path}.horizon = {shown(given['horizon'])}: the walk holds on [0, horizon] only; expected >= "
+                f"{given.PATH}.horizon = {shown(given.horizon)}: the walk holds on [0, horizon] only; expected >= "
                 f"integration.duration = {shown(duration)}"
             )
 
 
-def _check_window(doc: dict) -> None:
+def _check_window(scenario: Scenario) -> None:
     """The metrics window fits in the run."""
-    duration = values(doc, "integration")["duration"]
-    window = values(doc, "metrics")["window"]
+    duration, window = scenario.integration.duration, scenario.metrics.window
     if window > duration:
         raise ScenarioError(
             f"metrics.window = {shown(window)}: expected a number > 0 and <= integration.duration = {shown(duration)}"
         )
 
 
-def _check_log_every(doc: dict) -> None:
+def _check_log_every(scenario: Scenario) -> None:
     """log_every divides the steps of the run."""
-    integ = values(doc, "integration")
-    duration = integ["duration"]
-    log_every = values(doc, "output")["log_every"]
-    n_steps = round(duration / (integ["control_dt"] if integ["mode"] == "sampled" else integ["dt"]))
+    integ, log_every = scenario.integration, scenario.output.log_every
+    n_steps = round(integ.duration / (integ.control_dt if integ.mode == "sampled" else integ.dt))
     if n_steps % log_every:
         raise ScenarioError(f"output.log_every = {shown(log_every)}: must divide the {n_steps} steps of the run")
 
 
-def _check_attitude(doc: dict) -> None:
+def _check_attitude(scenario: Scenario) -> None:
     """The fractional power c1/c2 lies in (0, 1); the initial attitude is a rotation."""
-    att = values(doc, "controller.attitude")
+    att = scenario.controller.attitude
     c1, c2 = (part.key for part in qasmc_gains.ATTITUDE.power.ratio or ())
-    if not att[c1] < att[c2]:
+    if not att.value(c1) < att.value(c2):
         raise ScenarioError(
-            f"controller.attitude.{c1} = {shown(att[c1])}: expected {c1} < {c2} = {shown(att[c2])} "
+            f"controller.attitude.{c1} = {shown(att.value(c1))}: expected {c1} < {c2} = {shown(att.value(c2))} "
             f"(the power {c1}/{c2} must lie in (0, 1))"
         )
-    init = values(doc, "initial")
-    q = init["quaternion"]
+    init = scenario.initial
+    q = init.quaternion
     if q is not None and math.hypot(*q) < 1e-12:
-        raise ScenarioError(f"initial.quaternion = {shown(q)}: expected a quaternion of non-zero norm")
-    axis = init["attitude_axis"]
+        raise ScenarioError(f"initial.quaternion = {shown(list(q))}: expected a quaternion of non-zero norm")
+    axis = init.attitude_axis
     components = [axis] * 3 if isinstance(axis, (int, float)) else axis
     if q is None and math.hypot(*components) < 1e-12:
-        raise ScenarioError(f"initial.attitude_axis = {shown(axis)}: expected a non-zero axis")
+        raise ScenarioError(f"initial.attitude_axis = {shown(_listed(axis))}: expected a non-zero axis")
+
+
+def _listed(value):
+    """A field value as the file wrote it (a tuple as a list), for a message."""
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _check_dispersed_gains(doc: dict) -> None:
@@ -225,14 +228,22 @@ def _check_distributions(doc: dict) -> None:
                 )
 
 
-def validate(doc: dict) -> None:
-    """Raise ScenarioError at the first key whose value is not accepted (module docstring)."""
+def relations(scenario: Scenario) -> Scenario:
+    """``scenario``, after checking the relations between its keys (module docstring); a derived run
+    (``Section.with_``) is checked by this alone, its keys by ``with_``."""
+    _check_integration(scenario)
+    _check_rotors(scenario)
+    _check_window(scenario)
+    _check_walks(scenario)
+    _check_attitude(scenario)
+    _check_log_every(scenario)
+    return scenario
+
+
+def validate(doc: dict) -> Scenario:
+    """The Scenario of a document; ScenarioError at the first key whose value is not accepted
+    (module docstring). The one place a file's document is checked."""
     _check_tables(doc)
     _check_distributions(doc)
     _check_dispersed_gains(doc)
-    _check_integration(doc)
-    _check_rotors(doc)
-    _check_window(doc)
-    _check_walks(doc)
-    _check_attitude(doc)
-    _check_log_every(doc)
+    return relations(typed.from_document(doc))

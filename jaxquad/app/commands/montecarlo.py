@@ -74,14 +74,14 @@ def _as_typed(err, args) -> str:
     return text
 
 
-def _chunking(resolved: dict, asked: dict) -> str:
+def _chunking(resolved, asked) -> str:
     """Where the chunk size ``asked`` for is more than the samples need (``montecarlo.chunk_size_for``),
-    ``; N samples in one chunk of C`` with the resolved ``[montecarlo]`` values; else nothing."""
-    if asked["chunk_size"] == resolved["chunk_size"]:
+    ``; N samples in one chunk of C`` with the resolved ``[montecarlo]`` section; else nothing."""
+    if asked.chunk_size == resolved.chunk_size:
         return ""
     return (
-        f"; {resolved['samples']} samples in one chunk of {resolved['chunk_size']} "
-        f"(not {asked['chunk_size']}: more than the samples need)"
+        f"; {resolved.samples} samples in one chunk of {resolved.chunk_size} "
+        f"(not {asked.chunk_size}: more than the samples need)"
     )
 
 
@@ -226,21 +226,22 @@ def montecarlo(args) -> int:
     try:  # before JAX: the directory and the scenario's settings (the platform's need JAX)
         given = files.merged(args.config, overrides)
         if (out := args.out or files.output_dir(given, "montecarlo")) is not None:
-            run_dir.check(out, "--out", "montecarlo", run_dir.settings_of(given, dtype_name(args.x64)), **checks)
+            run_dir.check(out, "--out", "montecarlo", **checks)
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", _as_typed(err, args))
+    from jaxquad.config import identity
     from jaxquad.config import scenario as scenario_lib
 
     try:
-        doc = scenario_lib.load(args.config, overrides)
-        out_dir = Path(args.out or scenario_lib.values(doc, "montecarlo")["dir"])
+        scenario = scenario_lib.load(args.config, overrides)
+        out_dir = Path(args.out or scenario.montecarlo.dir)
         from jaxquad.app import study_dir
 
         _join_processes(args)  # before study_dir.platform() starts JAX's backend
         if (message := _devices_error(args.devices)) is not None:
             return error("montecarlo", message)
-        # What changes a study's bits (study_dir.identity): a study resumes on the same platform.
-        run_settings = {**run_dir.settings_of(doc, dtype_name(args.x64)), **study_dir.platform()}
+        # What changes a study's bits: a study resumes on the same platform.
+        run_settings = identity.settings(scenario, dtype=dtype_name(args.x64), **study_dir.platform())
         import jax
 
         if jax.process_index() == 0:  # one process makes the shared directory ready (_ready_together)
@@ -254,13 +255,13 @@ def montecarlo(args) -> int:
     dtype = jnp.float64 if args.x64 else jnp.float32
     try:
         # the settings that need JAX (device count, dtype, sizes), before the header
-        _, _, resolved = study_dir.resolved(doc, dtype)
+        resolved = study_dir.resolved(scenario, dtype)
     except scenario_lib.ScenarioError as err:
         return error("montecarlo", _as_typed(err, args))
     print(
-        f"jaxquad montecarlo: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, "
+        f"jaxquad montecarlo: scenario {scenario.name!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
-        f"{jax.process_count()}, into {out_dir}{_chunking(resolved, scenario_lib.values(doc, 'montecarlo'))}",
+        f"{jax.process_count()}, into {out_dir}{_chunking(resolved.montecarlo, scenario.montecarlo)}",
         file=sys.stderr,
     )
     tic = time.perf_counter()
@@ -276,7 +277,7 @@ def montecarlo(args) -> int:
     _ready_together()
     try:
         blocks = None if printer is None else printer.block
-        study = study_dir.run(doc, out_dir, dtype, progress=progress, blocks_progress=blocks)
+        study = study_dir.run(scenario, out_dir, dtype, progress=progress, blocks_progress=blocks)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", _as_typed(err, args))
     if jax.process_index() != 0:

@@ -76,7 +76,7 @@ def _metrics_table(metrics: dict, units: dict) -> str:
 
 
 def _scenario_and_precision(args):
-    """(doc, x64, study) of ``jaxquad simulate``: from --config/--set, or from --study/--sample."""
+    """(scenario, x64, study) of ``jaxquad simulate``: from --config/--set, or from --study/--sample."""
     from jaxquad.app import study_dir
     from jaxquad.config import scenario as scenario_lib
 
@@ -97,14 +97,14 @@ def _scenario_and_precision(args):
         raise scenario_lib.ScenarioError(
             f"--sample = {args.sample}: expected an integer in [0, {study['samples']}) (the study's samples)"
         )
-    return study["config"], study["dtype"] == "float64", study
+    return scenario_lib.validate(study["config"]), study["dtype"] == "float64", study
 
 
-def _recorded(setup, doc: dict, seconds) -> tuple:
-    """``(setup, doc)`` with ``output.log_every`` the steps of ``--record-every`` ``seconds`` (None:
+def _recorded(setup, scenario, seconds) -> tuple:
+    """``(setup, scenario)`` with ``output.log_every`` the steps of ``--record-every`` ``seconds`` (None:
     unchanged); ScenarioError unless it is a multiple of the step that divides the duration."""
     if seconds is None:
-        return setup, doc
+        return setup, scenario
     from jaxquad.config.keys import ScenarioError
     from jaxquad.studies import montecarlo
 
@@ -112,9 +112,9 @@ def _recorded(setup, doc: dict, seconds) -> tuple:
         steps = montecarlo.record_steps(setup.config, seconds, "--record-every")
     except montecarlo.StudyError as err:
         raise ScenarioError(str(err)) from None
-    doc = {**doc, "output": {**doc.get("output", {}), "log_every": steps}}
     log_every = steps if setup.config.log_every else 0  # output.trajectory = false: no records
-    return setup._replace(config=dataclasses.replace(setup.config, log_every=log_every)), doc
+    setup = setup._replace(config=dataclasses.replace(setup.config, log_every=log_every))
+    return setup, scenario.with_({"output.log_every": steps})
 
 
 def _check_size(lowered, config) -> None:
@@ -165,7 +165,7 @@ def _run(setup, lowered, progress):
     return result, compile_seconds, run_seconds
 
 
-def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
+def _write(result, output, out_dir: Path, name: str, summary: dict) -> list:
     """summary.json, trajectory.npz (``output.trajectory``) and the figures (``output.figures``); the paths."""
 
     from jaxquad.app import io, plotting
@@ -175,10 +175,10 @@ def _write(result, doc: dict, out_dir: Path, name: str, summary: dict) -> list:
     written = [out_dir / "summary.json"]
     if result.trajectory is not None:
         traj = metrics_lib.named_arrays(result.trajectory)
-        if doc.get("output", {}).get("trajectory", True):
+        if output.trajectory:
             io.write_npz(out_dir / "trajectory.npz", traj)
             written.append(out_dir / "trajectory.npz")
-        if doc.get("output", {}).get("figures", True):
+        if output.figures:
             written += plotting.save_simulation_figures(traj, out_dir, name)
     return written
 
@@ -189,12 +189,11 @@ def _check_output(args) -> None:
     from jaxquad.config import files
 
     if args.study is not None:
-        out, settings = (args.out or args.study / f"sample_{args.sample}"), None
+        out = args.out or args.study / f"sample_{args.sample}"
     else:
-        doc = files.merged(args.config, args.set, args.gains)
-        out, settings = (args.out or files.output_dir(doc, "output")), run_dir.settings_of(doc, dtype_name(args.x64))
+        out = args.out or files.output_dir(files.merged(args.config, args.set, args.gains), "output")
     if out is not None and (args.study is None or args.sample is not None):
-        run_dir.check(out, "--out", "simulate", settings, overwrite=args.overwrite)
+        run_dir.check(out, "--out", "simulate", overwrite=args.overwrite)
 
 
 def simulate(args) -> int:
@@ -207,13 +206,14 @@ def simulate(args) -> int:
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("simulate", err)
     from jaxquad.app import study_dir
+    from jaxquad.config import identity
     from jaxquad.config import scenario as scenario_lib
 
     try:
-        doc, x64, study = _scenario_and_precision(args)
-        default_dir = args.study / f"sample_{args.sample}" if study else scenario_lib.values(doc, "output")["dir"]
+        scenario, x64, study = _scenario_and_precision(args)
+        default_dir = args.study / f"sample_{args.sample}" if study else scenario.output.dir
         out_dir = Path(args.out or default_dir)
-        settings = run_dir.settings_of(doc, dtype_name(x64))
+        settings = identity.settings(scenario, dtype=dtype_name(x64))
         if study is not None:
             settings["study"] = {"dir": str(args.study.resolve()), "sample": args.sample}
         run_dir.prepare(out_dir, "--out", "simulate", settings, overwrite=args.overwrite)
@@ -229,10 +229,12 @@ def simulate(args) -> int:
     from jaxquad.sim import metrics as metrics_lib
 
     dtype = jnp.float64 if x64 else jnp.float32
-    name = doc.get("name", "paper")
+    name = scenario.name
     try:
-        setup = scenario_lib.build(doc, dtype) if study is None else study_dir.sample_setup(study, args.sample, dtype)
-        setup, doc = _recorded(setup, doc, args.record_every)
+        setup = scenario_lib.build(scenario, dtype)
+        if study is not None:
+            setup = study_dir.sample_setup(scenario, setup, args.sample)
+        setup, scenario = _recorded(setup, scenario, args.record_every)
     except scenario_lib.ScenarioError as err:
         return error("simulate", err)
     if study is not None:
@@ -258,11 +260,11 @@ def simulate(args) -> int:
         "metrics": metrics,
         "units": units,
         "timing_s": {"compile": compile_seconds, "run": run_seconds},
-        "config": doc,
+        "config": scenario.document(),
     }
     if study is not None:
         summary["study"] = {"dir": str(args.study), "sample": args.sample, "seed": study["seed"]}
-    written = _write(result, doc, out_dir, name, summary)
+    written = _write(result, scenario.output, out_dir, name, summary)
     run_dir.finished(out_dir)
     print(_metrics_table(metrics, units))
     if metrics["diverged"]:

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error, path
 
 __all__ = ["add_parser", "tune"]
 
@@ -109,13 +109,12 @@ def tune(args) -> int:
     from jaxquad.config.keys import ScenarioError
 
     checks = {"overwrite": args.overwrite, "resume": args.resume, "progress": run_dir.PROGRESS["tune"], "again": _AGAIN}
-    try:  # before JAX: the directory and the settings as given
-        given = files.merged(args.config, args.set)
-        if (out := args.out or files.output_dir(given, "tune")) is not None:
-            run_dir.check(out, "--out", "tune", run_dir.settings_of(given, dtype_name(args.x64)), **checks)
+    try:  # before JAX: the directory as given
+        if (out := args.out or files.output_dir(files.merged(args.config, args.set), "tune")) is not None:
+            run_dir.check(out, "--out", "tune", **checks)
         from jaxquad.config import scenario as scenario_lib
 
-        doc = scenario_lib.load(args.config, args.set)
+        scenario = scenario_lib.load(args.config, args.set)
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("tune", err)
 
@@ -126,19 +125,21 @@ def tune(args) -> int:
 
     from jaxquad.app import tune_study
     from jaxquad.app.progress import Line
+    from jaxquad.config import identity
     from jaxquad.studies import tuning as tune
 
     dtype = jnp.float64 if args.x64 else jnp.float32
-    out_dir = Path(args.out or scenario_lib.values(doc, "tune")["dir"])
+    out_dir = Path(args.out or scenario.tune.dir)
     try:
-        tune_study.check(doc, dtype, evaluate=not args.no_evaluate, resume_from=out_dir if args.resume else None)
-        settings = run_dir.settings_of(doc, jnp.dtype(dtype).name)
+        resume_from = out_dir if args.resume else None
+        plan = tune_study.check(scenario, dtype, evaluate=not args.no_evaluate, resume_from=resume_from)
+        settings = identity.settings(scenario, dtype=jnp.dtype(dtype).name)
         continuing = run_dir.prepare(out_dir, "--out", "tune", settings, **checks)
     except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
-    iterations = scenario_lib.values(doc, "tune")["iterations"]
+    iterations = plan.settings.iterations
     print(
-        f"jaxquad tune: scenario {doc.get('name', 'paper')!r}, {jnp.dtype(dtype).name}, into {out_dir}"
+        f"jaxquad tune: scenario {scenario.name!r}, {jnp.dtype(dtype).name}, into {out_dir}"
         + ((" (resuming)" if continuing else " (nothing to resume: starting)") if args.resume else ""),
         file=sys.stderr,
     )
@@ -149,7 +150,7 @@ def tune(args) -> int:
     line = Line()
     try:
         report = tune_study.run(
-            doc,
+            plan,
             out_dir,
             dtype,
             resume=args.resume,

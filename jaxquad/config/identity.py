@@ -1,0 +1,37 @@
+"""What identifies a run: one rule over a Scenario, for every record that compares runs.
+
+A run's ``settings`` are every key of its scenario (``Section.document``: the defaults filled in)
+as dotted keys, less what only says where and what to write (the ``[output]`` table and each
+command's ``dir``), plus the context that changes its bits (the dtype; for a study the device count
+and the XLA options). ``run.json`` (``app.run_dir``), a study's ``study.json`` and a tuning
+checkpoint (``app.tune_study``) all record them, and ``fingerprint`` is their SHA-256: two runs
+whose settings are equal give the same bits; the keys that differ are named by
+``settings_diff.differences``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+from jaxquad.config.files import OUTPUT_DIRS
+from jaxquad.config.settings_diff import flat
+from jaxquad.config.typed import Scenario
+
+__all__ = ["LOCATIONS", "fingerprint", "settings"]
+
+# What says only where and what a command writes: not part of a run's settings.
+LOCATIONS = ("output", *(f"{section}.dir" for section in OUTPUT_DIRS))
+
+
+def settings(scenario: Scenario, **context) -> dict:
+    """``{"section.key": value}`` of a run of ``scenario`` (module docstring), JSON values, with
+    ``context`` (``dtype="float32"``, ...) beside them."""
+    located = lambda key: any(key == where or key.startswith(where + ".") for where in LOCATIONS)
+    kept = {key: value for key, value in flat(scenario.document()).items() if not located(key)}
+    return json.loads(json.dumps({**kept, **context}))
+
+
+def fingerprint(settings: dict) -> str:
+    """SHA-256 of a run's ``settings`` (canonical JSON)."""
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()
