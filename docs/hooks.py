@@ -132,6 +132,7 @@ API = {
             "qabc",
             "qasmc_gains",
             "qasmc",
+            "outer_loop",
             "cascade",
             "euler_fts_gains",
             "euler_fts",

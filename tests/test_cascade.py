@@ -1,5 +1,6 @@
 """Exactness identities of the corrected QABC + QASMC laws (docs/paper-deviations.md)."""
 
+import cascade_wiring
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,7 +9,7 @@ from components import arrays, components
 
 from jaxquad import trajectories
 from jaxquad.config import scenario
-from jaxquad.controllers import cascade, qabc
+from jaxquad.controllers import cascade, euler_fts, feedforward, outer_loop, qabc
 from jaxquad.math import quaternion as quat
 from jaxquad.math.smooth import switch
 from jaxquad.plant.dynamics import Command, PlantState, plant_derivative
@@ -139,3 +140,31 @@ def test_singularity_guard_gives_bounded_commands(paper_setup, accel):
     assert np.all(np.isfinite(arrays(q_des))) and float(q_des.w) >= np.cos(opts.max_tilt / 2) - 1e-12
     jac = jax.jacobian(lambda a: command(a)[1])(a)
     assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree.leaves(jac))
+
+
+def test_both_cascade_laws_are_made_by_the_combinator(paper_setup, monkeypatch):
+    """``qabc_qasmc`` and ``euler_fts`` are ``outer_loop.cascade`` of QABC's position loop into their
+    attitude loop, each with its coordinates and its flat state."""
+    made = []
+    combine = outer_loop.cascade
+    monkeypatch.setattr(
+        outer_loop,
+        "cascade",
+        lambda outer, inner, state: made.append((inner.coordinates, state)) or combine(outer, inner, state),
+    )
+    cascade.qabc_qasmc(paper_setup.plant.vehicle)
+    euler_fts.euler_fts(paper_setup.plant.vehicle)
+    assert made == [(cascade.QUATERNION, cascade.CascadeState), (euler_fts.EULER, euler_fts.EulerFTSState)]
+
+
+@pytest.mark.parametrize("method", feedforward.METHODS)
+def test_the_combinator_flies_the_hand_wired_cascade_bit_for_bit(method):
+    """QABC + QASMC made by ``outer_loop.cascade`` gives the trajectory of the law wired by hand
+    (``cascade_wiring``), bit for bit, with adaptive mass, the smooth guard and a turning yaw."""
+    position = qabc.PositionOptions(guard="smooth", adapt_mass=True, feedforward=method)
+    options = cascade.CascadeOptions(position=position)
+    cascade_wiring.assert_same_trajectory(
+        "qabc_qasmc",
+        lambda vehicle: cascade.qabc_qasmc(vehicle, options),
+        lambda vehicle: cascade_wiring.qabc_qasmc(vehicle, options),
+    )

@@ -4,6 +4,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import cascade_wiring
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,7 +13,7 @@ from components import arrays, components
 
 from jaxquad import trajectories
 from jaxquad.config import scenario
-from jaxquad.controllers import euler_fts, qabc
+from jaxquad.controllers import euler_fts, feedforward, qabc
 from jaxquad.math import quaternion as quat
 from jaxquad.math.smooth import switch
 from jaxquad.plant.dynamics import PlantState, plant_derivative, translational_acceleration
@@ -208,3 +209,16 @@ def test_gradients_with_respect_to_the_attitude_gains_are_finite(paper_setup, pa
     leaves = [np.asarray(leaf) for leaf in jax.tree.leaves(grad)]
     assert all(np.all(np.isfinite(leaf)) for leaf in leaves)
     assert any(np.any(leaf != 0.0) for leaf in leaves)
+
+
+@pytest.mark.parametrize("method", feedforward.METHODS)
+def test_the_combinator_flies_the_hand_wired_law_bit_for_bit(method):
+    """QABC + Euler FTSMC made by ``outer_loop.cascade`` gives the trajectory of the law wired by hand
+    (``cascade_wiring``), bit for bit, with adaptive mass, the smooth guard and a turning yaw."""
+    position = qabc.PositionOptions(guard="smooth", adapt_mass=True, feedforward=method)
+    options = euler_fts.EulerFTSOptions(position=position)
+    cascade_wiring.assert_same_trajectory(
+        "euler_fts",
+        lambda vehicle: euler_fts.euler_fts(vehicle, options),
+        lambda vehicle: cascade_wiring.euler_fts_law(vehicle, options),
+    )

@@ -11,7 +11,7 @@ import pytest
 from components import components
 
 from jaxquad.config import scenario
-from jaxquad.controllers import cascade, qabc
+from jaxquad.controllers import cascade, qabc, thrust_vector
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.math import smooth
 from jaxquad.sim.rollout import rollout
@@ -51,7 +51,7 @@ def _vertical_line(paper_setup, guard):
         )
 
     def accel_z(s):
-        motion = cascade.reference_motions(setup.reference, t)[0]
+        motion = thrust_vector.reference_motions(setup.reference, t)[0]
         return qabc.virtual_control_at(setup.gains.position, "backstepping", view(s), motion)[0].z
 
     def rates(s):

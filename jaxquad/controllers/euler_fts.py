@@ -9,8 +9,9 @@ Desired roll and pitch from b = (g e3 − F)/‖g e3 − F‖ = R(η_d) e3 and t
     b' = Rz(−ψ_d) b = (cφ sθ, −sφ, cφ cθ),   φ_d = asin(−b'_y) = atan2(−b'_y, √(b'_x² + b'_z²)),
     θ_d = atan2(b'_x, b'_z)
 
-η_d, η̇_d, η̈_d are exact, along the nominal field of ``cascade`` by the method of
-``PositionOptions.feedforward`` (``cascade.staged_position_loop`` or ``feedforward.along``). The guard keeps
+η_d, η̇_d, η̈_d are exact, along the nominal field of ``outer_loop`` by the method of
+``PositionOptions.feedforward`` (``feedforward.staged`` or ``feedforward.along``); the law
+is ``outer_loop.cascade`` of QABC's position loop into the attitude loop below (``EULER``). The guard keeps
 b'_z > 0, so |θ_d| < π/2: the desired pitch never reaches the singularity, the measured one can.
 
 Attitude loop, element-wise, with η = from_quaternion(Q), sig(e)^γ and its derivative ϱ'(e) from
@@ -41,20 +42,19 @@ from typing import Annotated, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad.controllers import feedforward, qabc
-from jaxquad.controllers.base import Controller, Diagnostics
-from jaxquad.controllers.cascade import staged_position_loop
-from jaxquad.controllers.thrust_vector import limited_command, thrust_vector
+from jaxquad.controllers import outer_loop, qabc
+from jaxquad.controllers.base import Controller
 from jaxquad.math import euler
 from jaxquad.math.smooth import fractional_power, safe_sqrt, switch
 from jaxquad.math.vector import Vector3, cross
-from jaxquad.plant.dynamics import Command
 
 __all__ = [
+    "EULER",
     "EulerAttitudeGains",
     "EulerFTSGains",
     "EulerFTSOptions",
     "EulerFTSState",
+    "attitude_loop",
     "attitude_torque",
     "desired_euler",
     "euler_fts",
@@ -119,23 +119,20 @@ def _angles(vehicle, accel, yaw) -> Vector3:
     return Vector3(jnp.arctan2(-by, safe_sqrt(bx * bx + up.z * up.z)), jnp.arctan2(bx, up.z), yaw)
 
 
-def _desired_angles(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, ref, t):
-    """η_d at ``y = (p, v, ψ̂, Q, ω)``, with (ℑ, ṽ, p_d, guard) as aux (module docstring)."""
-    opts = options.position
-    law = lambda r: qabc.virtual_control_at(gains.position, opts.law, y, r)
-    target, vel_err = thrust_vector(vehicle, opts, law, ref, t)  # ℑ = m0 ‖g e3 − F‖; Q_d unused
-    eta_des = _angles(vehicle, target.accel, target.yaw)
-    return eta_des, (target.thrust, vel_err, target.pos_des, target.guard)
+def _diagnose(eta_des, eta_des_dot):
+    """``(Q_d, ω_d)`` of η_d [rad] and η̇_d [rad/s] for Diagnostics."""
+    return euler.to_quaternion(eta_des), euler.body_rates(eta_des, eta_des_dot)
 
 
-def _angle_command(vehicle, options: qabc.PositionOptions, accel, yaw):
-    """``(η_d, (ℑ, F after the guard, guard))`` of F before the guard and ψ_d (``limited_command``)."""
-    _, (thrust, accel, guard) = limited_command(vehicle, options, accel, yaw)  # Q_d unused
-    return _angles(vehicle, accel, yaw), (thrust, accel, guard)
+EULER = outer_loop.Coordinates(
+    attitude=lambda vehicle, q_des, accel, yaw: _angles(vehicle, accel, yaw),  # Q_d unused
+    diagnose=_diagnose,
+    attitude_command="corrected",  # η_d is of b = (g e3 − F)/‖g e3 − F‖, whatever the quaternion map
+)
 
 
 def desired_euler(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, ref, t):
-    """``(η_d, η̇_d, η̈_d, (ℑ, ṽ, p_d, guard))`` at ``y = (p, v, ψ̂, Q, ω)`` (module docstring).
+    """``(η_d, η̇_d, η̈_d, (ℑ, ṽ, p_d, guard))`` at ``y = (p, v, ψ̂, Q, ω)`` (``outer_loop.desired``).
 
     Args:
         vehicle: the nominal Vehicle (m0, g).
@@ -148,15 +145,8 @@ def desired_euler(vehicle, options: EulerFTSOptions, gains: EulerFTSGains, y, re
     Returns:
         Vector3s η_d [rad], η̇_d [rad/s], η̈_d [rad/s²]; thrust () [N], ṽ [m/s], p_d [m], guard () flag.
     """
-    opts = options.position
-    if opts.feedforward == "nested_jvp":
-        outer = lambda y, t: _desired_angles(vehicle, options, gains, y, ref, t)
-        return feedforward.along(outer, qabc.nominal_field(outer, vehicle, gains.position), y, t)
-    command = lambda accel, yaw: _angle_command(vehicle, opts, accel, yaw)
-    (eta, eta_dot, eta_ddot, (thrust, _, guard)), vel_err, pos_des = staged_position_loop(
-        vehicle, opts, gains.position, command, y, ref, t
-    )
-    return eta, eta_dot, eta_ddot, (thrust, vel_err, pos_des, guard)
+    target = outer_loop.desired(vehicle, options.position, gains.position, EULER, y, ref, t)
+    return target.attitude, target.rate, target.rate_dot, (target.thrust, target.vel_err, target.pos_des, target.guard)
 
 
 def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, omega, eta_des, eta_des_dot, eta_des_ddot):
@@ -189,41 +179,33 @@ def attitude_torque(gains: EulerAttitudeGains, switching, inertia, k_hat, q, ome
     return torque, gains.rho * surface.map(jnp.abs), surface
 
 
-def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controller:
-    """``Controller(init, step)``: QABC + Euler FTSMC for the nominal ``vehicle`` (m0, J0, g); the state
-    is EulerFTSState (ψ̂, k̂, m̂); the thrust uses the mass estimate m̂ as the cascade does."""
+def attitude_loop(vehicle, switching: str) -> outer_loop.AttitudeLoop:
+    """The Euler FTSMC (``attitude_torque``) for the nominal J0 of ``vehicle`` as an inner loop, with the
+    switching law ``switching`` (static); its field is ``k_hat`` k̂, its surface s."""
 
-    def init(gains: EulerFTSGains) -> EulerFTSState:
-        return EulerFTSState(psi_hat=gains.position.psi_hat0, k_hat=gains.attitude.k_hat0, mass_hat=vehicle.mass)
+    def init(gains: EulerAttitudeGains) -> dict:
+        return {"k_hat": gains.k_hat0}
 
-    def step(gains: EulerFTSGains, state: EulerFTSState, x, ref, t):
-        y = (x.pos, x.vel, state.psi_hat, x.quat, x.omega)
-        believed = qabc.believed_vehicle(options.position, vehicle, state.mass_hat)
-        eta_des, eta_des_dot, eta_des_ddot, (thrust, vel_err, pos_des, guard) = desired_euler(
-            believed, options, gains, y, ref, t
-        )
+    def step(gains: EulerAttitudeGains, state, x, target: outer_loop.Target):
         torque, k_hat_rate, surface = attitude_torque(
-            gains.attitude,
-            options.switching,
+            gains,
+            switching,
             vehicle.inertia,
             state.k_hat,
             x.quat,
             x.omega,
-            eta_des,
-            eta_des_dot,
-            eta_des_ddot,
+            target.attitude,
+            target.rate,
+            target.rate_dot,
         )
-        mass_rate = qabc.mass_hat_rate(
-            options.position, gains.position, state.mass_hat, vehicle.mass, thrust / believed.mass, vel_err, x.quat
-        )
-        rate = EulerFTSState(psi_hat=qabc.psi_hat_rate(gains.position, vel_err), k_hat=k_hat_rate, mass_hat=mass_rate)
-        diagnostics = Diagnostics(
-            pos_des=pos_des,
-            quat_des=euler.to_quaternion(eta_des),
-            omega_des=euler.body_rates(eta_des, eta_des_dot),
-            surface=surface,
-            guard=guard,
-        )
-        return Command(thrust=thrust, torque=torque), rate, diagnostics
+        return torque, {"k_hat": k_hat_rate}, surface
 
-    return Controller(init=init, step=step)
+    return outer_loop.AttitudeLoop(init=init, step=step, coordinates=EULER)
+
+
+def euler_fts(vehicle, options: EulerFTSOptions = EulerFTSOptions()) -> Controller:
+    """``Controller(init, step)``: QABC + Euler FTSMC for the nominal ``vehicle`` (m0, J0, g), the
+    ``outer_loop.cascade`` of ``outer_loop.position_loop`` into ``attitude_loop``; the state is
+    EulerFTSState (ψ̂, k̂, m̂); the thrust uses the mass estimate m̂ as the cascade does."""
+    outer = outer_loop.position_loop(vehicle, options.position)
+    return outer_loop.cascade(outer, attitude_loop(vehicle, options.switching), EulerFTSState)
