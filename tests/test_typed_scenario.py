@@ -81,7 +81,13 @@ def test_one_tune_run_validates_once_and_builds_each_distinct_setup_once(tmp_pat
     validate, build = scenario_lib.validate, scenario_lib.build
     monkeypatch.setattr(scenario_lib, "validate", lambda doc: validated.append(doc) or validate(doc))
     monkeypatch.setattr(scenario_lib, "build", lambda s, dtype: built.append((s, jnp.dtype(dtype))) or build(s, dtype))
-    tiny = ["tune.iterations=1", "tune.train.samples=2", "tune.validation.samples=2", "tune.train.duration=0.5"]
+    tiny = [
+        "tune.method=random",
+        "tune.iterations=1",
+        "tune.train.samples=2",
+        "tune.validation.samples=2",
+        "tune.train.duration=0.5",
+    ]
     code = cli.main(
         ["tune", "--x64", *SETS, *(a for item in tiny for a in ("--set", item)), "--set", "tune.bounds.mu1=[1.0, 50.0]"]
         + ["--out", str(tmp_path / "tune")]
