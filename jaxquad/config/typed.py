@@ -11,10 +11,10 @@ of its kind, with that kind's keys only. A key that is a Python keyword (``lambd
 
 ``from_document`` turns a validated document (``validate.validate``: the keys and their types are
 checked there) into the value, lists as tuples; ``document`` turns it back (the keys that differ
-from their defaults), and ``from_document(s.document()) == s``. A derived run is ``with_({"integration.duration": 10.0})``: each changed key
-is checked against its ``Key`` (``keys.check``), never a dictionary edit. ``given`` holds the dotted
-keys the files and overrides gave (for the warnings about settings without effect); it takes no part
-in comparisons.
+from their defaults), and ``from_document(s.document()) == s``. A derived run is
+``with_({"integration.duration": 10.0})``: each changed key is checked against its ``Key``
+(``keys.check``), never a dictionary edit. ``given`` holds the dotted keys the files and overrides
+gave (for the warnings about settings without effect); it takes no part in comparisons.
 """
 
 from __future__ import annotations
