@@ -74,8 +74,8 @@ def test_the_default_comparison_flies_every_law_on_each_default_scenario():
     own = {name: scenario.build(scenario.load([name]), F64) for name in config["scenarios"]}
     paper = {kind: scenario.build(scenario.load(overrides=[f"controller.kind='{kind}'"]), F64) for kind in laws.LAWS}
     for row in rows:
-        assert row.doc["controller"]["kind"] == row.controller
-        setup, flown = scenario.build(row.doc, F64), own[row.scenario]
+        assert row.run.controller.kind == row.controller
+        setup, flown = scenario.build(row.run, F64), own[row.scenario]
         assert setup.config == flown.config
         for part in ("plant", "reference", "x0"):
             assert jax.tree.structure(getattr(setup, part)) == jax.tree.structure(getattr(flown, part))
@@ -87,8 +87,7 @@ def test_the_default_comparison_flies_every_law_on_each_default_scenario():
 def test_library_scenarios_load_under_every_law():
     for name in scenario.builtin_names():
         for kind in laws.LAWS:
-            doc = scenario.load([name], [f"controller.kind='{kind}'"])
-            assert doc["controller"]["kind"] == kind
+            assert scenario.load([name], [f"controller.kind='{kind}'"]).controller.kind == kind
 
 
 @pytest.mark.slow

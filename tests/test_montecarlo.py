@@ -188,12 +188,12 @@ def test_a_directory_of_another_study_is_refused_before_compiling(study):
 
 def test_a_sample_alone_gives_the_studys_metrics(study):
     out, result = study
-    record = study_dir.read_study(out)
-    setup = scenario.build(record["config"], jnp.float64)
+    recorded = scenario.validate(study_dir.read_study(out)["config"])
+    setup = scenario.build(recorded, jnp.float64)
     simulator = Simulator(setup.controller, dataclasses.replace(setup.config, log_every=0))
     columns = result.columns
     for k in (int(np.argmax(columns["diverged"])), int(np.argmin(columns["diverged"]))):
-        one = study_dir.sample_setup(record, k, jnp.float64)
+        one = study_dir.sample_setup(recorded, setup, k)
         metrics = simulator.run(one.gains, one.plant, one.reference, one.x0).metrics
         for name, value in named_arrays(metrics).items():
             np.testing.assert_allclose(value, columns[name][k], rtol=0, atol=1e-10, err_msg=f"sample {k}: {name}")

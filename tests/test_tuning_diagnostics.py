@@ -29,7 +29,7 @@ H = 1e-4  # the scan's spacing around 0, for its central difference
 
 @pytest.fixture(scope="module")
 def problem_and_scan():
-    problem = tune_config.problem(scenario.load(None, SETS), jnp.float64)
+    problem = tune_config.plan(scenario.load(None, SETS), jnp.float64).problem
     return problem, tune.landscape(problem, jnp.asarray([-H, 0.0, H]))
 
 
@@ -57,7 +57,6 @@ def test_per_sample_gradients_average_to_the_gradient_and_give_the_cosines(probl
 
 
 def test_tune_diagnose_is_a_boolean_key():
-    doc = scenario.load(None, SETS + ["tune.diagnose=true"])
-    assert scenario.values(doc, "tune")["diagnose"] is True
+    assert scenario.load(None, SETS + ["tune.diagnose=true"]).tune.diagnose is True
     with pytest.raises(scenario.ScenarioError, match=r"^tune.diagnose = 'yes'"):
         scenario.load(None, SETS + ["tune.diagnose='yes'"])

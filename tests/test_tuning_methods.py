@@ -38,7 +38,7 @@ SETTINGS = tune.Settings(
 @pytest.fixture(scope="module")
 def problem():
     """The paper scenario's tiny tuning problem (module docstring), float64, validated on four other samples."""
-    return tune_config.problem(scenario.load(None, SETS), jnp.float64)
+    return tune_config.plan(scenario.load(None, SETS), jnp.float64).problem
 
 
 def _flat(tree):
@@ -114,4 +114,4 @@ def test_a_bad_method_is_refused_before_compiling(problem):
     with pytest.raises(tune.TuneError, match=r"^tune.safeguard = True: expected false unless tune.method = 'adam'$"):
         tune.tune(problem, dataclasses.replace(SETTINGS, method="line_search", safeguard=True))
     with pytest.raises(scenario.ScenarioError, match=r"^tune.method = 'newton': expected one of 'adam', "):
-        tune_config.problem(scenario.load(None, [*SETS, "tune.method='newton'"]))
+        tune_config.plan(scenario.load(None, [*SETS, "tune.method='newton'"]), jnp.float64)
