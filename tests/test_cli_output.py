@@ -170,7 +170,7 @@ def test_simulate_units_and_record_every(tmp_path, capsys):
     for name, unit in every["units"].items():
         assert rows[name].endswith(f"  {unit}"), rows[name]
 
-    assert [scenario.values(s["config"], "output")["log_every"] for s in (every, tenth)] == [1, 10]
+    assert [scenario.validate(s["config"]).output.log_every for s in (every, tenth)] == [1, 10]
     for name, value in every["metrics"].items():
         if isinstance(value, (bool, str)):  # diverged, and a time without a value ("n/a")
             assert tenth["metrics"][name] == value, name

@@ -116,13 +116,13 @@ def test_file_keys_and_aliases_are_generated(section):
 def test_builder_and_tables_are_generated(kind):
     """Each law's built gains hold the declared keys' values (a ratio: the quotient of its parts); the
     gains tables of changed gains give each changed value at its declared key, and load back."""
-    doc = scenario.load(None, [f"controller.kind='{kind}'"])
-    built = scenario.build(doc, jnp.float64).gains
+    loaded = scenario.load(None, [f"controller.kind='{kind}'"])
+    built = scenario.build(loaded, jnp.float64).gains
     changed = jax.tree.map(lambda leaf: leaf * 0.75, built)
-    tables = tune_config.gains_tables(changed, doc)
+    tables = tune_config.gains_tables(changed, loaded)
     assert sorted(tables) == sorted(gain_keys.LAW_SECTIONS[kind])
     for section in gain_keys.LAW_SECTIONS[kind]:
-        given = scenario.values(doc, section)
+        given = loaded.section(section)
         assert tuple(tables[section]) == gain_keys.file_keys(section)
         for gain in gain_keys.DECLARED[section].gains():
             path = gain_paths.parse(built, gain.name)
@@ -131,15 +131,15 @@ def test_builder_and_tables_are_generated(kind):
                 leaf, new = leaf.stack(), new.stack()
             if gain.ratio is None:
                 np.testing.assert_array_equal(
-                    leaf, np.broadcast_to(np.asarray(given[gain.key], np.float64), leaf.shape)
+                    leaf, np.broadcast_to(np.asarray(given.value(gain.key), np.float64), leaf.shape)
                 )
                 np.testing.assert_array_equal(np.asarray(tables[section][gain.key], np.float64), new)
             else:
                 numerator, denominator = (part.key for part in gain.ratio)
-                assert float(leaf) == given[numerator] / given[denominator]
-                assert tables[section][denominator] == given[denominator]
-                assert tables[section][numerator] == float(new) * given[denominator]
-    reloaded = scenario.build(tune_config.with_gains(doc, tables), jnp.float64).gains
+                assert float(leaf) == given.value(numerator) / given.value(denominator)
+                assert tables[section][denominator] == given.value(denominator)
+                assert tables[section][numerator] == float(new) * given.value(denominator)
+    reloaded = scenario.build(tune_config.with_gains(loaded, tables), jnp.float64).gains
     for (path, leaf), (_, want) in zip(gain_paths.leaves(reloaded), gain_paths.leaves(changed), strict=True):
         leaf, want = (x.stack() if isinstance(x, Vector3) else x for x in (leaf, want))
         np.testing.assert_allclose(leaf, want, rtol=1e-15, atol=0, err_msg=".".join(path))

@@ -115,9 +115,9 @@ def test_unknown_section_key_in_file(tmp_path):
 
 
 def test_changing_a_kind_drops_the_old_kinds_keys():
-    doc = scenario.load(overrides=["truth.mass.kind='step'", "truth.mass.time=5.0", "truth.mass.size=0.3"])
-    assert doc["truth"]["mass"] == {"kind": "step", "time": 5.0, "size": 0.3}
-    setup = scenario.build(doc, jnp.float64)
+    loaded = scenario.load(overrides=["truth.mass.kind='step'", "truth.mass.time=5.0", "truth.mass.size=0.3"])
+    assert loaded.truth.mass.document() == {"kind": "step", "time": 5.0, "size": 0.3}
+    setup = scenario.build(loaded, jnp.float64)
     assert float(setup.plant.truth.mass.step_size) == 0.3
 
 

@@ -41,10 +41,10 @@ def _row(tree, i):
     return jax.tree.map(lambda a: np.asarray(a)[i], tree)
 
 
-def _cases(doc, setup):
+def _cases(loaded, setup):
     """(reference, x0) of the hover, figure-8 and fast figure-8 cases of a preset."""
-    ref = scenario.values(doc, "reference")
-    center, (a, b), rate = ref["center"], ref["size"], ref["angular_rate"]
+    ref = loaded.reference
+    center, (a, b), rate = ref.center, ref.size, ref.angular_rate
     zero = Vector3.full(0.0, F64)
     hover = (trajectories.setpoint(center, dtype=F64), setup.x0._replace(vel=zero))
     fast_rate = FAST * rate
@@ -55,11 +55,11 @@ def _cases(doc, setup):
 
 @pytest.fixture(scope="module")
 def presets():
-    """``{name: (doc, setup)}`` of the two presets, in float64."""
+    """``{name: (scenario, setup)}`` of the two presets, in float64."""
     out = {}
     for name in PRESETS:
-        doc = scenario.load(name)
-        out[name] = (doc, scenario.build(doc, F64))
+        loaded = scenario.load(name)
+        out[name] = (loaded, scenario.build(loaded, F64))
     return out
 
 
@@ -69,12 +69,12 @@ OPTION_KEYS = {
 }
 
 
-def _law_with_the_vehicle_in_its_gains(doc) -> Controller:
-    """The scenario's law (``laws.LAWS``, its static options from ``doc``) with the nominal vehicle
+def _law_with_the_vehicle_in_its_gains(loaded) -> Controller:
+    """The scenario's law (``laws.LAWS``, its static options from ``loaded``) with the nominal vehicle
     passed as data, in gains ``(vehicle, gains)``: presets of different m0, J0, g share one compiled
     rollout."""
-    law = laws.LAWS[doc["controller"]["kind"]]
-    build = lambda vehicle: law.build(lambda section: scenario.values(doc, section), vehicle, F64)[0]
+    law = laws.LAWS[loaded.controller.kind]
+    build = lambda vehicle: law.build(loaded.section, vehicle, F64)[0]
     return Controller(
         init=lambda g: build(g[0]).init(g[1]), step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t)
     )
@@ -89,8 +89,8 @@ def flights(presets):
     loop = {(c.dt, c.control_substeps, c.delay_steps, c.mode, c.integrator, c.mixer_smoothing) for c in configs}
     assert len(loop) == 1  # both presets fly the same loop: one compiled rollout
     for section, keys in OPTION_KEYS.items():  # and the same law with the same static options
-        assert len({tuple(scenario.values(doc, section)[k] for k in keys) for doc in docs}) == 1
-    assert len({doc["controller"]["kind"] for doc in docs}) == 1
+        assert len({tuple(doc.section(section).value(k) for k in keys) for doc in docs}) == 1
+    assert len({doc.controller.kind for doc in docs}) == 1
     config = dataclasses.replace(
         configs[0],
         duration=HORIZON,
@@ -335,26 +335,22 @@ def test_sampled_control_at_the_integration_rate_converges_to_the_continuous_loo
 # --- bad input ----------------------------------------------------------------------------------------
 
 
-def _hover_speed(doc) -> float:
-    """√(m0 g / (4 k_f)) [rad/s] of a scenario document."""
-    veh, rotor = scenario.values(doc, "vehicle"), scenario.values(doc, "vehicle.rotors")
-    return math.sqrt(veh["mass"] * veh["gravity"] / (4.0 * rotor["k_f"]))
+def _hover_speed(loaded) -> float:
+    """√(m0 g / (4 k_f)) [rad/s] of a scenario."""
+    veh, rotor = loaded.vehicle, loaded.vehicle.rotors
+    return math.sqrt(veh.mass * veh.gravity / (4.0 * rotor.k_f))
 
 
-BAD_INPUT = {  # (base scenario, key, its refused value as a function of the base's document)
-    "delay_between_control_periods": (
-        "crazyflie",
-        "integration.delay",
-        lambda doc: 1.5 * doc["integration"]["control_dt"],
-    ),
-    "delay_in_continuous_mode": (None, "integration.delay", lambda doc: 0.002),
-    "rotors_below_hover": ("crazyflie", "vehicle.rotors.speed_max", lambda doc: 0.95 * _hover_speed(doc)),
+BAD_INPUT = {  # (base scenario, key, its refused value as a function of the base's Scenario)
+    "delay_between_control_periods": ("crazyflie", "integration.delay", lambda base: 1.5 * base.integration.control_dt),
+    "delay_in_continuous_mode": (None, "integration.delay", lambda base: 0.002),
+    "rotors_below_hover": ("crazyflie", "vehicle.rotors.speed_max", lambda base: 0.95 * _hover_speed(base)),
     "rotors_below_hover_at_the_largest_mass": (  # lift m0, not m0 (1 + amplitude)
         "crazyflie",
         "vehicle.rotors.speed_max",
-        lambda doc: _hover_speed(doc) * math.sqrt(1.0 + 0.5 * scenario.values(doc, "truth.mass")["amplitude"]),
+        lambda base: _hover_speed(base) * math.sqrt(1.0 + 0.5 * base.truth.mass.amplitude),
     ),
-    "lee_rotors_below_hover": ("lee434", "vehicle.rotors.speed_max", lambda doc: 0.95 * _hover_speed(doc)),
+    "lee_rotors_below_hover": ("lee434", "vehicle.rotors.speed_max", lambda base: 0.95 * _hover_speed(base)),
 }
 
 
@@ -381,8 +377,8 @@ def test_the_presets_load_by_name_and_build_their_sampled_loop(presets):
     of ``control_substeps`` plant steps equal to ``control_dt``, and a delay of whole periods equal to ``delay``."""
     assert set(PRESETS) <= set(scenario.builtin_names())
     for name, (doc, setup) in presets.items():
-        integration, config = doc["integration"], setup.config
-        assert doc["name"] == name and config.mode == "sampled" and config.delay_steps >= 1
+        integration, config = doc.integration, setup.config
+        assert doc.name == name and config.mode == "sampled" and config.delay_steps >= 1
         period = config.dt * config.control_substeps
-        assert math.isclose(period, integration["control_dt"])
-        assert math.isclose(config.delay_steps * period, integration["delay"])
+        assert math.isclose(period, integration.control_dt)
+        assert math.isclose(config.delay_steps * period, integration.delay)
