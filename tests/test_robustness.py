@@ -19,7 +19,7 @@ from cli_helpers import SETS, SHORT, TUNING, _float64_after_each_command, tune_p
 
 from jaxquad import __version__
 from jaxquad.app import cli, run_dir, study_dir
-from jaxquad.config import scenario
+from jaxquad.config import identity, scenario
 
 STUDY = ["--x64", "--samples", "6", "--chunk-size", "2", *SETS]  # three chunks of two samples
 
@@ -201,7 +201,7 @@ def _with_handler(parser, handler):
 
 
 def _settings(*overrides, dtype="float32"):
-    return run_dir.settings_of(scenario.load(overrides=list(overrides)), dtype)
+    return identity.settings(scenario.load(overrides=list(overrides)), dtype=dtype)
 
 
 def _earlier_run(folder, command="simulate", settings=None, complete=True, files=("summary.json",)):
@@ -609,7 +609,7 @@ def test_a_study_summary_shows_n_a_for_statistics_without_a_value():
     from jaxquad.studies import montecarlo
 
     summary = {"metrics": {"pos_rms": {"median": float("nan"), "max": float("inf"), "mean": 1.5}}, "seed": 3}
-    study = study_dir.finish(montecarlo.Study({}, np.zeros(1), summary), {}, None, figures=False)
+    study = study_dir.finish(montecarlo.Study({}, np.zeros(1), summary), scenario.load(), None, figures=False)
     assert study.summary == {
         "scenario": "paper",
         "metrics": {"pos_rms": {"median": "n/a", "max": "n/a", "mean": 1.5}},

@@ -13,7 +13,7 @@ import pytest
 from cli_helpers import SETS, SHORT
 
 from jaxquad.app import run_dir
-from jaxquad.config import scenario
+from jaxquad.config import identity, scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 # jaxquad ARGV in a new process; prints whether JAX was imported by the time it returned.
@@ -40,7 +40,7 @@ def _earlier(folder: Path, command: str, settings: dict) -> Path:
 
 
 def _scenario_settings(*overrides) -> dict:
-    return run_dir.settings_of(scenario.load(overrides=list(overrides)), "float32")
+    return identity.settings(scenario.load(overrides=list(overrides)), dtype="float32")
 
 
 ARGS = {  # the settings each command is run with
