@@ -63,36 +63,37 @@ def _series(tree, field: str):
 
 
 def _walk(part):  # the random walk's normal draws, scaled
-    return lambda doc: _series(getattr(scenario.build(doc).plant.truth, part), "series_amplitude")
+    return lambda loaded: _series(getattr(scenario.build(loaded).plant.truth, part), "series_amplitude")
 
 
 def _gust(part):  # the gust's uniform phases
-    return lambda doc: _series(getattr(scenario.build(doc).plant.disturbance, part), "series_phase")
+    return lambda loaded: _series(getattr(scenario.build(loaded).plant.disturbance, part), "series_phase")
 
 
-def _sensor_errors(doc):
-    noise = scenario.build(doc).plant.sensors
+def _sensor_errors(loaded):
+    noise = scenario.build(loaded).plant.sensors
     return np.ravel([sensors.draw(noise, k, jnp.float64).position.stack() for k in range(3)])
 
 
-def _study_samples(doc):
-    setup, seed = scenario.build(doc), scenario.values(doc, "montecarlo")["seed"]
-    dispersed = dispersion.dispersions(doc, setup.gains)
+def _study_samples(loaded):
+    setup, seed = scenario.build(loaded), loaded.montecarlo.seed
+    dispersed = dispersion.dispersions(loaded, setup.gains)
     return np.ravel([montecarlo.sample_setup(setup, dispersed, seed, i).plant.truth.mass.amplitude for i in range(2)])
 
 
 def _tuning_batch(section):
-    def draw(doc):
-        setup = scenario.build(doc)
+    def draw(loaded):
+        setup = scenario.build(loaded)
         return np.ravel(
-            tune_config.draw_batch(doc, setup, scenario.values(doc, section)["seed"], 4).plants.truth.mass.amplitude
+            tune_config.draw_batch(loaded, setup, loaded.section(section).seed, 4).plants.truth.mass.amplitude
         )
 
     return draw
 
 
-def _extra_starts(doc):
-    return np.ravel(candidates.starting_points(jnp.zeros(3), tune_config.settings_of(doc))[1:])  # row 0: the scenario's
+def _extra_starts(loaded):
+    settings = tune_config.optimizer_settings(loaded)
+    return np.ravel(candidates.starting_points(jnp.zeros(3), settings)[1:])  # row 0: the scenario's
 
 
 SEED_DRAWS = {
@@ -277,7 +278,7 @@ def test_a_gains_file_of_gains_is_applied(tmp_path):
 
 def test_overrides_given_as_one_string_are_one_override_and_other_types_are_refused():
     assert scenario.load(overrides="vehicle.mass=2") == scenario.load(overrides=["vehicle.mass=2"])
-    assert scenario.load(overrides="vehicle.mass=2")["vehicle"]["mass"] == 2
+    assert scenario.load(overrides="vehicle.mass=2").vehicle.mass == 2
     with pytest.raises(
         scenario.ScenarioError, match=r"^overrides = 3: expected a list of 'section.key=value' strings$"
     ):
@@ -475,7 +476,7 @@ def test_a_string_with_a_line_break_is_refused_in_one_line():
     """Every character that ends a line for ``str.splitlines`` is escaped in the message and refused in a string key."""
     for text in ("a\nb", "a\rb", "a\x1eb", "a\x85b", "a\u2028b", "a\u2029b"):
         with pytest.raises(scenario.ScenarioError) as info:
-            scenario.validate({**scenario.load(), "name": text})
+            scenario.validate({**scenario.load().document(), "name": text})
         message = str(info.value)
         assert message.splitlines() == [message] and message.startswith(f"name = {shown(text)}: expected a string")
         assert tomllib.loads(f"v = {shown(text)}")["v"] == text
@@ -536,7 +537,7 @@ def test_the_figures_are_drawn_without_a_trajectory_file(trajectory, figures, lo
     was silently not drawn); only both false leave the run unlogged."""
     overrides = [f"output.trajectory={str(trajectory).lower()}", f"output.figures={str(figures).lower()}"]
     config = scenario.build(scenario.load(overrides=overrides)).config
-    assert config.log_every == (scenario.values(scenario.load(), "output")["log_every"] if logged else 0)
+    assert config.log_every == (scenario.load().output.log_every if logged else 0)
 
 
 def test_a_key_is_shown_as_toml_writes_it(tmp_path, capsys):
@@ -570,9 +571,9 @@ def test_a_library_dict_of_a_huge_array_is_refused_at_once():
     in well under a second, with a short message (it took 48 s and printed 50 MB)."""
     huge = [1.0] * 10_000_000
     given = {
-        "vehicle.inertia": {**scenario.load(), "vehicle": {"inertia": huge}},
+        "vehicle.inertia": {**scenario.load().document(), "vehicle": {"inertia": huge}},
         "montecarlo.controller.attitude.mu1.values": scenario.apply_overrides(
-            scenario.load(), ["montecarlo.controller.attitude.mu1={kind = 'choice', values = [1.0]}"]
+            scenario.load().document(), ["montecarlo.controller.attitude.mu1={kind = 'choice', values = [1.0]}"]
         ),
     }
     given["montecarlo.controller.attitude.mu1.values"]["montecarlo"]["controller"]["attitude"]["mu1"]["values"] = huge
