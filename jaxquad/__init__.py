@@ -16,7 +16,10 @@ The package is layered, each layer importing only those below it:
 * ``plant`` and ``trajectories``: the true vehicle, what the controller does not know, references;
 * ``math``: component-form vectors and quaternions, Euler angles, smooth surrogates.
 
-This module gathers what a notebook needs to run and study a closed loop in Python. Its names are
+This module is the face a notebook imports (``import jaxquad as jq``): a scenario (``load``,
+``build``, ``Scenario``), a run (``rollout``, ``Simulator``, ``named_arrays``), studies
+(``montecarlo``, ``sampling``, ``tuning``), the laws a study re-wires (``cascade``, ``qasmc``),
+``plotting`` and ``xla_flags``. Its names are
 imported on first use, so that importing a module of the package (the command line, which checks
 its input before anything of JAX is needed) does not import JAX.
 """
@@ -29,7 +32,11 @@ from typing import TYPE_CHECKING
 __version__ = "0.2.0"
 
 if TYPE_CHECKING:
-    from jaxquad.controllers import gains
+    from jaxquad.app import plotting
+    from jaxquad.config.scenario import Scenario, ScenarioError, build, load
+    from jaxquad.controllers import cascade, gains, qasmc
+    from jaxquad.sim import xla_flags
+    from jaxquad.sim.metrics import named_arrays
     from jaxquad.sim.rollout import Plant, Result, SimConfig, Simulator, Trajectory, rollout
     from jaxquad.sim.setup import Setup
     from jaxquad.studies import sampling, tuning
@@ -39,32 +46,50 @@ if TYPE_CHECKING:
 _EXPORTS = {
     "Plant": ("jaxquad.sim.rollout", "Plant"),
     "Result": ("jaxquad.sim.rollout", "Result"),
+    "Scenario": ("jaxquad.config.scenario", "Scenario"),
+    "ScenarioError": ("jaxquad.config.scenario", "ScenarioError"),
     "Setup": ("jaxquad.sim.setup", "Setup"),
     "SimConfig": ("jaxquad.sim.rollout", "SimConfig"),
     "Simulator": ("jaxquad.sim.rollout", "Simulator"),
     "Study": ("jaxquad.studies.montecarlo", "Study"),
     "Trajectory": ("jaxquad.sim.rollout", "Trajectory"),
+    "build": ("jaxquad.config.scenario", "build"),
+    "cascade": ("jaxquad.controllers.cascade", None),
     "gains": ("jaxquad.controllers.gains", None),
+    "load": ("jaxquad.config.scenario", "load"),
     "montecarlo": ("jaxquad.studies.montecarlo", "montecarlo"),
+    "named_arrays": ("jaxquad.sim.metrics", "named_arrays"),
+    "plotting": ("jaxquad.app.plotting", None),
+    "qasmc": ("jaxquad.controllers.qasmc", None),
     "rollout": ("jaxquad.sim.rollout", "rollout"),
     "sampling": ("jaxquad.studies.sampling", None),
     "tuning": ("jaxquad.studies.tuning", None),
+    "xla_flags": ("jaxquad.sim.xla_flags", None),
 }
 
 __all__ = [
     "Plant",
     "Result",
+    "Scenario",
+    "ScenarioError",
     "Setup",
     "SimConfig",
     "Simulator",
     "Study",
     "Trajectory",
     "__version__",
+    "build",
+    "cascade",
     "gains",
+    "load",
     "montecarlo",
+    "named_arrays",
+    "plotting",
+    "qasmc",
     "rollout",
     "sampling",
     "tuning",
+    "xla_flags",
 ]
 
 
