@@ -33,7 +33,7 @@ _KEY, _SECTION, _KIND = "key", "section", "kind"  # the metadata of a key's fiel
 
 def attribute(key: str) -> str:
     """The field name of scenario key ``key`` (``lambda`` -> ``lambda_``)."""
-    return key + "_" if keyword.iskeyword(key) else key
+    return key + "_" if keyword.iskeyword(key) or hasattr(Section, key) else key
 
 
 def _frozen(value):
