@@ -21,7 +21,6 @@ CI runs 300 examples of each property, derandomized (the default profile "ci" of
     HYPOTHESIS_PROFILE=long .venv/bin/python -m pytest -n 0 -p no:cacheprovider tests/test_fuzz_schema.py
 """
 
-import copy
 import json
 import math
 import re
@@ -471,12 +470,12 @@ def test_a_scenario_file_and_sets_are_valid_or_refused_in_one_line(tmp_path_fact
     given = _given_paths(fragment) | _set_paths(sets)
     try:
         simulate._check_output(args)
-        doc, _, _ = simulate._scenario_and_precision(args)
+        loaded, _, _ = simulate._scenario_and_precision(args)
     except (scenario.ScenarioError, run_dir.RunDirError) as err:
         _check_refusal(err, given, ("--set ", f"{option} = ", f"{option} "))
         return
     if not mangled and len(sets) in (0, len(_leaves(fragment))):  # honoured as given, not read in part
-        assert doc == files.overlay(files.default_scenario(), fragment)
+        assert loaded == scenario.validate(files.overlay(files.default_scenario(), fragment))
 
 
 @settings(**SETTINGS, max_examples=max(settings.default.max_examples // BUILT_SHARE, 1))
@@ -484,13 +483,13 @@ def test_a_scenario_file_and_sets_are_valid_or_refused_in_one_line(tmp_path_fact
 def test_an_accepted_scenario_builds_or_is_refused_in_one_line(fragment):
     doc = files.overlay(files.default_scenario(), fragment)
     try:
-        scenario.validate(doc)
+        loaded = scenario.validate(doc)
     except scenario.ScenarioError as err:
         _check_refusal(err, _given_paths(fragment))
         return
     for dtype in (jnp.float64, jnp.float32):
         try:
-            setup = scenario.build(copy.deepcopy(doc), dtype)
+            setup = scenario.build(loaded, dtype)
         except scenario.ScenarioError as err:
             _check_refusal(err, _given_paths(fragment))
             continue
@@ -548,6 +547,6 @@ def test_relations_of_extreme_values_are_refused_in_one_line(overrides, key):
     ],
 )
 def test_extreme_values_that_relate_are_accepted_and_build(overrides):
-    doc = scenario.load(overrides=list(overrides))
-    setup = scenario.build(doc, jnp.float64)
+    loaded = scenario.load(overrides=list(overrides))
+    setup = scenario.build(loaded, jnp.float64)
     assert setup.config.n_steps == 100_000  # the default run, built
