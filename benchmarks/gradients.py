@@ -59,16 +59,16 @@ def worker(case: str, quick: bool) -> dict:
     import jax.numpy as jnp
 
     jax.config.update("jax_compilation_cache_dir", None)
-    from jaxquad.config import scenario
+    from jaxquad.config import files, scenario
     from jaxquad.config import tuning as tune_config
     from jaxquad.studies import tuning as tune
 
     mode, horizon, repeats, kept, paired = CASES[case]
     horizon = horizon / 10 if quick else horizon
-    doc = scenario.load(CONFIG, [f"tune.train.duration={horizon}"])
+    given = files.merged(CONFIG, [f"tune.train.duration={horizon}"])
     if kept is not None:
-        doc["tune"]["bounds"] = {key: doc["tune"]["bounds"][key] for key in kept}
-    problem = tune_config.problem(doc, jnp.float32)
+        given["tune"]["bounds"] = {key: given["tune"]["bounds"][key] for key in kept}
+    problem = tune_config.plan(scenario.validate(given), jnp.float32).problem
     built = (problem.controller, problem.config, problem.bounds, problem.objective, problem.reference)
     loss = tune.make_loss(*built, gains_per_sample=mode == "reverse")
     params = tune.to_unconstrained(problem.gains, problem.bounds)

@@ -83,9 +83,9 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
     from jaxquad.studies.tuning import candidates
 
     doc = scenario.load(layers(config), sets)
-    problem = tune_config.problem(doc, jnp.float64 if x64 else jnp.float32)
+    problem = tune_config.plan(doc, jnp.float64 if x64 else jnp.float32).problem
     settings = dataclasses.replace(
-        tune_config.settings_of(doc), method=method, seed=seed, iterations=10**6, checkpoint_every=10**6
+        tune_config.optimizer_settings(doc), method=method, seed=seed, iterations=10**6, checkpoint_every=10**6
     )
     to_flat = lambda gains: ravel_pytree(tune.to_unconstrained(gains, problem.bounds))[0]
     u0, unravel = ravel_pytree(tune.to_unconstrained(problem.gains, problem.bounds))
