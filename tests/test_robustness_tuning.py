@@ -14,7 +14,7 @@ from cli_helpers import TUNING, _float64_after_each_command, tune_process, tuned
 
 from jaxquad.app import cli, study_dir, tune_study, tune_warnings
 from jaxquad.app.commands import tune as tune_command
-from jaxquad.config import scenario
+from jaxquad.config import identity, scenario
 from jaxquad.config import tuning as tune_config
 from jaxquad.studies import tuning as tune
 
@@ -79,7 +79,7 @@ def _other_xla_options(path) -> None:
     setup = json.loads(str(_arrays(path)["setup"]))
     setup["xla_flags"] = {**setup["xla_flags"], "xla_cpu_use_multi_output_fusion": "false"}
     text = json.dumps(setup, sort_keys=True)
-    _forged(path, setup=np.asarray(text), fingerprint=np.asarray(tune_study.fingerprint(setup)))
+    _forged(path, setup=np.asarray(text), fingerprint=np.asarray(identity.fingerprint(setup)))
 
 
 def _leaf_changed(path) -> None:
@@ -147,7 +147,8 @@ def test_the_library_refuses_a_tampered_checkpoint_too(diverging, tmp_path):
     doc = scenario.load(overrides=[item for item in [*TUNING, *DIVERGING] if "=" in item])
     tic = time.perf_counter()
     with pytest.raises(tune.TuneError, match=r"checkpoint.npz: the checkpoint is corrupt"):
-        tune_study.run(doc, folder, jnp.float64, resume=True, evaluate=False)
+        plan = tune_study.check(doc, jnp.float64, evaluate=False)
+        tune_study.run(plan, folder, jnp.float64, resume=True, evaluate=False)
     assert time.perf_counter() - tic < BEFORE_COMPILING_SECONDS
     assert _contents(folder) == before
 
@@ -261,12 +262,12 @@ def test_a_bound_is_named_as_the_user_wrote_it(paper_setup):
     start 49.9999999 rounds to the bound 50, which only the float32 check sees: its error names the
     key the user wrote, not the field path ``tune.bounds.attitude.mu1``."""
     doc = scenario.load(overrides=["tune.bounds.mu1=[1.0, 50.0]", "controller.attitude.mu1=49.9999999"])
-    tune_config.check(doc)  # in float64 the start lies inside
-    problem = tune_config.problem(doc, jnp.float32)
+    tune_config.check(doc)  # nothing built: the start is checked in the run's dtype by plan
+    problem = tune_config.plan(doc, jnp.float64).problem  # in float64 the start lies inside
     assert [b.key for b in problem.bounds] == ["tune.bounds.mu1"]
     message = r"^tune.bounds.mu1 = \[1.0, 50.0\]: the gain starts at 50.0, outside; expected 1.0 < value < 50.0$"
     with pytest.raises(tune.TuneError, match=message):
-        tune.tune(problem, tune_config.settings_of(doc))
+        tune_config.plan(doc, jnp.float32)
 
 
 # What the run reports ---------------------------------------------------------------------------

@@ -90,7 +90,7 @@ def test_only_the_bounds_of_the_scenario_law_are_tuned():
 
 def test_a_scenario_without_tune_keys_gives_the_default_settings_and_objective():
     doc = scenario.load()
-    assert tune_config.settings_of(doc) == tune.Settings()
+    assert tune_config.optimizer_settings(doc) == tune.Settings()
     assert tune_config.objective_of(doc) == tune.Objective()
 
 
