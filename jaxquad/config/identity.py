@@ -1,8 +1,10 @@
 """What identifies a run: one rule over a Scenario, for every record that compares runs.
 
-A run's ``settings`` are every key of its scenario (``Section.document``: the defaults filled in)
-as dotted keys, less what only says where and what to write (the ``[output]`` table and each
-command's ``dir``), plus the context that changes its bits (the dtype; for a study the device count
+A run's ``settings`` are the keys of its scenario's document (``Section.document``: what the
+files gave and what differs from the defaults; a merged file before it is validated, for the
+command line's first look at its output directory, gives the same) as dotted keys, less what only
+says where and what to write (the ``[output]`` table and each command's ``dir``), plus the context
+that changes its bits (the dtype; for a study the device count
 and the XLA options). ``run.json`` (``app.run_dir``), a study's ``study.json`` and a tuning
 checkpoint (``app.tune_study``) all record them, and ``fingerprint`` is their SHA-256: two runs
 whose settings are equal give the same bits; the keys that differ are named by
@@ -13,10 +15,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+from typing import TYPE_CHECKING
 
 from jaxquad.config.files import OUTPUT_DIRS
 from jaxquad.config.settings_diff import flat
-from jaxquad.config.typed import Scenario
+
+if TYPE_CHECKING:  # typed imports the schema: the command line's first look reads a document only
+    from jaxquad.config.typed import Scenario
 
 __all__ = ["LOCATIONS", "fingerprint", "settings"]
 
@@ -24,11 +29,12 @@ __all__ = ["LOCATIONS", "fingerprint", "settings"]
 LOCATIONS = ("output", *(f"{section}.dir" for section in OUTPUT_DIRS))
 
 
-def settings(scenario: Scenario, **context) -> dict:
-    """``{"section.key": value}`` of a run of ``scenario`` (module docstring), JSON values, with
-    ``context`` (``dtype="float32"``, ...) beside them."""
+def settings(scenario: Scenario | dict, **context) -> dict:
+    """``{"section.key": value}`` of a run of ``scenario`` (or of its document: module docstring),
+    JSON values, with ``context`` (``dtype="float32"``, ...) beside them."""
+    document = scenario if isinstance(scenario, dict) else scenario.document()
     located = lambda key: any(key == where or key.startswith(where + ".") for where in LOCATIONS)
-    kept = {key: value for key, value in flat(scenario.document()).items() if not located(key)}
+    kept = {key: value for key, value in flat(document).items() if not located(key)}
     return json.loads(json.dumps({**kept, **context}))
 
 

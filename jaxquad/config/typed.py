@@ -10,11 +10,12 @@ of its kind, with that kind's keys only. A key that is a Python keyword (``lambd
 ``lambda_``; ``value(key)`` reads a field by its scenario key.
 
 ``from_document`` turns a validated document (``validate.validate``: the keys and their types are
-checked there) into the value, lists as tuples; ``document`` turns it back (the keys that differ
-from their defaults), and ``from_document(s.document()) == s``. A derived run is
+checked there) into the value, lists as tuples; ``document`` turns it back (the keys the files
+gave and those that differ from their defaults), and ``from_document(s.document()) == s``. A derived run is
 ``with_({"integration.duration": 10.0})``: each changed key is checked against its ``Key``
 (``keys.check``), never a dictionary edit. ``given`` holds the dotted keys the files and overrides
-gave (for the warnings about settings without effect); it takes no part in comparisons.
+gave and ``with_`` set (for the warnings about settings without effect, and so that ``document``
+gives what the files gave); it takes no part in comparisons.
 """
 
 from __future__ import annotations
@@ -75,20 +76,24 @@ class Section:
             node = getattr(node, attribute(part))
         return node
 
-    def document(self) -> dict:
-        """This section as a file gives it, shortest: ``{key: value}`` with nested tables, leaving out
-        each key at its default and each table that is all defaults (a table of the default kind too)."""
+    def document(self, given: frozenset | None = None) -> dict:
+        """This section as a file gives it: ``{key: value}`` with nested tables, each key that the
+        files gave (``given``, dotted; the scenario's own by default) or that differs from its default,
+        and no table left empty (nor one that only names the default kind)."""
+        given = getattr(self, "given", frozenset()) if given is None else given
         out: dict = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if _SECTION in f.metadata:
-                table = value.document()
+                table = value.document(given)
                 if table and table != {"kind": KIND_DEFAULTS.get(value.PATH)}:
                     out[value.PATH.rpartition(".")[2]] = table
             elif _KIND in f.metadata:
                 out["kind"] = value
-            elif _KEY in f.metadata and value != _frozen(f.metadata[_KEY][1].default):
-                out[f.metadata[_KEY][0]] = _thawed(value)
+            elif _KEY in f.metadata:
+                key, spec = f.metadata[_KEY]
+                if value != _frozen(spec.default) or (f"{self.PATH}.{key}" if self.PATH else key) in given:
+                    out[key] = _thawed(value)
         return out
 
     def with_(self, changes: dict) -> Section:
@@ -112,6 +117,8 @@ class Section:
             if not isinstance(child, Section):
                 raise ScenarioError(f"{self.PATH + '.' if self.PATH else ''}{head}: not a section")
             own[attribute(head)] = child.with_(inner)
+        if self.PATH == "":  # the scenario: the keys set are given from now on
+            own["given"] = getattr(self, "given", frozenset()) | frozenset(changes)
         return dataclasses.replace(self, **own)
 
 

@@ -218,7 +218,7 @@ def montecarlo(args) -> int:
     if (message := _processes_error(args)) is not None:
         return error("montecarlo", message)
     from jaxquad.app import run_dir
-    from jaxquad.config import files
+    from jaxquad.config import files, identity
     from jaxquad.config.keys import ScenarioError
 
     overrides = list(args.set) + [f"montecarlo.{k}={v}" for k, v in _given_settings(args).items()]
@@ -226,10 +226,9 @@ def montecarlo(args) -> int:
     try:  # before JAX: the directory and the scenario's settings (the platform's need JAX)
         given = files.merged(args.config, overrides)
         if (out := args.out or files.output_dir(given, "montecarlo")) is not None:
-            run_dir.check(out, "--out", "montecarlo", **checks)
+            run_dir.check(out, "--out", "montecarlo", identity.settings(given, dtype=dtype_name(args.x64)), **checks)
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", _as_typed(err, args))
-    from jaxquad.config import identity
     from jaxquad.config import scenario as scenario_lib
 
     try:

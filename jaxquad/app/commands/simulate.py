@@ -186,14 +186,16 @@ def _write(result, output, out_dir: Path, name: str, summary: dict) -> list:
 def _check_output(args) -> None:
     """The output directory's checks that need neither JAX nor a validated scenario (``run_dir.check``)."""
     from jaxquad.app import run_dir
-    from jaxquad.config import files
+    from jaxquad.config import files, identity
 
     if args.study is not None:
-        out = args.out or args.study / f"sample_{args.sample}"
+        out, settings = (args.out or args.study / f"sample_{args.sample}"), None
     else:
-        out = args.out or files.output_dir(files.merged(args.config, args.set, args.gains), "output")
+        doc = files.merged(args.config, args.set, args.gains)
+        out = args.out or files.output_dir(doc, "output")
+        settings = identity.settings(doc, dtype=dtype_name(args.x64))
     if out is not None and (args.study is None or args.sample is not None):
-        run_dir.check(out, "--out", "simulate", overwrite=args.overwrite)
+        run_dir.check(out, "--out", "simulate", settings, overwrite=args.overwrite)
 
 
 def simulate(args) -> int:

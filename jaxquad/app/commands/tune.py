@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, error, path
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
 
 __all__ = ["add_parser", "tune"]
 
@@ -105,13 +105,14 @@ _AGAIN = "pass --resume to continue it or --overwrite to start again"
 def tune(args) -> int:
     """Run ``jaxquad tune`` (``jaxquad.app.cli``); returns the exit code."""
     from jaxquad.app import run_dir
-    from jaxquad.config import files
+    from jaxquad.config import files, identity
     from jaxquad.config.keys import ScenarioError
 
     checks = {"overwrite": args.overwrite, "resume": args.resume, "progress": run_dir.PROGRESS["tune"], "again": _AGAIN}
-    try:  # before JAX: the directory as given
-        if (out := args.out or files.output_dir(files.merged(args.config, args.set), "tune")) is not None:
-            run_dir.check(out, "--out", "tune", **checks)
+    try:  # before JAX: the directory and the settings as given
+        given = files.merged(args.config, args.set)
+        if (out := args.out or files.output_dir(given, "tune")) is not None:
+            run_dir.check(out, "--out", "tune", identity.settings(given, dtype=dtype_name(args.x64)), **checks)
         from jaxquad.config import scenario as scenario_lib
 
         scenario = scenario_lib.load(args.config, args.set)
@@ -125,7 +126,6 @@ def tune(args) -> int:
 
     from jaxquad.app import tune_study
     from jaxquad.app.progress import Line
-    from jaxquad.config import identity
     from jaxquad.studies import tuning as tune
 
     dtype = jnp.float64 if args.x64 else jnp.float32
