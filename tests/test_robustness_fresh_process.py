@@ -54,7 +54,7 @@ ARGS = {  # the settings each command is run with
 def _other_settings(command: str) -> dict:
     """The settings of an earlier run that differ from ``ARGS[command]``'s in one key, and its name."""
     if command == "compare":
-        return {"compare": {"samples": 2, "scenarios": ["paper"]}, "dtype": "float32"}
+        return {"compare.samples": 2, "compare.scenarios": ["paper"], "dtype": "float32"}  # as run.json holds them
     return _scenario_settings(
         "integration.duration=1", *SHORT[1:], *(["tune.bounds.mu1=[1.0, 50.0]"] * (command == "tune"))
     )
