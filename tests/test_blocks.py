@@ -32,6 +32,30 @@ def test_in_blocks_keeps_each_sample_in_its_place():
     np.testing.assert_array_equal(out, np.arange(12.0)[:, None] * np.arange(24.0).reshape(12, 2))
 
 
+@pytest.mark.parametrize("bytes_per_array", [4 * 8, blocks.BLOCK_BYTES])  # 3 blocks of 4 lanes, one block
+def test_batched_equals_vmap_with_its_axes_tree_and_passes_none_leaves_unbatched(bytes_per_array, monkeypatch):
+    """``blocks.batched(fun, in_axes)`` gives ``jax.vmap(fun, in_axes)``'s values, sample by sample, for
+    an axes tree that batches part of an argument; a None leaf reaches ``fun`` whole (no sample axis)."""
+    monkeypatch.setattr(blocks, "BLOCK_BYTES", bytes_per_array)
+    seen = []
+
+    def fun(scale, params):
+        seen.append(jnp.shape(params["table"]))
+        return {"y": scale * params["table"] + params["offset"], "n": jnp.sum(params["table"]) * scale}
+
+    scale = jnp.arange(12.0)
+    params = {"table": jnp.arange(5.0), "offset": jnp.arange(12.0) ** 2}
+    in_axes = (0, {"table": None, "offset": 0})
+    out = blocks.batched(fun, in_axes)(scale, params)
+    expected = jax.vmap(fun, in_axes=in_axes)(scale, params)
+    for name in expected:
+        np.testing.assert_array_equal(out[name], expected[name])
+    assert set(seen) == {(5,)}
+    assert blocks.leaf_axes(in_axes, (scale, params)) == [0, 0, None]
+    with pytest.raises(ValueError, match=r"^in_axes = \(None, None\): expected axis 0 on at least one leaf"):
+        blocks.batched(fun, (None, None))(scale, params)
+
+
 def test_simulator_batch_in_blocks_equals_one_vmap_to_rounding(paper_setup, monkeypatch):
     config = dataclasses.replace(paper_setup.config, duration=0.5, metrics_window=0.25, settle_time=0.25)
     rng = np.random.default_rng(0)
