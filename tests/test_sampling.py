@@ -11,6 +11,7 @@ import pytest
 
 from jaxquad.config import dispersion, scenario, schema
 from jaxquad.math import quaternion as quat
+from jaxquad.sim import blocks
 from jaxquad.studies import sampling
 
 DISPERSED = [
@@ -141,21 +142,25 @@ def test_every_dispersed_parameter_reaches_the_sample():
             assert f"{group}.{name}" in drawn
 
 
-def test_the_varying_leaves_are_those_that_differ_between_samples():
-    """``sampling.varying`` marks a leaf where, and only where, drawn samples hold different values: for
-    each dispersion of DISPERSED alone, for all of them, for none, and for sensor errors (every sample
-    its own key)."""
+def test_the_axes_tree_marks_the_leaves_that_differ_between_samples():
+    """``sampling.axes`` is 0 on a leaf where, and only where, drawn samples hold different values (and
+    the batch runs with it: ``blocks.leaf_axes`` reads one axis per leaf of the drawn Sample): for each
+    dispersion of DISPERSED alone (a random walk among them), for all of them, for none, and for
+    sensor errors (every sample its own key) and gusts, with and without the others."""
+    gusts = ["montecarlo.disturbance.force.gust_sigma={ kind = 'uniform', low = 0.1, high = 0.5 }"]
     for overrides in ([], ["sensors.position_sigma=0.05"]):
-        doc = scenario.load(overrides=["controller.kind='qabc_qasmc'", *overrides, *DISPERSED])
+        doc = scenario.load(overrides=["controller.kind='qabc_qasmc'", *overrides, *DISPERSED, *gusts])
         setup = scenario.build(doc, jnp.float64)
         nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
         every = dispersion.dispersions(doc, setup.gains)
         for dispersions in [(d,) for d in every] + [every, ()]:
             batch, _ = sampling.draw(jax.random.key(3), dispersions, nominal, np.arange(4), 30.0)
-            differ = [not np.all(np.asarray(leaf) == np.asarray(leaf)[:1]) for leaf in jax.tree.leaves(batch)]
-            varies = sampling.varying(dispersions, nominal, 30.0)
-            assert list(varies) == differ, (overrides, dispersions)
-            assert any(varies) == bool(dispersions or overrides), (overrides, dispersions)
+            differ = [
+                0 if np.any(np.asarray(leaf) != np.asarray(leaf)[:1]) else None for leaf in jax.tree.leaves(batch)
+            ]
+            axes = sampling.axes(dispersions, nominal, 30.0)
+            assert blocks.leaf_axes(axes, batch) == differ, (overrides, dispersions)
+            assert (0 in differ) == bool(dispersions or overrides), (overrides, dispersions)
 
 
 def test_typed_dispersions_draw_what_the_scenario_file_draws():

@@ -7,10 +7,10 @@ beyond N, which are simulated and dropped, so every chunk reuses one compiled fu
 is bounded for any N. A chunk's sample axis is sharded over a 1-D mesh of all devices
 (``NamedSharding``; C is a multiple of the device count D). Each device runs its C/D samples as a
 ``lax.map`` over blocks of up to 128 float32 (64 float64) lanes, each block one ``vmap`` of the
-rollout over the leaves of gains, plant and x0 that differ between samples (``sampling.varying``);
-the others enter once, unbatched, so that what depends on them alone (a reference gain's products,
-an undispersed signal's sine) is computed once per step for the block rather than once per lane
-(``jaxquad.sim.blocks``). Across hosts, call
+rollout (``blocks.batched``) over the leaves of gains, plant and x0 that differ between samples
+(the axes tree ``sampling.axes``); the others enter once, unbatched, so that what depends on them
+alone (a reference gain's products, an undispersed signal's sine) is computed once per step for the
+block rather than once per lane (``jaxquad.sim.blocks``). Across hosts, call
 ``jax.distributed.initialize()`` first: every process draws the whole chunk and feeds its own devices.
 
 Per sample: the drawn parameters, every field of ``metrics.Metrics``, and two series at
@@ -26,7 +26,7 @@ A ``ChunkStore`` (``load``/``save`` of a chunk's columns) lets a caller keep fin
 chunk the store holds is loaded instead of simulated, so a resumed study is bitwise equal to an
 uninterrupted one (``jaxquad.app.study_dir`` keeps them in a directory). The compiled chunk rollout
 is cached by jit on its static arguments, the controller, the ``SimConfig``, D, the block's lanes
-and which leaves vary: studies of one Setup and chunk size with other seeds or sample counts, or
+and the axes tree: studies of one Setup and chunk size with other seeds or sample counts, or
 other distributions of the same parameters, reuse it.
 """
 
@@ -206,40 +206,27 @@ def sample_setup(setup: Setup, dispersions: tuple, seed: int, index: int) -> Set
     return setup._replace(gains=one.gains, plant=one.plant, x0=one.x0)
 
 
-def _simulate(
-    controller,
-    config: SimConfig,
-    devices: int,
-    block: int,
-    varies: tuple,
-    structure,
-    report: bool,
-    shared,
-    varied,
-    reference,
-):
+def _simulate(controller, config: SimConfig, devices: int, block: int, axes, report: bool, indices, sample, reference):
     """A batch's metrics and its two series (module docstring); ``report``: each block calls
     ``_block_reached`` with its index (which changes no value).
 
-    The batch's Sample (tree ``structure``) comes in two parts, by ``varies`` (``sampling.varying``, one
-    bool per leaf): ``shared``, the leaves every sample holds alike, unbatched, and ``varied``, the
-    others (starting with the sample indices, which give the batch its axis when nothing varies) with a
-    leading axis split into ``devices`` shares, each run in blocks of ``block`` lanes (``blocks.in_blocks``).
+    ``sample`` is the batch's Sample with a leading axis on the leaves that the axes tree ``axes``
+    (``sampling.axes``) marks 0 and none on the others; ``indices``, the sample indices, give the batch
+    its axis when nothing varies. The batch is split into ``devices`` shares, each run in blocks of
+    ``block`` lanes (``blocks.batched``).
     """
 
-    def one(varied):
-        shared_leaves, varied_leaves = iter(shared), iter(varied[1:])
-        leaves = [next(varied_leaves) if v else next(shared_leaves) for v in varies]
-        gains, plant, x0 = jax.tree.unflatten(structure, leaves)
-        return rollout(controller, config, gains, plant, reference, x0)
+    def one(index, sample, reference):
+        return rollout(controller, config, sample.gains, sample.plant, reference, sample.x0)
 
-    result = blocks.in_blocks(jax.vmap(one), varied, block, devices, _block_reached if report else None)
+    run = blocks.batched(one, (0, axes, None), devices, block, _block_reached if report else None)
+    result = run(indices, sample, reference)
     traj = result.trajectory
     assert traj is not None  # config.log_every > 0: the records of the series
     return result.metrics, (jnp.linalg.norm(traj.pos - traj.pos_des, axis=-1), jnp.rad2deg(traj.att_err))
 
 
-_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1, 2, 3, 4, 5, 6))
+_simulate_jit = jax.jit(_simulate, static_argnums=(0, 1, 2, 3, 4, 5))
 
 
 class _Chunks:
@@ -250,9 +237,8 @@ class _Chunks:
         self.setup = setup
         self.config = dataclasses.replace(setup.config, log_every=steps)
         self.nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
-        self.structure = jax.tree.structure(self.nominal)
-        self.varies = sampling.varying(dispersions, self.nominal, setup.config.duration)
-        self.shared: list | None = None  # the leaves of ``varies`` False, on the devices (``run``)
+        self.axes = sampling.axes(dispersions, self.nominal, setup.config.duration)
+        self.shared: list | None = None  # the leaves of axis None, on the devices (``run``)
         self.key = jax.random.key(seed)
         self.dispersions = dispersions
         mesh = Mesh(np.asarray(jax.devices()), ("sample",))
@@ -287,12 +273,17 @@ class _Chunks:
         indices = chunk * self.size + np.arange(self.size)
         duration = self.setup.config.duration
         batch, drawn = sampling.draw_jit(self.key, self.dispersions, self.nominal, indices, duration)
-        leaves = jax.tree.leaves(batch)
-        if self.shared is None:  # the same in every chunk (sampling.varying): put on the devices once
-            shared = jax.device_get([leaf[0] for leaf, v in zip(leaves, self.varies) if not v])
+        leaves, tree = jax.tree.flatten(batch)
+        axes = blocks.leaf_axes(self.axes, batch)
+        if self.shared is None:  # the same in every chunk (sampling.axes): put on the devices once
+            shared = jax.device_get([leaf[0] for leaf, axis in zip(leaves, axes) if axis is None])
             self.shared = jax.device_put(shared, self.replicated)
-        varied_host = jax.device_get([leaf for leaf, v in zip(leaves, self.varies) if v])  # only these to the host
-        varied = [self._global(leaf) for leaf in [indices.astype(np.uint32), *varied_host]]
+        # Only the varying leaves to the host, then to their devices.
+        varied = iter(
+            [self._global(leaf) for leaf in jax.device_get([leaf for leaf, axis in zip(leaves, axes) if axis == 0])]
+        )
+        shared_leaves = iter(self.shared)
+        sample = jax.tree.unflatten(tree, [next(varied) if axis == 0 else next(shared_leaves) for axis in axes])
         _BlockListener.current = report
         try:
             out = _simulate_jit(
@@ -300,11 +291,10 @@ class _Chunks:
                 self.config,
                 self.devices,
                 self.block,
-                self.varies,
-                self.structure,
+                self.axes,
                 self.report,
-                self.shared,
-                varied,
+                self._global(indices.astype(np.uint32)),
+                sample,
                 self.reference,
             )
             metrics, (pos_err, att_err) = multihost_utils.process_allgather(out, tiled=True)

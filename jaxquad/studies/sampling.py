@@ -47,11 +47,11 @@ __all__ = [
     "Normal",
     "Sample",
     "Uniform",
+    "axes",
     "draw",
     "draw_jit",
     "gain",
     "parameter",
-    "varying",
 ]
 
 ATTITUDE_AXIS = "initial.attitude_axis"  # the column of the drawn rotation axes
@@ -337,21 +337,33 @@ def draw(key, dispersions: tuple, nominal: Sample, indices, horizon: float):
 draw_jit = jax.jit(draw, static_argnums=(1, 4))
 
 
-def varying(dispersions: tuple, nominal: Sample, horizon: float) -> tuple[bool, ...]:
-    """For each leaf of a drawn Sample (``jax.tree.leaves`` order): True where it differs between
-    samples, False where every sample holds the same value (``nominal``'s, or one the draw computes
-    without the sample's key, such as a random walk's frequencies).
+def axes(dispersions: tuple, nominal: Sample, horizon: float) -> Sample:
+    """The axes tree of a drawn batch: a Sample shaped like one drawn sample whose leaves are 0 where
+    the leaf differs between samples and None where every sample holds the same value (``nominal``'s,
+    or one the draw computes without the sample's key, such as a random walk's frequencies). A batch
+    runs with it as ``in_axes`` (``jaxquad.sim.blocks.batched``): a Monte Carlo chunk passes the None
+    leaves to the rollout once, unbatched, so that the work that depends on them only is done once
+    per step rather than once per sample.
 
     Found from the data dependencies of one sample's draw: a leaf varies when its value depends on
     the sample's key (a dispersed parameter, a drawn series, the sensors' key), followed through every
     equation of the draw's jaxpr (an equation with one dependent input makes all its outputs
-    dependent). A Monte Carlo chunk passes the other leaves to the rollout once, unbatched, so that
-    the work that depends on them only is done once per step rather than once per sample.
+    dependent). The draw itself is the one source: a dispersion's own leaves are not enough, since
+    what varies is finer than what a dispersion names (a random walk draws a series' amplitudes from
+    the key, not its frequencies or its zero phases; a gust its phases and amplitudes, not its
+    frequencies; the attitude angle all four quaternion components; the sensors a key that no
+    dispersion names), and a table of such facts beside ``_assemble`` could drift from it. Marking
+    every leaf a dispersion sets would also batch a walk's frequencies and phases, and with them its
+    sines sin(ω_k t + φ_k), which every sample shares. The dependency rule can only over-mark (an
+    output of an equation that reads a dependent input without depending on it would be batched
+    needlessly), never leave a varying leaf unbatched.
     """
-    closed = jax.make_jaxpr(lambda key: _draw_sample(key, dispersions, nominal, horizon)[0])(jax.random.key(0))
+    closed, shape = jax.make_jaxpr(lambda key: _draw_sample(key, dispersions, nominal, horizon)[0], return_shape=True)(
+        jax.random.key(0)
+    )
     dependent = set(closed.jaxpr.invars)
     is_dependent = lambda v: not isinstance(v, jax_core.Literal) and v in dependent
     for eqn in closed.jaxpr.eqns:
         if any(is_dependent(v) for v in eqn.invars):
             dependent.update(eqn.outvars)
-    return tuple(is_dependent(v) for v in closed.jaxpr.outvars)
+    return jax.tree.unflatten(jax.tree.structure(shape), [0 if is_dependent(v) else None for v in closed.jaxpr.outvars])
