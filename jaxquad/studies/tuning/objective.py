@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad.math.vector import Vector3, norm
+from jaxquad.sim import blocks
 from jaxquad.sim.rollout import rollout
 from jaxquad.studies.tuning.bounds import to_gains
 from jaxquad.studies.tuning.errors import TuneError
@@ -115,15 +116,20 @@ def make_loss(controller, config, bounds, objective: Objective, reference, gains
     wants: a gain's cotangents then add up per sample and are summed over the samples once, after
     the time loop, instead of in every step. Forward mode wants the shared gains: with copies its
     tangents are per sample too (both timed in ``docs/performance.md``).
+
+    The samples run through ``blocks.batched`` as one block (one ``vmap`` of the whole batch): the
+    program that reverse and forward mode differentiate stays the one they were measured on, with
+    the same bits; blocks of lanes are measured for the forward runs only (``docs/performance.md``).
     """
 
     def loss(params, base_gains, plants, x0s):
         gains = to_gains(params, base_gains, bounds)
+        n_samples = jax.tree.leaves(x0s)[0].shape[0]
         if gains_per_sample:
-            n_samples = jax.tree.leaves(x0s)[0].shape[0]
             gains = jax.tree.map(lambda g: jnp.broadcast_to(g, (n_samples, *jnp.shape(g))), gains)
         run = lambda g, plant, x0: rollout(controller, config, g, plant, reference, x0).metrics
-        metrics = jax.vmap(run, in_axes=(0 if gains_per_sample else None, 0, 0))(gains, plants, x0s)
+        in_axes = (0 if gains_per_sample else None, 0, 0)
+        metrics = blocks.batched(run, in_axes, block=n_samples)(gains, plants, x0s)
         return aggregate(sample_costs(metrics, objective), objective), metrics
 
     return loss
