@@ -609,7 +609,7 @@ def test_a_study_summary_shows_n_a_for_statistics_without_a_value():
     from jaxquad.studies import montecarlo
 
     summary = {"metrics": {"pos_rms": {"median": float("nan"), "max": float("inf"), "mean": 1.5}}, "seed": 3}
-    study = study_dir.finish(montecarlo.Study({}, np.zeros(1), summary), scenario.load(), None, figures=False)
+    study = study_dir.finish(montecarlo.Study({}, np.zeros(1), summary), "paper", None, figures=False)
     assert study.summary == {
         "scenario": "paper",
         "metrics": {"pos_rms": {"median": "n/a", "max": "n/a", "mean": 1.5}},

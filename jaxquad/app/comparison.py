@@ -21,9 +21,8 @@ import numpy as np
 
 from jaxquad.app import io, plotting, study_dir
 from jaxquad.config import compare as compare_config
-from jaxquad.config import dispersion
-from jaxquad.config import scenario as scenario_lib
-from jaxquad.config.typed import Scenario
+from jaxquad.config import study as study_config
+from jaxquad.config.study import StudyPlan
 from jaxquad.studies import compare as compare_lib
 
 __all__ = ["markdown_table", "run"]
@@ -51,15 +50,15 @@ def markdown_table(rows: list) -> str:
     return "\n".join(lines)
 
 
-def _row(entry: compare_config.RowScenario, resolved: Scenario, dtype, out_dir: Path) -> tuple:
-    """``(Row, store)`` of one table row: its typed row (of the resolved scenario) and study directory."""
-    setup, mc = scenario_lib.build(resolved, dtype), resolved.montecarlo
+def _row(entry: compare_config.RowScenario, plan: StudyPlan, out_dir: Path) -> tuple:
+    """``(Row, store)`` of one table row: its typed row (of its study's plan) and study directory."""
+    mc = plan.scenario.montecarlo
     row = compare_lib.Row(
         entry.scenario,
         entry.controller,
         entry.gains,
-        setup,
-        dispersion.dispersions(resolved, setup.gains),
+        plan.setup,
+        plan.dispersions,
         mc.seed,
         mc.chunk_size,
         mc.record_every,
@@ -67,7 +66,7 @@ def _row(entry: compare_config.RowScenario, resolved: Scenario, dtype, out_dir: 
         mc.worst,
     )
     directory = out_dir / "studies" / Path(row.scenario).stem / row.label.replace(" (tuned)", "_tuned")
-    return row, study_dir.open_store(directory, resolved, jnp.dtype(dtype).name)
+    return row, study_dir.open_store(directory, plan)
 
 
 def _figures(trajectories: dict, out_dir: Path) -> None:
@@ -90,15 +89,16 @@ def run(
     TooLargeError (``app.memory``) naming ``samples_as`` (how the user gave the sample count)."""
     out_dir = Path(config["dir"])
     entries = compare_config.row_scenarios(config)
-    resolved = [
-        study_dir.resolved(e.run, dtype, (samples_as, f"integration.duration (of {e.scenario!r})")) for e in entries
+    plans = [
+        study_dir.fits(study_config.plan(e.run, dtype), (samples_as, f"integration.duration (of {e.scenario!r})"))
+        for e in entries
     ]
-    rows, stores = zip(*(_row(e, r, dtype, out_dir) for e, r in zip(entries, resolved)))
+    rows, stores = zip(*(_row(e, plan, out_dir) for e, plan in zip(entries, plans)))
     result = compare_lib.compare(
         rows, config["samples"], log_every=config["log_every"], stores=stores, progress=progress
     )
-    for study, scenario, store in zip(result.studies, resolved, stores):
-        study_dir.finish(study, scenario, store, figures=False)
+    for study, plan, store in zip(result.studies, plans, stores):
+        study_dir.finish(study, plan.scenario.name, store, figures=False)
     io.write_json(
         out_dir / "comparison.json", {"dtype": jnp.dtype(dtype).name, "settings": config, "rows": result.rows}
     )

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from jaxquad import __version__
 from jaxquad.app import io
-from jaxquad.config.settings_diff import differences, flat
+from jaxquad.app.settings_diff import differences
 
 __all__ = ["MARKER", "PROGRESS", "RunDirError", "check", "finished", "prepare"]
 
@@ -166,9 +166,9 @@ def _verdict(out: Path, option: str, command: str, settings, *, overwrite, resum
             f"pass --overwrite to replace it or choose another {option}"
         )
     if settings is not None:
-        earlier = flat(marker.get("settings", {}))
+        earlier = marker.get("settings", {})
         if partial:
-            earlier = {k: v for k, v in earlier.items() if k in flat(settings)}
+            earlier = {k: v for k, v in earlier.items() if k in settings}
         if changed := differences(earlier, settings):
             raise RunDirError(
                 f"{shown}: holds a {command} run of other settings ({changed}); pass --overwrite to replace it "

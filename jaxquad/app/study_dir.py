@@ -1,12 +1,13 @@
 """A Monte Carlo study of a scenario in a directory: what ``jaxquad montecarlo`` runs.
 
-``run(scenario, out_dir)`` builds the scenario (``scenario.build``), its dispersions
-(``config.dispersion``) and its ``[montecarlo]`` settings, and runs ``studies.montecarlo`` with the
-chunk files of ``out_dir`` as its chunk store. Files in ``out_dir`` (process 0 writes them):
+``run(plan, out_dir)`` runs ``studies.montecarlo`` on a StudyPlan (``config.study.plan``: the
+resolved scenario, its Setup, dispersions, settings and fingerprint) with the chunk files of
+``out_dir`` as its chunk store, after checking that its results fit in memory (``fits``). Files in
+``out_dir`` (process 0 writes them):
 
-* ``study.json``: the scenario's document, seed, dtype, platform (``platform``), N, C, the study's
-  settings and their fingerprint (``config.identity``: written first); a rerun into a directory of
-  another study is refused, naming the keys that differ;
+* ``study.json``: the scenario's document, seed, dtype, platform (``config.study.platform``), N, C,
+  the study's settings and their fingerprint (``config.identity``: written first); a rerun into a
+  directory of another study is refused, naming the keys that differ;
 * ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint, its number and a checksum;
   a rerun with the same directory and study loads them instead of simulating again, and recomputes
   a chunk file that is truncated, corrupt, another chunk's or another study's (``ChunkFiles``);
@@ -31,12 +32,11 @@ import numpy as np
 from jaxquad import __version__
 from jaxquad.app import io, memory
 from jaxquad.app.progress import Line
-from jaxquad.config import dispersion, identity
-from jaxquad.config import scenario as scenario_lib
-from jaxquad.config.build import sim_config
-from jaxquad.config.settings_diff import differences
+from jaxquad.app.settings_diff import differences
+from jaxquad.config import dispersion
+from jaxquad.config import study as study_config
+from jaxquad.config.study import StudyPlan
 from jaxquad.config.typed import Scenario
-from jaxquad.sim import xla_flags
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
 
@@ -46,10 +46,9 @@ __all__ = [
     "StudyDirError",
     "checksum",
     "finish",
+    "fits",
     "open_store",
-    "platform",
     "read_study",
-    "resolved",
     "run",
     "sample_setup",
 ]
@@ -57,12 +56,6 @@ __all__ = [
 
 class StudyDirError(ValueError):
     """A study directory that does not match the requested study; the message is one line."""
-
-
-def platform() -> dict:
-    """What of this process changes a study's bits: the device count (a chunk is sharded over the
-    devices) and the options of ``sim.xla_flags`` that XLA runs with (the CLI's; they change the last bits)."""
-    return {"devices": jax.device_count(), "xla_flags": xla_flags.options()}
 
 
 _RECORD = ("fingerprint", "samples", "seed", "chunk_size", "dtype", "platform", "jaxquad_version", "config", "settings")
@@ -234,54 +227,45 @@ def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: 
         plotting.save_study_figures(columns, study.t, worst, out_dir, title)
 
 
-def resolved(scenario: Scenario, dtype, sized_by: tuple = ("montecarlo.samples", "integration.duration")) -> Scenario:
-    """The scenario with its effective chunk size; a study argument not accepted is a ScenarioError
-    naming its key, a study whose results would not fit in memory a TooLargeError (``app.memory``)
+def fits(plan: StudyPlan, sized_by: tuple = ("montecarlo.samples", "integration.duration")) -> StudyPlan:
+    """``plan``, or TooLargeError (``app.memory``) when the study's results would not fit in memory,
     naming the keys ``sized_by`` (the sample count's and the duration's, as the user gives them)
-    that reduce it. Nothing is built."""
-    settings, config = scenario.montecarlo, sim_config(scenario)
-    try:
-        chunk_size = montecarlo.chunk_size_for(settings.samples, settings.chunk_size)
-        steps = montecarlo.record_steps(config, settings.record_every)
-    except montecarlo.StudyError as err:
-        raise scenario_lib.ScenarioError(f"montecarlo.{err}") from None
-    records = config.n_steps // steps + 1
+    that reduce them."""
+    settings = plan.scenario.montecarlo
     memory.check_fits(
-        f"the error series of the study ({settings.samples} samples x {records} records)",
-        settings.samples * records * len(montecarlo.SERIES) * jnp.dtype(dtype).itemsize,
+        f"the error series of the study ({settings.samples} samples x {plan.records} records)",
+        plan.series_bytes,
         f"use fewer {sized_by[0]}, a larger montecarlo.record_every (now {settings.record_every!r}) or a "
         f"shorter {sized_by[1]}",
     )
-    return scenario.with_({"montecarlo.chunk_size": chunk_size})
+    return plan
 
 
-def open_store(out_dir, scenario: Scenario, dtype_name: str) -> ChunkFiles:
-    """The chunk store of ``out_dir`` for the resolved scenario (``resolved``): writes
-    ``study.json``, or StudyDirError when the one there is of another study."""
+def open_store(out_dir, plan: StudyPlan) -> ChunkFiles:
+    """The chunk store of ``out_dir`` for the study ``plan``: writes ``study.json``, or StudyDirError
+    when the one there is of another study."""
     out_dir = Path(out_dir)
-    settings, here = scenario.montecarlo, platform()
-    study_settings = identity.settings(scenario, dtype=dtype_name, **here)
+    settings = plan.scenario.montecarlo
     record = {
-        "fingerprint": identity.fingerprint(study_settings),
+        "fingerprint": plan.fingerprint,
         "samples": settings.samples,
         "seed": settings.seed,
         "chunk_size": settings.chunk_size,
-        "dtype": dtype_name,
-        "platform": here,
+        "dtype": plan.dtype,
+        "platform": {key: plan.settings[key] for key in ("devices", "xla_flags")},
         "jaxquad_version": __version__,
-        "config": scenario.document(),
-        "settings": study_settings,
+        "config": plan.scenario.document(),
+        "settings": plan.settings,
     }
     writer = jax.process_index() == 0
     _prepare_directory(out_dir, record, writer)
     return ChunkFiles(out_dir, record["fingerprint"], writer, settings.samples, settings.chunk_size)
 
 
-def finish(study: montecarlo.Study, scenario: Scenario, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:
-    """The study with the scenario's name and the fingerprint (if kept in ``store``'s directory)
+def finish(study: montecarlo.Study, name: str, store: ChunkFiles | None, figures: bool) -> montecarlo.Study:
+    """The study with the scenario's ``name`` and the fingerprint (if kept in ``store``'s directory)
     in its summary, as JSON values (a statistic without a value, NaN or inf, as ``io.NOT_AVAILABLE``);
     writes the files of the module docstring there."""
-    name = scenario.name
     extra = {"scenario": name} if store is None else {"scenario": name, "fingerprint": store.fingerprint}
     study = study._replace(summary=io.available(io.to_jsonable({**extra, **study.summary})))
     if store is not None and store.writer:
@@ -290,32 +274,30 @@ def finish(study: montecarlo.Study, scenario: Scenario, store: ChunkFiles | None
 
 
 def run(
-    scenario: Scenario,
+    study: StudyPlan | Scenario,
     out_dir=None,
     dtype=jnp.float64,
     progress=False,
     figures: bool = True,
     blocks_progress=None,
-    setup: Setup | None = None,
 ) -> montecarlo.Study:
-    """The Monte Carlo study of a scenario (its ``[montecarlo]`` section), kept in ``out_dir``
-    (module docstring; None keeps everything in memory).
+    """The Monte Carlo study of a StudyPlan (``config.study.plan``), or of a scenario's
+    ``[montecarlo]`` section in ``dtype``, kept in ``out_dir`` (module docstring; None keeps
+    everything in memory).
 
     ``progress``: True shows the progress on stderr (a ProgressPrinter, on process 0), a callable is
     called with each ``montecarlo.ChunkDone`` (and ``blocks_progress`` with each ``montecarlo.BlockDone``);
-    ``figures`` writes the figures; ``setup``: the scenario's Setup in ``dtype`` where the caller has
-    built it already. Raises ScenarioError (bad input) and StudyDirError (``out_dir`` holds another
-    study) before anything is compiled. Returns the Study with its summary as JSON values (that of
-    ``summary.json``).
+    ``figures`` writes the figures. Raises ScenarioError (bad input), TooLargeError (``fits``) and
+    StudyDirError (``out_dir`` holds another study) before anything is compiled. Returns the Study
+    with its summary as JSON values (that of ``summary.json``).
     """
-    scenario = resolved(scenario, dtype)
-    setup = scenario_lib.build(scenario, dtype) if setup is None else setup
-    store = None if out_dir is None else open_store(out_dir, scenario, jnp.dtype(dtype).name)
+    plan = fits(study if isinstance(study, StudyPlan) else study_config.plan(study, dtype))
+    store = None if out_dir is None else open_store(out_dir, plan)
     printer = ProgressPrinter() if progress is True and jax.process_index() == 0 else None
-    settings = scenario.montecarlo
-    study = montecarlo.montecarlo(
-        setup,
-        dispersion.dispersions(scenario, setup.gains),
+    settings = plan.scenario.montecarlo
+    result = montecarlo.montecarlo(
+        plan.setup,
+        plan.dispersions,
         settings.samples,
         settings.seed,
         chunk_size=settings.chunk_size,
@@ -326,4 +308,4 @@ def run(
         progress=printer if progress is True else progress or None,
         blocks_progress=blocks_progress if printer is None else printer.block,
     )
-    return finish(study, scenario, store, figures)
+    return finish(result, plan.scenario.name, store, figures)

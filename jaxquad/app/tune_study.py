@@ -34,10 +34,11 @@ import numpy as np
 
 from jaxquad.app import io, plotting, study_dir, tune_warnings
 from jaxquad.app.run_dir import PROGRESS
+from jaxquad.app.settings_diff import differences
 from jaxquad.config import identity
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config import study as study_config
 from jaxquad.config import tuning as tune_config
-from jaxquad.config.settings_diff import differences
 from jaxquad.config.typed import Scenario
 from jaxquad.sim import xla_flags
 from jaxquad.studies import compare, statistics
@@ -151,7 +152,7 @@ def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_f
     plan = tune_config.plan(scenario, dtype)
     if evaluate:
         sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
-        study_dir.resolved(plan.validation, dtype, sized_by)
+        study_dir.fits(plan.validation_study, sized_by)
     if resume_from is not None:
         NpzCheckpoints(Path(resume_from) / CHECKPOINT, setup_of(scenario, dtype)).check()
     return plan
@@ -237,15 +238,14 @@ def _evaluate(plan: tune_config.Plan, tables: dict, dtype, out_dir: Path, histor
     """Monte Carlo studies of the validation samples (module docstring) and the figures."""
     scenario = plan.scenario
     flown, smooth = tune_config.switching_laws(scenario)
-    runs = [("default", plan.validation), ("tuned", tune_config.with_gains(plan.validation, tables))]
-    studies, rows = {}, {}
+    tuned = [("tuned_flown", tune_config.with_gains(plan.validation, tables))]
     if smooth:
         smooth_run = tune_config.validation_scenario(scenario, smooth)
-        runs.append(("tuned_smooth", tune_config.with_gains(smooth_run, tables)))
-    for label, study_scenario in runs:
-        name = label if label.endswith("_smooth") else f"{label}_flown"
-        setup = plan.flown if study_scenario is plan.validation else None  # built once, by the plan
-        studies[name] = study_dir.run(study_scenario, out_dir / "validation" / name, dtype, figures=False, setup=setup)
+        tuned.append(("tuned_smooth", tune_config.with_gains(smooth_run, tables)))
+    runs = [("default_flown", plan.validation_study), *((name, study_config.plan(s, dtype)) for name, s in tuned)]
+    studies, rows = {}, {}
+    for name, study in runs:
+        studies[name] = study_dir.run(study, out_dir / "validation" / name, figures=False)
         rows[name] = _row(studies[name].columns)
     ratios = {
         metric: rows["tuned_flown"][metric] / rows["default_flown"][metric]

@@ -8,7 +8,7 @@ that changes its bits (the dtype; for a study the device count
 and the XLA options). ``run.json`` (``app.run_dir``), a study's ``study.json`` and a tuning
 checkpoint (``app.tune_study``) all record them, and ``fingerprint`` is their SHA-256: two runs
 whose settings are equal give the same bits; the keys that differ are named by
-``settings_diff.differences``.
+``app.settings_diff.differences``.
 """
 
 from __future__ import annotations
@@ -18,15 +18,26 @@ import json
 from typing import TYPE_CHECKING
 
 from jaxquad.config.files import OUTPUT_DIRS
-from jaxquad.config.settings_diff import flat
 
 if TYPE_CHECKING:  # typed imports the schema: the command line's first look reads a document only
     from jaxquad.config.typed import Scenario
 
-__all__ = ["LOCATIONS", "fingerprint", "settings"]
+__all__ = ["LOCATIONS", "fingerprint", "flat", "settings"]
 
 # What says only where and what a command writes: not part of a run's settings.
 LOCATIONS = ("output", *(f"{section}.dir" for section in OUTPUT_DIRS))
+
+
+def flat(tree: dict, prefix: str = "") -> dict:
+    """``{"section.key": value}`` of a nested dict (a table's keys under its dotted path)."""
+    out = {}
+    for key, value in tree.items():
+        dotted = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict) and value:
+            out.update(flat(value, dotted))
+        else:
+            out[dotted] = value
+    return out
 
 
 def settings(scenario: Scenario | dict, **context) -> dict:

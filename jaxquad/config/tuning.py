@@ -22,7 +22,9 @@ import numpy as np
 
 from jaxquad.config import dispersion, laws
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config import study as study_config
 from jaxquad.config.shown import shown
+from jaxquad.config.study import StudyPlan
 from jaxquad.config.typed import Scenario
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.controllers import qabc_gains
@@ -176,7 +178,8 @@ def gains_tables(gains, scenario: Scenario) -> dict:
 class Plan(NamedTuple):
     """What a tuning run of a scenario needs, each part made once: the scenario, its optimiser
     ``settings``, the ``training`` and ``validation`` scenarios (the flown law), the set-ups built from
-    them (``train``, ``flown``, in the run's dtype) and the ``problem`` they make."""
+    them (``train``, ``flown``, in the run's dtype), the ``problem`` they make and the validation
+    study of the default gains (``validation_study``, of the ``flown`` set-up)."""
 
     scenario: Scenario
     settings: tune.Settings
@@ -185,6 +188,7 @@ class Plan(NamedTuple):
     train: Setup
     flown: Setup
     problem: tune.Problem
+    validation_study: StudyPlan
 
 
 def check(scenario: Scenario) -> tuple:
@@ -236,4 +240,5 @@ def plan(scenario: Scenario, dtype) -> Plan:
         validation_config=flown.config,
         width=None if width is None else gain_paths.parse(train.gains, width),
     )
-    return Plan(scenario, optimizer_settings(scenario), training, validation, train, flown, problem)
+    study = study_config.plan(validation, dtype, setup=flown)
+    return Plan(scenario, optimizer_settings(scenario), training, validation, train, flown, problem, study)

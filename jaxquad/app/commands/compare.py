@@ -53,8 +53,9 @@ def _given(args) -> tuple:
 
 def _settings(config: dict, x64: bool) -> dict:
     """The run's settings (``run_dir``) of the ``[compare]`` settings ``config``: all but the directory."""
-    table = {k: v for k, v in config.items() if k != "dir"}
-    return {"compare": table, "dtype": dtype_name(x64)} if table else {"dtype": dtype_name(x64)}
+    from jaxquad.config import identity
+
+    return {**identity.flat({"compare": {k: v for k, v in config.items() if k != "dir"}}), "dtype": dtype_name(x64)}
 
 
 def _progress(tic: float, header: str, line):

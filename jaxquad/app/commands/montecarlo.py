@@ -230,17 +230,18 @@ def montecarlo(args) -> int:
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", _as_typed(err, args))
     from jaxquad.config import scenario as scenario_lib
+    from jaxquad.config import study as study_config
 
     try:
         scenario = scenario_lib.load(args.config, overrides)
         out_dir = Path(args.out or scenario.montecarlo.dir)
         from jaxquad.app import study_dir
 
-        _join_processes(args)  # before study_dir.platform() starts JAX's backend
+        _join_processes(args)  # before study_config.platform() starts JAX's backend
         if (message := _devices_error(args.devices)) is not None:
             return error("montecarlo", message)
         # What changes a study's bits: a study resumes on the same platform.
-        run_settings = identity.settings(scenario, dtype=dtype_name(args.x64), **study_dir.platform())
+        run_settings = identity.settings(scenario, dtype=dtype_name(args.x64), **study_config.platform())
         import jax
 
         if jax.process_index() == 0:  # one process makes the shared directory ready (_ready_together)
@@ -254,13 +255,13 @@ def montecarlo(args) -> int:
     dtype = jnp.float64 if args.x64 else jnp.float32
     try:
         # the settings that need JAX (device count, dtype, sizes), before the header
-        resolved = study_dir.resolved(scenario, dtype)
+        plan = study_dir.fits(study_config.plan(scenario, dtype))
     except scenario_lib.ScenarioError as err:
         return error("montecarlo", _as_typed(err, args))
     print(
         f"jaxquad montecarlo: scenario {scenario.name!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
-        f"{jax.process_count()}, into {out_dir}{_chunking(resolved.montecarlo, scenario.montecarlo)}",
+        f"{jax.process_count()}, into {out_dir}{_chunking(plan.scenario.montecarlo, scenario.montecarlo)}",
         file=sys.stderr,
     )
     tic = time.perf_counter()
@@ -276,7 +277,7 @@ def montecarlo(args) -> int:
     _ready_together()
     try:
         blocks = None if printer is None else printer.block
-        study = study_dir.run(scenario, out_dir, dtype, progress=progress, blocks_progress=blocks)
+        study = study_dir.run(plan, out_dir, progress=progress, blocks_progress=blocks)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
         return error("montecarlo", _as_typed(err, args))
     if jax.process_index() != 0:

@@ -1,0 +1,77 @@
+"""A Scenario's Monte Carlo study as typed values: what ``app.study_dir`` runs and records.
+
+``plan`` resolves the study of a Scenario's ``[montecarlo]`` section once: the effective chunk
+size (``studies.montecarlo.chunk_size_for``), the records of each sample's error series
+(``record_steps``), the Setup (``build``; or the caller's, already built), the dispersions
+(``dispersion``) and the study's settings and fingerprint (``identity``: the scenario, the dtype and
+the platform, which change its bits). A study argument not accepted is a ScenarioError naming its
+key; nothing is compiled.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad.config import dispersion, identity
+from jaxquad.config import scenario as scenario_lib
+from jaxquad.config.build import sim_config
+from jaxquad.config.keys import ScenarioError
+from jaxquad.config.typed import Scenario
+from jaxquad.sim import xla_flags
+from jaxquad.sim.setup import Setup
+from jaxquad.studies import montecarlo
+
+__all__ = ["StudyPlan", "plan", "platform"]
+
+
+def platform() -> dict:
+    """What of this process changes a study's bits: the device count (a chunk is sharded over the
+    devices) and the options of ``sim.xla_flags`` that XLA runs with (the CLI's; they change the last bits)."""
+    return {"devices": jax.device_count(), "xla_flags": xla_flags.options()}
+
+
+class StudyPlan(NamedTuple):
+    """A resolved study: its ``scenario`` (with the effective ``montecarlo.chunk_size``), ``setup``,
+    ``dispersions``, the ``records`` of each sample's error series, its ``dtype`` name, and its
+    ``settings`` and ``fingerprint`` (``identity``)."""
+
+    scenario: Scenario
+    setup: Setup
+    dispersions: tuple
+    records: int
+    dtype: str
+    settings: dict
+    fingerprint: str
+
+    @property
+    def series_bytes(self) -> int:
+        """Bytes of the error series of all samples (``montecarlo.SERIES``), which the study keeps."""
+        samples = self.scenario.montecarlo.samples
+        return samples * self.records * len(montecarlo.SERIES) * jnp.dtype(self.dtype).itemsize
+
+
+def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
+    """The StudyPlan of ``scenario`` in ``dtype`` (module docstring); ``setup``: its Setup where the
+    caller has built it already."""
+    settings, config = scenario.montecarlo, sim_config(scenario)
+    try:
+        chunk_size = montecarlo.chunk_size_for(settings.samples, settings.chunk_size)
+        steps = montecarlo.record_steps(config, settings.record_every)
+    except montecarlo.StudyError as err:
+        raise ScenarioError(f"montecarlo.{err}") from None
+    scenario = scenario.with_({"montecarlo.chunk_size": chunk_size})
+    setup = scenario_lib.build(scenario, dtype) if setup is None else setup
+    name = jnp.dtype(dtype).name
+    study_settings = identity.settings(scenario, dtype=name, **platform())
+    return StudyPlan(
+        scenario,
+        setup,
+        dispersion.dispersions(scenario, setup.gains),
+        config.n_steps // steps + 1,
+        name,
+        study_settings,
+        identity.fingerprint(study_settings),
+    )
