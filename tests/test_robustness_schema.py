@@ -84,8 +84,9 @@ def _study_samples(loaded):
 def _tuning_batch(section):
     def draw(loaded):
         setup = scenario.build(loaded)
+        dispersed = dispersion.dispersions(loaded, setup.gains)
         return np.ravel(
-            tune_config.draw_batch(loaded, setup, loaded.section(section).seed, 4).plants.truth.mass.amplitude
+            tune_config.draw_batch(dispersed, setup, loaded.section(section).seed, 4).plants.truth.mass.amplitude
         )
 
     return draw

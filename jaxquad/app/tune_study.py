@@ -40,11 +40,10 @@ from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import study as study_config
 from jaxquad.config import tuning as tune_config
 from jaxquad.config.typed import Scenario
-from jaxquad.sim import xla_flags
 from jaxquad.studies import compare, statistics
 from jaxquad.studies import tuning as tune
 
-__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run", "setup_of"]
+__all__ = ["CHECKPOINT", "REPORTED", "NpzCheckpoints", "check", "run"]
 
 CHECKPOINT = PROGRESS["tune"][0]  # the checkpoint file in the output directory
 # Validation metrics whose tuned/default ratio is reported (means over the non-diverged samples).
@@ -69,7 +68,7 @@ _CONTENTS = ("iteration", "history", "setup")  # and beside the leaves of the st
 class NpzCheckpoints:
     """A tune.CheckpointStore of one atomic ``.npz`` file at ``path``: the iteration, every leaf of the
     loop state (``leaf_0000`` …, in ``jax.tree.leaves`` order), the history as JSON, the ``setup`` it
-    belongs to (JSON: the whole tuning set-up, ``setup_of``; none by default), its ``fingerprint`` and
+    belongs to (JSON: the whole tuning set-up, ``tuning.Plan.identity``; none by default), its ``fingerprint`` and
     a ``checksum`` of all of them (``study_dir.checksum``), as a Monte Carlo chunk has.
 
     ``load`` refuses (TuneError naming the file, what is wrong and what to do) a file that cannot be
@@ -136,13 +135,6 @@ class NpzCheckpoints:
         return tune.Checkpoint(iteration, jax.tree.unflatten(structure, restored), history)
 
 
-def setup_of(scenario: Scenario, dtype) -> dict:
-    """The whole tuning set-up of a scenario in ``dtype`` (``identity.settings``: scenario, bounds,
-    optimiser, objective, samples) and the XLA options this process runs with (``sim.xla_flags``: they
-    change the last bits), as a checkpoint records it."""
-    return identity.settings(scenario, dtype=jnp.dtype(dtype).name, xla_flags=xla_flags.options())
-
-
 def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_from=None) -> tune_config.Plan:
     """The tuning Plan of a scenario (``config.tuning.plan``); ScenarioError or TuneError, naming the
     key, at the first ``[tune]`` setting that is not accepted, TooLargeError (``app.memory``) when the
@@ -154,7 +146,7 @@ def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_f
         sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
         study_dir.fits(plan.validation_study, sized_by)
     if resume_from is not None:
-        NpzCheckpoints(Path(resume_from) / CHECKPOINT, setup_of(scenario, dtype)).check()
+        NpzCheckpoints(Path(resume_from) / CHECKPOINT, plan.identity).check()
     return plan
 
 
@@ -174,7 +166,7 @@ def run(
     """
     scenario, problem, settings = plan.scenario, plan.problem, plan.settings
     out_dir = Path(out_dir)
-    checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, setup_of(scenario, dtype))
+    checkpoints = NpzCheckpoints(out_dir / CHECKPOINT, plan.identity)
     if resume:
         checkpoints.check()
     unread = tune_warnings.unread(scenario)

@@ -63,9 +63,9 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
     except montecarlo.StudyError as err:
         raise ScenarioError(f"montecarlo.{err}") from None
     scenario = scenario.with_({"montecarlo.chunk_size": chunk_size})
-    setup = scenario_lib.build(scenario, dtype) if setup is None else setup
     name = jnp.dtype(dtype).name
     study_settings = identity.settings(scenario, dtype=name, **platform())
+    setup = scenario_lib.build(scenario, dtype) if setup is None else setup
     return StudyPlan(
         scenario,
         setup,

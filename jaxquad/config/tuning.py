@@ -18,9 +18,10 @@ import dataclasses
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config import dispersion, laws
+from jaxquad.config import identity, laws
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import study as study_config
 from jaxquad.config.shown import shown
@@ -28,6 +29,7 @@ from jaxquad.config.study import StudyPlan
 from jaxquad.config.typed import Scenario
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.controllers import qabc_gains
+from jaxquad.sim import xla_flags
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import sampling
 from jaxquad.studies import tuning as tune
@@ -156,15 +158,11 @@ def switching_laws(scenario: Scenario) -> tuple:
     return scenario.section(section).value(name), scenario.tune.switching
 
 
-def draw_batch(scenario: Scenario, setup: Setup, seed: int, n_samples: int) -> tune.Batch:
-    """Samples 0 … n − 1 of the scenario's distributions under ``seed``, for ``setup``'s horizon."""
+def draw_batch(dispersions: tuple, setup: Setup, seed: int, n_samples: int) -> tune.Batch:
+    """Samples 0 … n − 1 of ``dispersions`` (``config.dispersion``) under ``seed``, for ``setup``'s horizon."""
     nominal = sampling.Sample(setup.gains, setup.plant, setup.x0)
     batch, _ = sampling.draw_jit(
-        jax.random.key(seed),
-        dispersion.dispersions(scenario, setup.gains),
-        nominal,
-        np.arange(n_samples),
-        setup.config.duration,
+        jax.random.key(seed), dispersions, nominal, np.arange(n_samples), setup.config.duration
     )
     return tune.Batch(batch.plant, batch.x0)
 
@@ -179,7 +177,10 @@ class Plan(NamedTuple):
     """What a tuning run of a scenario needs, each part made once: the scenario, its optimiser
     ``settings``, the ``training`` and ``validation`` scenarios (the flown law), the set-ups built from
     them (``train``, ``flown``, in the run's dtype), the ``problem`` they make and the validation
-    study of the default gains (``validation_study``, of the ``flown`` set-up)."""
+    study of the default gains (``validation_study``, of the ``flown`` set-up); ``identity``: the
+    whole set-up (``config.identity.settings``: scenario, bounds, optimiser, objective, samples, the
+    dtype and the XLA options this process runs with, which change the last bits), as ``run.json``
+    and a checkpoint record it."""
 
     scenario: Scenario
     settings: tune.Settings
@@ -189,6 +190,7 @@ class Plan(NamedTuple):
     flown: Setup
     problem: tune.Problem
     validation_study: StudyPlan
+    identity: dict
 
 
 def check(scenario: Scenario) -> tuple:
@@ -223,22 +225,26 @@ def plan(scenario: Scenario, dtype) -> Plan:
     """The Plan of a scenario's ``[tune]`` sections (module docstring), every error raised before
     anything is compiled: ``check``, then the bounds against the training set-up's gains."""
     training, validation = check(scenario)
-    train, flown = scenario_lib.build(training, dtype), scenario_lib.build(validation, dtype)
+    settings, objective = optimizer_settings(scenario), objective_of(scenario)
+    setup = identity.settings(scenario, dtype=jnp.dtype(dtype).name, xla_flags=xla_flags.options())
+    train = scenario_lib.build(training, dtype)
+    study = study_config.plan(validation, dtype)  # builds the flown set-up
+    flown = study.setup
     bounds = bounds_of(scenario, train.gains)
     tune.check_bounds(train.gains, bounds)
     width = _law(scenario).width
+    train_samples, validation_samples = scenario.tune.train, scenario.tune.validation
     problem = tune.Problem(
         controller=train.controller,
         config=train.config,
         gains=train.gains,
         bounds=bounds,
         reference=train.reference,
-        train=draw_batch(scenario, train, scenario.tune.train.seed, scenario.tune.train.samples),
-        objective=objective_of(scenario),
-        validation=draw_batch(scenario, flown, scenario.tune.validation.seed, scenario.tune.validation.samples),
+        train=draw_batch(study.dispersions, train, train_samples.seed, train_samples.samples),
+        objective=objective,
+        validation=draw_batch(study.dispersions, flown, validation_samples.seed, validation_samples.samples),
         validation_controller=flown.controller,
         validation_config=flown.config,
         width=None if width is None else gain_paths.parse(train.gains, width),
     )
-    study = study_config.plan(validation, dtype, setup=flown)
-    return Plan(scenario, optimizer_settings(scenario), training, validation, train, flown, problem, study)
+    return Plan(scenario, settings, training, validation, train, flown, problem, study, setup)

@@ -133,8 +133,7 @@ def tune(args) -> int:
     try:
         resume_from = out_dir if args.resume else None
         plan = tune_study.check(scenario, dtype, evaluate=not args.no_evaluate, resume_from=resume_from)
-        settings = identity.settings(scenario, dtype=jnp.dtype(dtype).name)
-        continuing = run_dir.prepare(out_dir, "--out", "tune", settings, **checks)
+        continuing = run_dir.prepare(out_dir, "--out", "tune", plan.identity, **checks)
     except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
     iterations = plan.settings.iterations
