@@ -382,14 +382,15 @@ def test_tune_into_a_checkpoint_needs_resume_or_overwrite_and_resume_needs_the_s
 
 def test_a_checkpoint_of_another_tuning_setup_is_refused_naming_the_key(tmp_path, paper_setup):
     from jaxquad.app import tune_study
+    from jaxquad.config import tuning as tune_config
     from jaxquad.studies import tuning as tune
 
     doc = scenario.load(overrides=[*SHORT, "tune.bounds.mu1=[1.0, 50.0]"])
     state = tune.LoopState(*[np.zeros(()) for _ in tune.LoopState._fields])
-    tune_study.NpzCheckpoints(tmp_path / "c.npz", tune_study.setup_of(doc, np.float64)).save(
+    tune_study.NpzCheckpoints(tmp_path / "c.npz", tune_config.plan(doc, np.float64).identity).save(
         tune.Checkpoint(3, state, [])
     )
-    changed = tune_study.NpzCheckpoints(tmp_path / "c.npz", tune_study.setup_of(doc, np.float32))
+    changed = tune_study.NpzCheckpoints(tmp_path / "c.npz", tune_config.plan(doc, np.float32).identity)
     with pytest.raises(
         tune.TuneError, match=r"c.npz: a checkpoint of another tuning set-up \(dtype: 'float64' -> 'float32'\)"
     ):
