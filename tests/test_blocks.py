@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from jaxquad.config import scenario
+from jaxquad.math.vector import Vector3
 from jaxquad.sim import blocks
 from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Simulator
@@ -70,6 +71,25 @@ def test_simulator_batch_in_blocks_equals_one_vmap_to_rounding(paper_setup, monk
         np.testing.assert_allclose(named_arrays(blocked.metrics)[name], value, rtol=1e-12, atol=1e-12, err_msg=name)
     np.testing.assert_allclose(blocked.trajectory.pos, whole.trajectory.pos, rtol=1e-12, atol=1e-12)
     assert np.ptp(np.asarray(whole.metrics.pos_rms)) > 1e-3  # the samples differ
+
+
+def test_simulator_axes_tree_batches_part_of_an_argument(paper_setup):
+    """``Simulator(..., axes=...)`` with only the initial position batched (the rest of x0 and the
+    whole plant once, unbatched) gives each sample its single run."""
+    config = dataclasses.replace(paper_setup.config, duration=0.1, metrics_window=0.05, settle_time=0.05)
+    offsets = np.random.default_rng(1).uniform(-1, 1, (3, 3))
+    starts = [paper_setup.x0._replace(pos=paper_setup.x0.pos + Vector3.from_array(jnp.asarray(o))) for o in offsets]
+    x0 = paper_setup.x0._replace(pos=jax.tree.map(lambda *xs: jnp.stack(xs), *[s.pos for s in starts]))
+    axes = (None, None, None, paper_setup.x0._replace(pos=0, vel=None, quat=None, omega=None))
+    sim = Simulator(paper_setup.controller, config, axes=axes)
+    batch = sim.run_batch(paper_setup.gains, paper_setup.plant, paper_setup.reference, x0)
+    for i, start in enumerate(starts):
+        single = sim.run(paper_setup.gains, paper_setup.plant, paper_setup.reference, start)
+        for name, value in named_arrays(single.metrics).items():
+            np.testing.assert_allclose(
+                named_arrays(batch.metrics)[name][i], value, rtol=1e-12, atol=1e-12, err_msg=name
+            )
+    assert np.ptp(np.asarray(batch.metrics.pos_rms)) > 1e-3  # the samples differ
 
 
 @pytest.mark.parametrize("bytes_per_array, hoisted", [(blocks.BLOCK_BYTES, True), (4 * blocks.BLOCK_BYTES, False)])
