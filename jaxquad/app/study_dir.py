@@ -227,11 +227,13 @@ def _write_outputs(out_dir: Path, study: montecarlo.Study, title: str, figures: 
         plotting.save_study_figures(columns, study.t, worst, out_dir, title)
 
 
-def fits(plan: StudyPlan, sized_by: tuple = ("montecarlo.samples", "integration.duration")) -> StudyPlan:
+def fits(plan: StudyPlan, sized_by: tuple | None = None) -> StudyPlan:
     """``plan``, or TooLargeError (``app.memory``) when the study's results would not fit in memory,
-    naming the keys ``sized_by`` (the sample count's and the duration's, as the user gives them)
-    that reduce them."""
+    naming the keys ``sized_by`` (the sample count's and the duration's, as the user gives them;
+    by default ``montecarlo.samples`` or the option that set it, and ``integration.duration``) that
+    reduce them."""
     settings = plan.scenario.montecarlo
+    sized_by = sized_by or (plan.scenario.named("montecarlo.samples"), "integration.duration")
     memory.check_fits(
         f"the error series of the study ({settings.samples} samples x {plan.records} records)",
         plan.series_bytes,

@@ -35,7 +35,8 @@ __all__ = [
 ]
 
 
-def load(path=None, overrides=(), gains=None, option: str = "--config") -> Scenario:
+def load(path=None, overrides=(), gains=None, option: str = "--config", given_as: dict | None = None) -> Scenario:
     """The Scenario of ``files.merged`` (the built-in default, the files at ``path``, the gains file
-    ``gains``, then ``overrides``); ScenarioError naming the first value not accepted."""
-    return validate(merged(path, overrides, gains, option))
+    ``gains``, then ``overrides``); ScenarioError naming the first value not accepted (a key that a
+    command-line option set, in ``given_as``, by that option)."""
+    return validate(merged(path, overrides, gains, option), given_as)

@@ -57,11 +57,14 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
     """The StudyPlan of ``scenario`` in ``dtype`` (module docstring); ``setup``: its Setup where the
     caller has built it already."""
     settings, config = scenario.montecarlo, sim_config(scenario)
+    named = lambda key: scenario.named(f"montecarlo.{key}")
     try:
-        chunk_size = montecarlo.chunk_size_for(settings.samples, settings.chunk_size)
-        steps = montecarlo.record_steps(config, settings.record_every)
+        chunk_size = montecarlo.chunk_size_for(
+            settings.samples, settings.chunk_size, (named("samples"), named("chunk_size"))
+        )
+        steps = montecarlo.record_steps(config, settings.record_every, named("record_every"))
     except montecarlo.StudyError as err:
-        raise ScenarioError(f"montecarlo.{err}") from None
+        raise ScenarioError(str(err)) from None
     scenario = scenario.with_({"montecarlo.chunk_size": chunk_size})
     name = jnp.dtype(dtype).name
     study_settings = identity.settings(scenario, dtype=name, **platform())

@@ -69,6 +69,11 @@ class Section:
         """The value of this section's scenario key ``key``."""
         return getattr(self, attribute(key))
 
+    def named(self, dotted: str) -> str:
+        """How the user gave the key ``dotted`` of the scenario: the command-line option that set it
+        (``given_as``), else the key itself; messages about it name it so."""
+        return getattr(self, "given_as", {}).get(dotted, dotted)
+
     def section(self, path: str) -> Section:
         """The nested section at the dotted ``path`` below this one ("" is this one)."""
         node: Section = self
@@ -165,6 +170,7 @@ def _class(path: str, kind: str | None = None) -> type:
         )
     if path == "":
         fields.append(("given", frozenset, dataclasses.field(default=frozenset(), compare=False, repr=False)))
+        fields.append(("given_as", dict, dataclasses.field(default_factory=dict, compare=False, repr=False)))
     namespace = {"PATH": path, "KIND": kind, "__module__": __name__}
     cls = dataclasses.make_dataclass(
         _class_name(path, kind), fields, bases=(Section,), frozen=True, kw_only=True, namespace=namespace
@@ -196,9 +202,11 @@ def _dotted(node: dict, path: str = "") -> frozenset:
     return frozenset(out)
 
 
-def from_document(doc: dict) -> Scenario:
-    """The Scenario of a validated document (``validate.validate``), remembering the keys it gives."""
-    return dataclasses.replace(_build(doc, ""), given=_dotted(doc))  # type: ignore[call-arg]
+def from_document(doc: dict, given_as: dict | None = None) -> Scenario:
+    """The Scenario of a validated document (``validate.validate``), remembering the keys it gives
+    and, in ``given_as``, the keys that a command-line option gave (``{"montecarlo.samples": "--samples"}``)."""
+    scenario = _build(doc, "")
+    return dataclasses.replace(scenario, given=_dotted(doc), given_as=dict(given_as or {}))  # type: ignore[call-arg]
 
 
 if TYPE_CHECKING:

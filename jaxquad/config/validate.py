@@ -33,7 +33,7 @@ def _nested(path: str) -> set:
     return {s.split(".")[-1] for s in paths if s.startswith(path + ".") and s.count(".") == depth}
 
 
-def _check_section(doc: dict, path: str, keys: dict) -> None:
+def _check_section(doc: dict, path: str, keys: dict, given_as: dict) -> None:
     """Every key of the table at ``path`` is known and accepted; required keys are given."""
     node = section(doc, path)
     if not isinstance(node, dict):
@@ -48,7 +48,7 @@ def _check_section(doc: dict, path: str, keys: dict) -> None:
             accepted = ", ".join(sorted(allowed | nested)) or "none"
             raise ScenarioError(f"{full} = {shown(value)}: unknown key; accepted keys here: {accepted}")
         if name in keys:  # a kinded section's "kind" was checked by the caller
-            check(full, value, keys[name])
+            check(given_as.get(full, full), value, keys[name])
     for name, key in keys.items():
         if key.required and name not in node:
             raise ScenarioError(
@@ -63,12 +63,12 @@ def _groups() -> set:
     return prefixes - paths
 
 
-def _check_tables(doc: dict) -> None:
+def _check_tables(doc: dict, given_as: dict) -> None:
     """Each key on its own: known, of its type and in its range; each kind one of its section's."""
     for path in sorted(_groups()):
-        _check_section(doc, path, {})
+        _check_section(doc, path, {}, given_as)
     for path, keys in SECTIONS.items():
-        _check_section(doc, path, keys)
+        _check_section(doc, path, keys, given_as)
     for path, kinds in KINDED.items():
         node = section(doc, path)
         if not isinstance(node, dict):
@@ -76,7 +76,7 @@ def _check_tables(doc: dict) -> None:
         kind = node.get("kind", KIND_DEFAULTS.get(path))
         if not isinstance(kind, str) or kind not in kinds:  # a table or an array as kind is unhashable
             raise ScenarioError(f"{path}.kind = {shown(kind)}: expected one of {', '.join(shown(k) for k in kinds)}")
-        _check_section(doc, path, kinds[kind])
+        _check_section(doc, path, kinds[kind], given_as)
 
 
 def _whole(ratio: float, tolerance: float) -> bool:
@@ -240,10 +240,11 @@ def relations(scenario: Scenario) -> Scenario:
     return scenario
 
 
-def validate(doc: dict) -> Scenario:
+def validate(doc: dict, given_as: dict | None = None) -> Scenario:
     """The Scenario of a document; ScenarioError at the first key whose value is not accepted
-    (module docstring). The one place a file's document is checked."""
-    _check_tables(doc)
+    (module docstring), naming a key that a command-line option set as that option (``given_as``:
+    ``{"montecarlo.samples": "--samples"}``). The one place a file's document is checked."""
+    _check_tables(doc, given_as or {})
     _check_distributions(doc)
     _check_dispersed_gains(doc)
-    return relations(typed.from_document(doc))
+    return relations(typed.from_document(doc, given_as))

@@ -146,13 +146,14 @@ def _integer(name: str, value, low: int) -> int:
     return int(value)
 
 
-def chunk_size_for(samples: int, chunk_size: int) -> int:
+def chunk_size_for(samples: int, chunk_size: int, names: tuple = ("samples", "chunk_size")) -> int:
     """The chunk size C of a study: ``chunk_size``, at most N rounded up to the device count;
-    StudyError unless ``chunk_size`` is a positive multiple of the device count."""
+    StudyError (naming the arguments ``names``) unless ``chunk_size`` is a positive multiple of the
+    device count."""
     devices = jax.device_count()
-    if _integer("chunk_size", chunk_size, 1) % devices:
-        raise StudyError(f"chunk_size = {chunk_size!r}: expected a multiple of the {devices} devices")
-    return min(chunk_size, -(-_integer("samples", samples, 1) // devices) * devices)
+    if _integer(names[1], chunk_size, 1) % devices:
+        raise StudyError(f"{names[1]} = {chunk_size!r}: expected a multiple of the {devices} devices")
+    return min(chunk_size, -(-_integer(names[0], samples, 1) // devices) * devices)
 
 
 def record_steps(config: SimConfig, record_every: float, name: str = "record_every") -> int:

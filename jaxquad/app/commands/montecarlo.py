@@ -65,15 +65,6 @@ def _given_settings(args) -> dict:
     return {key: value for key in _OPTIONS if (value := getattr(args, key)) is not None}
 
 
-def _as_typed(err, args) -> str:
-    """The message of ``err``, whose key, where an option set it (``_OPTIONS``), is named as that option."""
-    text = str(err)
-    for key in _given_settings(args):
-        if text.startswith(f"montecarlo.{key} = "):
-            return _OPTIONS[key] + text[len(f"montecarlo.{key}") :]
-    return text
-
-
 def _chunking(resolved, asked) -> str:
     """Where the chunk size ``asked`` for is more than the samples need (``montecarlo.chunk_size_for``),
     ``; N samples in one chunk of C`` with the resolved ``[montecarlo]`` section; else nothing."""
@@ -228,12 +219,13 @@ def montecarlo(args) -> int:
         if (out := args.out or files.output_dir(given, "montecarlo")) is not None:
             run_dir.check(out, "--out", "montecarlo", identity.settings(given, dtype=dtype_name(args.x64)), **checks)
     except (ScenarioError, run_dir.RunDirError) as err:
-        return error("montecarlo", _as_typed(err, args))
+        return error("montecarlo", err)
     from jaxquad.config import scenario as scenario_lib
     from jaxquad.config import study as study_config
 
     try:
-        scenario = scenario_lib.load(args.config, overrides)
+        given_as = {f"montecarlo.{key}": _OPTIONS[key] for key in _given_settings(args)}
+        scenario = scenario_lib.load(args.config, overrides, given_as=given_as)
         out_dir = Path(args.out or scenario.montecarlo.dir)
         from jaxquad.app import study_dir
 
@@ -247,7 +239,7 @@ def montecarlo(args) -> int:
         if jax.process_index() == 0:  # one process makes the shared directory ready (_ready_together)
             run_dir.prepare(out_dir, "--out", "montecarlo", run_settings, **checks)
     except (scenario_lib.ScenarioError, run_dir.RunDirError) as err:
-        return error("montecarlo", _as_typed(err, args))
+        return error("montecarlo", err)
 
     jax.config.update("jax_enable_x64", bool(args.x64))
     import jax.numpy as jnp
@@ -257,7 +249,7 @@ def montecarlo(args) -> int:
         # the settings that need JAX (device count, dtype, sizes), before the header
         plan = study_dir.fits(study_config.plan(scenario, dtype))
     except scenario_lib.ScenarioError as err:
-        return error("montecarlo", _as_typed(err, args))
+        return error("montecarlo", err)
     print(
         f"jaxquad montecarlo: scenario {scenario.name!r}, {jnp.dtype(dtype).name}, "
         f"{jax.device_count()} device(s) ({jax.default_backend()}), process {jax.process_index()} of "
@@ -279,7 +271,7 @@ def montecarlo(args) -> int:
         blocks = None if printer is None else printer.block
         study = study_dir.run(plan, out_dir, progress=progress, blocks_progress=blocks)
     except (scenario_lib.ScenarioError, study_dir.StudyDirError) as err:
-        return error("montecarlo", _as_typed(err, args))
+        return error("montecarlo", err)
     if jax.process_index() != 0:
         return 0  # process 0 prints the results and writes the files
     run_dir.finished(out_dir)
