@@ -77,7 +77,7 @@ def _forged(path, **changes) -> None:
 def _other_xla_options(path) -> None:
     """A checkpoint, checksum and fingerprint in order, of the set-up under other XLA options."""
     setup = json.loads(str(_arrays(path)["setup"]))
-    setup["xla_flags"] = {**setup["xla_flags"], "xla_cpu_use_multi_output_fusion": "false"}
+    setup["xla_flags.xla_cpu_use_multi_output_fusion"] = "false"
     text = json.dumps(setup, sort_keys=True)
     _forged(path, setup=np.asarray(text), fingerprint=np.asarray(identity.fingerprint(setup)))
 

@@ -254,7 +254,7 @@ def open_store(out_dir, plan: StudyPlan) -> ChunkFiles:
         "seed": settings.seed,
         "chunk_size": settings.chunk_size,
         "dtype": plan.dtype,
-        "platform": {key: plan.settings[key] for key in ("devices", "xla_flags")},
+        "platform": plan.platform,
         "jaxquad_version": __version__,
         "config": plan.scenario.document(),
         "settings": plan.settings,

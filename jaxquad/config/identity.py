@@ -42,11 +42,12 @@ def flat(tree: dict, prefix: str = "") -> dict:
 
 def settings(scenario: Scenario | dict, **context) -> dict:
     """``{"section.key": value}`` of a run of ``scenario`` (or of its document: module docstring),
-    JSON values, with ``context`` (``dtype="float32"``, ...) beside them."""
+    JSON values, with ``context`` (``dtype="float32"``, ``xla_flags={...}``, ...) beside them, flat
+    as well (``xla_flags.<option>``)."""
     document = scenario if isinstance(scenario, dict) else scenario.document()
     located = lambda key: any(key == where or key.startswith(where + ".") for where in LOCATIONS)
     kept = {key: value for key, value in flat(document).items() if not located(key)}
-    return json.loads(json.dumps({**kept, **context}))
+    return json.loads(json.dumps({**kept, **flat(context)}))
 
 
 def fingerprint(settings: dict) -> str:

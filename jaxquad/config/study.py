@@ -35,14 +35,15 @@ def platform() -> dict:
 
 class StudyPlan(NamedTuple):
     """A resolved study: its ``scenario`` (with the effective ``montecarlo.chunk_size``), ``setup``,
-    ``dispersions``, the ``records`` of each sample's error series, its ``dtype`` name, and its
-    ``settings`` and ``fingerprint`` (``identity``)."""
+    ``dispersions``, the ``records`` of each sample's error series, its ``dtype`` name, the
+    ``platform`` it runs on, and its ``settings`` and ``fingerprint`` (``identity``)."""
 
     scenario: Scenario
     setup: Setup
     dispersions: tuple
     records: int
     dtype: str
+    platform: dict
     settings: dict
     fingerprint: str
 
@@ -66,8 +67,8 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
     except montecarlo.StudyError as err:
         raise ScenarioError(str(err)) from None
     scenario = scenario.with_({"montecarlo.chunk_size": chunk_size})
-    name = jnp.dtype(dtype).name
-    study_settings = identity.settings(scenario, dtype=name, **platform())
+    name, here = jnp.dtype(dtype).name, platform()
+    study_settings = identity.settings(scenario, dtype=name, **here)
     setup = scenario_lib.build(scenario, dtype) if setup is None else setup
     return StudyPlan(
         scenario,
@@ -75,6 +76,7 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
         dispersion.dispersions(scenario, setup.gains),
         config.n_steps // steps + 1,
         name,
+        here,
         study_settings,
         identity.fingerprint(study_settings),
     )
