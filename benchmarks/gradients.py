@@ -60,7 +60,7 @@ def worker(case: str, quick: bool) -> dict:
 
     jax.config.update("jax_compilation_cache_dir", None)
     from jaxquad.config import files, scenario
-    from jaxquad.config import tuning as tune_config
+    from jaxquad.config import tune_plan as tune_config
     from jaxquad.studies import tuning as tune
 
     mode, horizon, repeats, kept, paired = CASES[case]

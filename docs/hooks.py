@@ -77,8 +77,9 @@ API = {
             "laws",
             "gain_keys",
             "dispersion",
-            "compare",
-            "tuning",
+            "study_plan",
+            "compare_plan",
+            "tune_plan",
         ],
     ),
     "studies": (

@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.config import compare, laws, scenario
+from jaxquad.config import compare_plan as compare
+from jaxquad.config import laws, scenario
 from jaxquad.sim.metrics import Metrics
 from jaxquad.studies import compare as compare_study
 from jaxquad.studies import statistics

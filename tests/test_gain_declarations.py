@@ -15,7 +15,7 @@ import pytest
 
 import jaxquad
 from jaxquad.config import gain_keys, scenario, schema
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.config.keys import Key
 from jaxquad.config.montecarlo_sections import DISPERSED, MONTECARLO_KINDED
 from jaxquad.config.sections import SCENARIO_SECTIONS

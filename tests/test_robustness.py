@@ -382,7 +382,7 @@ def test_tune_into_a_checkpoint_needs_resume_or_overwrite_and_resume_needs_the_s
 
 def test_a_checkpoint_of_another_tuning_setup_is_refused_naming_the_key(tmp_path, paper_setup):
     from jaxquad.app import tune_study
-    from jaxquad.config import tuning as tune_config
+    from jaxquad.config import tune_plan as tune_config
     from jaxquad.studies import tuning as tune
 
     doc = scenario.load(overrides=[*SHORT, "tune.bounds.mu1=[1.0, 50.0]"])

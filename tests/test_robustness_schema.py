@@ -21,7 +21,7 @@ from test_robustness_fresh_process import _fresh
 
 from jaxquad.app import io
 from jaxquad.config import dispersion, gain_keys, scenario, schema
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.config.keys import SEED_MAX
 from jaxquad.config.shown import EXCERPT, shown
 from jaxquad.plant import sensors, signals

@@ -15,7 +15,7 @@ from cli_helpers import TUNING, _float64_after_each_command, tune_process, tuned
 from jaxquad.app import cli, study_dir, tune_study, tune_warnings
 from jaxquad.app.commands import tune as tune_command
 from jaxquad.config import identity, scenario
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.studies import tuning as tune
 
 ITERATIONS = 30  # TUNING's tune.iterations, each with a checkpoint

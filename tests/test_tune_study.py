@@ -12,7 +12,7 @@ import pytest
 
 from jaxquad.app import io, tune_study
 from jaxquad.config import laws, scenario
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.config.schema import TUNABLE
 from jaxquad.studies import tuning as tune
 

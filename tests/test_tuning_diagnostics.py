@@ -9,7 +9,7 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 from jaxquad.config import scenario
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.studies import tuning as tune
 from jaxquad.studies.tuning import candidates
 

@@ -14,7 +14,7 @@ from jax.flatten_util import ravel_pytree
 
 from jaxquad.app.tune_study import NpzCheckpoints
 from jaxquad.config import scenario
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.studies import tuning as tune
 from jaxquad.studies.tuning import candidates, descent, line_search

@@ -77,7 +77,7 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
 
     from jaxquad.app import io
     from jaxquad.config import scenario
-    from jaxquad.config import tuning as tune_config
+    from jaxquad.config import tune_plan as tune_config
     from jaxquad.controllers import gains as gain_paths
     from jaxquad.studies import tuning as tune
     from jaxquad.studies.tuning import candidates
@@ -361,7 +361,7 @@ def main(argv=None) -> int:
 def _check(configs: list, sets: list, parser) -> None:
     """Refuse, in one line, a study file that does not load or whose [tune] sections are not accepted."""
     from jaxquad.config import scenario
-    from jaxquad.config import tuning as tune_config
+    from jaxquad.config import tune_plan as tune_config
     from jaxquad.studies import tuning as tune
 
     for config in configs:

@@ -1,6 +1,6 @@
 """A comparison of control laws on disk: what ``jaxquad compare`` runs (``jaxquad.studies.compare``).
 
-``run(config, dtype)`` flies the rows of checked ``[compare]`` settings (``config.compare``) and
+``run(config, dtype)`` flies the rows of checked ``[compare]`` settings (``config.compare_plan``) and
 writes, in ``config["dir"]``:
 
 * ``comparison.md`` and ``comparison.json``: one row per (scenario, law, gains) (``markdown_table``);
@@ -20,9 +20,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad.app import io, plotting, study_dir
-from jaxquad.config import compare as compare_config
-from jaxquad.config import study as study_config
-from jaxquad.config.study import StudyPlan
+from jaxquad.config import compare_plan as compare_config
+from jaxquad.config import study_plan as study_config
+from jaxquad.config.study_plan import StudyPlan
 from jaxquad.studies import compare as compare_lib
 
 __all__ = ["markdown_table", "run"]
@@ -83,7 +83,7 @@ def _figures(trajectories: dict, out_dir: Path) -> None:
 def run(
     config: dict, dtype=jnp.float32, progress: Callable | None = None, samples_as: str = "compare.samples"
 ) -> compare_lib.Comparison:
-    """Fly every row of checked settings ``config`` (``config.compare.settings``) and write the files
+    """Fly every row of checked settings ``config`` (``config.compare_plan.settings``) and write the files
     of the module docstring; ``progress(i, n, row)`` is called before row i of n. Every row's study is
     resolved before anything is written: a study whose results would not fit in memory is a
     TooLargeError (``app.memory``) naming ``samples_as`` (how the user gave the sample count)."""

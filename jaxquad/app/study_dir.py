@@ -1,11 +1,11 @@
 """A Monte Carlo study of a scenario in a directory: what ``jaxquad montecarlo`` runs.
 
-``run(plan, out_dir)`` runs ``studies.montecarlo`` on a StudyPlan (``config.study.plan``: the
+``run(plan, out_dir)`` runs ``studies.montecarlo`` on a StudyPlan (``config.study_plan.plan``: the
 resolved scenario, its Setup, dispersions, settings and fingerprint) with the chunk files of
 ``out_dir`` as its chunk store, after checking that its results fit in memory (``fits``). Files in
 ``out_dir`` (process 0 writes them):
 
-* ``study.json``: the scenario's document, seed, dtype, platform (``config.study.platform``), N, C,
+* ``study.json``: the scenario's document, seed, dtype, platform (``config.study_plan.platform``), N, C,
   the study's settings and their fingerprint (``config.identity``: written first); a rerun into a
   directory of another study is refused, naming the keys that differ;
 * ``chunks/chunk_NNNNNN.npz``: each finished chunk with the fingerprint, its number and a checksum;
@@ -34,8 +34,8 @@ from jaxquad.app import io, memory
 from jaxquad.app.progress import Line
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import dispersion
-from jaxquad.config import study as study_config
-from jaxquad.config.study import StudyPlan
+from jaxquad.config import study_plan as study_config
+from jaxquad.config.study_plan import StudyPlan
 from jaxquad.config.typed import Scenario
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
@@ -283,7 +283,7 @@ def run(
     figures: bool = True,
     blocks_progress=None,
 ) -> montecarlo.Study:
-    """The Monte Carlo study of a StudyPlan (``config.study.plan``), or of a scenario's
+    """The Monte Carlo study of a StudyPlan (``config.study_plan.plan``), or of a scenario's
     ``[montecarlo]`` section in ``dtype``, kept in ``out_dir`` (module docstring; None keeps
     everything in memory).
 

@@ -1,6 +1,6 @@
 """A gain-tuning study of a scenario file: what ``jaxquad tune`` runs, and its files.
 
-``jaxquad.config.tuning.plan`` turns the Scenario's ``[tune]`` sections into a typed Plan (the
+``jaxquad.config.tune_plan.plan`` turns the Scenario's ``[tune]`` sections into a typed Plan (the
 derived scenarios, their set-ups, the Problem and the optimiser's Settings, each made once);
 ``jaxquad.studies.tuning.tune`` tunes; this module keeps the files in ``out_dir``:
 
@@ -37,8 +37,8 @@ from jaxquad.app.run_dir import PROGRESS
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import identity
 from jaxquad.config import scenario as scenario_lib
-from jaxquad.config import study as study_config
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import study_plan as study_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.config.typed import Scenario
 from jaxquad.studies import compare, statistics
 from jaxquad.studies import tuning as tune
@@ -136,7 +136,7 @@ class NpzCheckpoints:
 
 
 def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_from=None) -> tune_config.Plan:
-    """The tuning Plan of a scenario (``config.tuning.plan``); ScenarioError or TuneError, naming the
+    """The tuning Plan of a scenario (``config.tune_plan.plan``); ScenarioError or TuneError, naming the
     key, at the first ``[tune]`` setting that is not accepted, TooLargeError (``app.memory``) when the
     validation studies' results (``evaluate``) would not fit in memory, and TuneError when the
     checkpoint in the output directory ``resume_from`` (a run to resume; None: none) is not usable

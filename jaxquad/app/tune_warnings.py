@@ -9,7 +9,7 @@ import dataclasses
 import json
 
 from jaxquad.config import laws
-from jaxquad.config import tuning as tune_config
+from jaxquad.config import tune_plan as tune_config
 from jaxquad.config.typed import Scenario
 from jaxquad.studies import tuning as tune
 

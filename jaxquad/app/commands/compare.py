@@ -87,7 +87,7 @@ def compare(args) -> int:
             run_dir.check(out, option, "compare", _settings(given, args.x64), **checks)
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("compare", err)
-    from jaxquad.config import compare as compare_config
+    from jaxquad.config import compare_plan as compare_config
 
     try:
         config = compare_config.settings(given, given_as)

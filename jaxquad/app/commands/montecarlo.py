@@ -221,7 +221,7 @@ def montecarlo(args) -> int:
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("montecarlo", err)
     from jaxquad.config import scenario as scenario_lib
-    from jaxquad.config import study as study_config
+    from jaxquad.config import study_plan as study_config
 
     try:
         given_as = {f"montecarlo.{key}": _OPTIONS[key] for key in _given_settings(args)}

@@ -11,7 +11,7 @@
 * ``checkpoint``: the loop's state and the CheckpointStore protocol;
 * ``loop``: ``tune``, for every method.
 
-A problem is built in Python, or from a scenario file's ``[tune]`` sections by ``jaxquad.config.tuning``::
+A problem is built in Python, or from a scenario file's ``[tune]`` sections by ``jaxquad.config.tune_plan``::
 
     problem = tuning.Problem(controller, config, gains, bounds, reference, train=tuning.Batch(plants, x0s))
     result = tuning.tune(problem, tuning.Settings(iterations=20))

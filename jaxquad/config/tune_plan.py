@@ -23,9 +23,9 @@ import numpy as np
 
 from jaxquad.config import identity, laws
 from jaxquad.config import scenario as scenario_lib
-from jaxquad.config import study as study_config
+from jaxquad.config import study_plan as study_config
 from jaxquad.config.shown import shown
-from jaxquad.config.study import StudyPlan
+from jaxquad.config.study_plan import StudyPlan
 from jaxquad.config.typed import Scenario
 from jaxquad.controllers import gains as gain_paths
 from jaxquad.controllers import qabc_gains
