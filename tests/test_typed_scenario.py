@@ -79,7 +79,7 @@ def test_one_tune_run_validates_once_and_builds_each_distinct_setup_once(tmp_pat
     after) is built once."""
     validated, built = [], []
     validate, build = scenario_lib.validate, scenario_lib.build
-    monkeypatch.setattr(scenario_lib, "validate", lambda doc: validated.append(doc) or validate(doc))
+    monkeypatch.setattr(scenario_lib, "validate", lambda doc, *given: validated.append(doc) or validate(doc, *given))
     monkeypatch.setattr(scenario_lib, "build", lambda s, dtype: built.append((s, jnp.dtype(dtype))) or build(s, dtype))
     tiny = [
         "tune.method=random",
