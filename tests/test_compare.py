@@ -65,14 +65,12 @@ def test_the_default_comparison_flies_every_law_on_each_default_scenario():
     by that law (the law's gains pytree)."""
     config = compare.settings()
     rows = compare.row_scenarios(config)
-    assert sorted(config["controllers"]) == sorted(laws.LAWS)
-    assert len(set(config["scenarios"])) == len(config["scenarios"])
-    assert set(config["scenarios"]) <= set(scenario.builtin_names())
-    assert [(r.scenario, r.controller) for r in rows] == list(
-        itertools.product(config["scenarios"], config["controllers"])
-    )
+    assert sorted(config.controllers) == sorted(laws.LAWS)
+    assert len(set(config.scenarios)) == len(config.scenarios)
+    assert set(config.scenarios) <= set(scenario.builtin_names())
+    assert [(r.scenario, r.controller) for r in rows] == list(itertools.product(config.scenarios, config.controllers))
     assert {r.gains for r in rows} == {"default"}
-    own = {name: scenario.build(scenario.load([name]), F64) for name in config["scenarios"]}
+    own = {name: scenario.build(scenario.load([name]), F64) for name in config.scenarios}
     paper = {kind: scenario.build(scenario.load(overrides=[f"controller.kind='{kind}'"]), F64) for kind in laws.LAWS}
     for row in rows:
         assert row.run.controller.kind == row.controller

@@ -1,7 +1,7 @@
 """A comparison of control laws on disk: what ``jaxquad compare`` runs (``jaxquad.studies.compare``).
 
 ``run(config, dtype)`` flies the rows of checked ``[compare]`` settings (``config.compare_plan``) and
-writes, in ``config["dir"]``:
+writes, in ``config.dir``:
 
 * ``comparison.md`` and ``comparison.json``: one row per (scenario, law, gains) (``markdown_table``);
 * ``studies/<scenario>/<row>/``: the rows' Monte Carlo studies (``jaxquad.app.study_dir``; a rerun resumes them);
@@ -81,26 +81,27 @@ def _figures(trajectories: dict, out_dir: Path) -> None:
 
 
 def run(
-    config: dict, dtype=jnp.float32, progress: Callable | None = None, samples_as: str = "compare.samples"
+    config: compare_config.CompareSettings,
+    dtype=jnp.float32,
+    progress: Callable | None = None,
+    samples_as: str = "compare.samples",
 ) -> compare_lib.Comparison:
     """Fly every row of checked settings ``config`` (``config.compare_plan.settings``) and write the files
     of the module docstring; ``progress(i, n, row)`` is called before row i of n. Every row's study is
     resolved before anything is written: a study whose results would not fit in memory is a
     TooLargeError (``app.memory``) naming ``samples_as`` (how the user gave the sample count)."""
-    out_dir = Path(config["dir"])
-    entries = compare_config.row_scenarios(config)
+    out_dir = Path(config.dir)
+    entries = config.rows
     plans = [
         study_dir.fits(study_config.plan(e.run, dtype), (samples_as, f"integration.duration (of {e.scenario!r})"))
         for e in entries
     ]
     rows, stores = zip(*(_row(e, plan, out_dir) for e, plan in zip(entries, plans)))
-    result = compare_lib.compare(
-        rows, config["samples"], log_every=config["log_every"], stores=stores, progress=progress
-    )
+    result = compare_lib.compare(rows, config.samples, log_every=config.log_every, stores=stores, progress=progress)
     for study, plan, store in zip(result.studies, plans, stores):
         study_dir.finish(study, plan.scenario.name, store, figures=False)
     io.write_json(
-        out_dir / "comparison.json", {"dtype": jnp.dtype(dtype).name, "settings": config, "rows": result.rows}
+        out_dir / "comparison.json", {"dtype": jnp.dtype(dtype).name, "settings": config.table(), "rows": result.rows}
     )
     with io.atomic_path(out_dir / "comparison.md") as tmp:
         tmp.write_text(markdown_table(result.rows) + "\n")

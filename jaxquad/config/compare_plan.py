@@ -9,6 +9,7 @@ law gets a second, tuned row), ``log_every`` (steps between logged points of the
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 from typing import NamedTuple
 
@@ -19,7 +20,7 @@ from jaxquad.config.keys import Key, check
 from jaxquad.config.shown import shown, shown_path
 from jaxquad.config.typed import Scenario
 
-__all__ = ["DEFAULTS", "CompareError", "RowScenario", "row_scenarios", "settings"]
+__all__ = ["DEFAULTS", "CompareError", "CompareSettings", "RowScenario", "row_scenarios", "settings"]
 
 DEFAULTS = {
     "controllers": list(laws.LAWS),
@@ -36,6 +37,34 @@ _DIR = Key("str", DEFAULTS["dir"], "-", "output directory of `jaxquad compare`")
 
 class CompareError(ValueError):
     """A comparison setting that is not accepted; the message is one line naming it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareSettings:
+    """Checked comparison settings (``settings``): the laws (``controller.kind`` values), the
+    scenarios (library names or files), the Monte Carlo ``samples`` per row, the tuned ``gains``
+    files by law (``((kind, path), ...)``), the logging step of the own runs, the output ``dir`` and
+    the table's ``rows`` (``row_scenarios``: each row's Scenario, loaded once)."""
+
+    controllers: tuple
+    scenarios: tuple
+    samples: int
+    gains: tuple
+    log_every: int
+    dir: str
+    rows: tuple = dataclasses.field(default=(), compare=False, repr=False)
+
+    def table(self) -> dict:
+        """The ``[compare]`` table of these settings (lists, a ``{kind: path}`` table), as
+        ``comparison.json`` and ``run.json`` record them."""
+        return {
+            "controllers": list(self.controllers),
+            "scenarios": list(self.scenarios),
+            "samples": self.samples,
+            "gains": dict(self.gains),
+            "log_every": self.log_every,
+            "dir": self.dir,
+        }
 
 
 class RowScenario(NamedTuple):
@@ -83,7 +112,7 @@ def _check_lists(out: dict, names: dict) -> None:
         )
 
 
-def settings(given: dict | None = None, given_as: dict | None = None) -> dict:
+def settings(given: dict | None = None, given_as: dict | None = None) -> CompareSettings:
     """The comparison settings: ``DEFAULTS`` overlaid with ``given`` (a ``[compare]`` table),
     checked (CompareError or ScenarioError naming the key, before anything is compiled). A setting
     is named as in ``given_as`` (``{"scenarios": "--scenarios"}``: given by that option), else as
@@ -100,20 +129,29 @@ def settings(given: dict | None = None, given_as: dict | None = None) -> dict:
         if isinstance(out[key], bool) or not isinstance(out[key], int) or out[key] < 1:
             raise CompareError(f"{names[key]} = {shown(out[key])}: expected an integer >= 1")
     check(names["dir"], out["dir"], _DIR)
-    row_scenarios(out, names["scenarios"])  # every scenario file, gains file and override must load
-    return out
+    checked = CompareSettings(
+        tuple(out["controllers"]),
+        tuple(out["scenarios"]),
+        out["samples"],
+        tuple(out["gains"].items()),
+        out["log_every"],
+        out["dir"],
+    )
+    # every scenario file, gains file and override must load
+    return dataclasses.replace(checked, rows=tuple(row_scenarios(checked, names["scenarios"])))
 
 
-def row_scenarios(config: dict, scenarios_as: str = "compare.scenarios") -> list:
+def row_scenarios(config: CompareSettings, scenarios_as: str = "compare.scenarios") -> list:
     """The RowScenario of every table row of checked settings, in table order (scenario by scenario,
     each law with its default gains, then its tuned ones where ``gains`` names it); a scenario file
     that cannot be read is reported under ``scenarios_as``."""
     rows = []
-    for name in config["scenarios"]:
-        for kind in config["controllers"]:
-            for label in ("default", "tuned") if kind in config["gains"] else ("default",):
-                gains = config["gains"][kind] if label == "tuned" else None
-                overrides = [f"controller.kind='{kind}'", f"montecarlo.samples={config['samples']}"]
+    tuned = dict(config.gains)
+    for name in config.scenarios:
+        for kind in config.controllers:
+            for label in ("default", "tuned") if kind in tuned else ("default",):
+                gains = tuned[kind] if label == "tuned" else None
+                overrides = [f"controller.kind='{kind}'", f"montecarlo.samples={config.samples}"]
                 rows.append(
                     RowScenario(
                         name, kind, label, scenario_lib.load([name], overrides, gains=gains, option=scenarios_as)

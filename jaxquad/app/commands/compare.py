@@ -51,11 +51,11 @@ def _given(args) -> tuple:
     return given, given_as
 
 
-def _settings(config: dict, x64: bool) -> dict:
-    """The run's settings (``run_dir``) of the ``[compare]`` settings ``config``: all but the directory."""
+def _settings(table: dict, x64: bool) -> dict:
+    """The run's settings (``run_dir``) of a ``[compare]`` table: all but the directory."""
     from jaxquad.config import identity
 
-    return {**identity.flat({"compare": {k: v for k, v in config.items() if k != "dir"}}), "dtype": dtype_name(x64)}
+    return {**identity.flat({"compare": {k: v for k, v in table.items() if k != "dir"}}), "dtype": dtype_name(x64)}
 
 
 def _progress(tic: float, header: str, line):
@@ -91,7 +91,7 @@ def compare(args) -> int:
 
     try:
         config = compare_config.settings(given, given_as)
-        run_dir.prepare(config["dir"], option, "compare", _settings(config, args.x64), **checks)
+        run_dir.prepare(config.dir, option, "compare", _settings(config.table(), args.x64), **checks)
     except (compare_config.CompareError, ScenarioError, run_dir.RunDirError) as err:
         return error("compare", err)
 
@@ -105,8 +105,8 @@ def compare(args) -> int:
 
     dtype = jnp.float64 if args.x64 else jnp.float32
     header = (
-        f"jaxquad compare: {len(config['scenarios'])} scenarios x {len(config['controllers'])} controllers, "
-        f"{config['samples']} samples each, {jnp.dtype(dtype).name}, into {config['dir']}"
+        f"jaxquad compare: {len(config.scenarios)} scenarios x {len(config.controllers)} controllers, "
+        f"{config.samples} samples each, {jnp.dtype(dtype).name}, into {config.dir}"
     )
     tic = time.perf_counter()
     samples_as = given_as.get("samples", "compare.samples")
@@ -117,10 +117,10 @@ def compare(args) -> int:
         return error("compare", err)
     finally:
         line.end()
-    run_dir.finished(config["dir"])
+    run_dir.finished(config.dir)
     print(comparison.markdown_table(result.rows))
     print(
-        f"  done in {time.perf_counter() - tic:.0f} s; wrote {config['dir']}/comparison.md, comparison.json and "
+        f"  done in {time.perf_counter() - tic:.0f} s; wrote {config.dir}/comparison.md, comparison.json and "
         "the figures",
         file=sys.stderr,
     )
