@@ -16,7 +16,7 @@ import pytest
 from scipy import stats
 
 from jaxquad.app import study_dir
-from jaxquad.config import dispersion, scenario, schema
+from jaxquad.config import dispersion, scenario, schema, study_plan
 from jaxquad.sim import blocks
 from jaxquad.sim.metrics import Metrics, named_arrays
 from jaxquad.sim.rollout import Simulator
@@ -193,7 +193,7 @@ def test_a_sample_alone_gives_the_studys_metrics(study):
     simulator = Simulator(setup.controller, dataclasses.replace(setup.config, log_every=0))
     columns = result.columns
     for k in (int(np.argmax(columns["diverged"])), int(np.argmin(columns["diverged"]))):
-        one = study_dir.sample_setup(recorded, setup, k)
+        one = study_plan.sample_setup(recorded, setup, k)
         metrics = simulator.run(one.gains, one.plant, one.reference, one.x0).metrics
         for name, value in named_arrays(metrics).items():
             np.testing.assert_allclose(value, columns[name][k], rtol=0, atol=1e-10, err_msg=f"sample {k}: {name}")

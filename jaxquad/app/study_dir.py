@@ -33,11 +33,9 @@ from jaxquad import __version__
 from jaxquad.app import io, memory
 from jaxquad.app.progress import Line
 from jaxquad.app.settings_diff import differences
-from jaxquad.config import dispersion
 from jaxquad.config import study_plan as study_config
 from jaxquad.config.study_plan import StudyPlan
 from jaxquad.config.typed import Scenario
-from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
 
 __all__ = [
@@ -50,7 +48,6 @@ __all__ = [
     "open_store",
     "read_study",
     "run",
-    "sample_setup",
 ]
 
 
@@ -88,13 +85,6 @@ def read_study(study_dir) -> dict:
     if not path.is_file():
         raise StudyDirError(f"{shown}: no study.json there (not a Monte Carlo study directory)")
     return _read_record(path, shown)
-
-
-def sample_setup(scenario: Scenario, setup: Setup, index: int) -> Setup:
-    """The Setup of sample ``index`` of the study of ``scenario`` (its ``study.json``'s), whose nominal
-    Setup is ``setup``."""
-    dispersions = dispersion.dispersions(scenario, setup.gains)
-    return montecarlo.sample_setup(setup, dispersions, scenario.montecarlo.seed, index)
 
 
 def checksum(columns: dict) -> str:

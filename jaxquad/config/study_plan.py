@@ -24,7 +24,7 @@ from jaxquad.sim import xla_flags
 from jaxquad.sim.setup import Setup
 from jaxquad.studies import montecarlo
 
-__all__ = ["StudyPlan", "plan", "platform"]
+__all__ = ["StudyPlan", "plan", "platform", "sample_setup"]
 
 
 def platform() -> dict:
@@ -80,3 +80,10 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
         study_settings,
         identity.fingerprint(study_settings),
     )
+
+
+def sample_setup(scenario: Scenario, setup: Setup, index: int) -> Setup:
+    """The Setup of sample ``index`` of the study of ``scenario`` (its ``study.json``'s), whose nominal
+    Setup is ``setup``."""
+    dispersions = dispersion.dispersions(scenario, setup.gains)
+    return montecarlo.sample_setup(setup, dispersions, scenario.montecarlo.seed, index)

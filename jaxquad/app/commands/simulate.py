@@ -208,7 +208,7 @@ def simulate(args) -> int:
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("simulate", err)
     from jaxquad.app import study_dir
-    from jaxquad.config import identity
+    from jaxquad.config import identity, study_plan
     from jaxquad.config import scenario as scenario_lib
 
     try:
@@ -235,7 +235,7 @@ def simulate(args) -> int:
     try:
         setup = scenario_lib.build(scenario, dtype)
         if study is not None:
-            setup = study_dir.sample_setup(scenario, setup, args.sample)
+            setup = study_plan.sample_setup(scenario, setup, args.sample)
         setup, scenario = _recorded(setup, scenario, args.record_every)
     except scenario_lib.ScenarioError as err:
         return error("simulate", err)
