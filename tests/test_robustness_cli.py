@@ -71,7 +71,7 @@ def _study(tmp_path, samples: int = 6):
     """A directory with a study record of ``samples`` samples (``study_dir.read_study`` reads no more)."""
     folder = tmp_path / "study"
     folder.mkdir()
-    keys = ("fingerprint", "seed", "chunk_size", "platform", "config")
+    keys = ("fingerprint", "seed", "chunk_size", "platform", "config", "settings")
     record = {**dict.fromkeys(keys, 0), "samples": samples, "dtype": "float32", "jaxquad_version": __version__}
     (folder / "study.json").write_text(json.dumps(record))
     return folder

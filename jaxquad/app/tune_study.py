@@ -141,10 +141,8 @@ def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_f
     validation studies' results (``evaluate``) would not fit in memory, and TuneError when the
     checkpoint in the output directory ``resume_from`` (a run to resume; None: none) is not usable
     (``NpzCheckpoints.check``); nothing is compiled or written."""
-    plan = tune_config.plan(scenario, dtype)
-    if evaluate:
-        sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
-        study_dir.fits(plan.validation_study, sized_by)
+    sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
+    plan = tune_config.plan(scenario, dtype, (lambda study: study_dir.fits(study, sized_by)) if evaluate else None)
     if resume_from is not None:
         NpzCheckpoints(Path(resume_from) / CHECKPOINT, plan.identity).check()
     return plan

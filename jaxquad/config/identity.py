@@ -47,7 +47,8 @@ def settings(scenario: Scenario | dict, **context) -> dict:
     document = scenario if isinstance(scenario, dict) else scenario.document()
     located = lambda key: any(key == where or key.startswith(where + ".") for where in LOCATIONS)
     kept = {key: value for key, value in flat(document).items() if not located(key)}
-    return json.loads(json.dumps({**kept, **flat(context)}))
+    # A TOML date or time (which no key accepts: validation refuses it next) shows as its text.
+    return json.loads(json.dumps({**kept, **flat(context)}, default=str))
 
 
 def fingerprint(settings: dict) -> str:

@@ -15,6 +15,7 @@ with step ``tune.train.dt``; validation flies the scenario's own law and step ov
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -221,14 +222,18 @@ def check(scenario: Scenario) -> tuple:
     return training_scenario(scenario), validation_scenario(scenario)
 
 
-def plan(scenario: Scenario, dtype) -> Plan:
+def plan(scenario: Scenario, dtype, check_study: Callable[[StudyPlan], object] | None = None) -> Plan:
     """The Plan of a scenario's ``[tune]`` sections (module docstring), every error raised before
-    anything is compiled: ``check``, then the bounds against the training set-up's gains."""
+    anything is compiled: ``check``, the validation study (``check_study``, called with its StudyPlan
+    before any sample is drawn: whether its results fit in memory, say), then the bounds against the
+    training set-up's gains."""
     training, validation = check(scenario)
     settings, objective = optimizer_settings(scenario), objective_of(scenario)
     setup = identity.settings(scenario, dtype=jnp.dtype(dtype).name, xla_flags=xla_flags.options())
     train = scenario_lib.build(training, dtype)
     study = study_config.plan(validation, dtype)  # builds the flown set-up
+    if check_study is not None:
+        check_study(study)
     flown = study.setup
     bounds = bounds_of(scenario, train.gains)
     tune.check_bounds(train.gains, bounds)
