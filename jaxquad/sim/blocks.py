@@ -62,15 +62,10 @@ def in_blocks(batched: Callable, batch, block: int, devices: int = 1, report: Ca
             a sharding); it changes no value.
 
     Returns:
-        ``batched``'s pytree with leaves of leading axis N, in sample order. A single block on one
-        device without ``report`` is ``batched(batch)`` itself, with no ``lax.map`` around it: the
-        same program, whose forward-mode derivative a ``lax.map`` of one block would change in the
-        last bit.
+        ``batched``'s pytree with leaves of leading axis N, in sample order.
     """
     size = jax.tree.leaves(batch)[0].shape[0]
     n_blocks = size // (devices * block)
-    if n_blocks == 1 and devices == 1 and report is None:
-        return batched(batch)
     split = lambda a: a.reshape((devices, n_blocks, block) + a.shape[1:])
 
     if report is None:
@@ -101,7 +96,12 @@ def leaf_axes(in_axes, args) -> list:
 
 
 def batched(
-    fun: Callable, in_axes, devices: int = 1, block: int | None = None, report: Callable[[int], None] | None = None
+    fun: Callable,
+    in_axes,
+    devices: int = 1,
+    block: int | None = None,
+    report: Callable[[int], None] | None = None,
+    one_vmap: bool = False,
 ) -> Callable:
     """``fun`` over a batch of samples in blocks of lanes (module docstring): ``batched(fun, in_axes)(*args)``
     computes what ``jax.vmap(fun, in_axes)(*args)`` computes, sample by sample, as ``in_blocks``.
@@ -115,6 +115,8 @@ def batched(
         block: lanes of a block; default ``block_lanes`` of N / ``devices`` with the itemsize of the
             widest float among the arguments.
         report: ``in_blocks``'s host function, called once per block index.
+        one_vmap: the whole batch as one ``vmap``, without the block map (the tuning loss: a
+            ``lax.map`` of one block changes its forward-mode derivative in the last bit).
 
     Returns:
         ``batched(*args)``: ``fun``'s pytree with a leading axis of N on every leaf, in sample order.
@@ -132,6 +134,8 @@ def batched(
             parts, shares = iter(part), iter(shared)
             return fun(*jax.tree.unflatten(tree, [next(parts) if axis == 0 else next(shares) for axis in axes]))
 
+        if one_vmap:
+            return jax.vmap(one)(mapped)
         lanes = block
         if lanes is None:
             floats = [jnp.dtype(leaf.dtype).itemsize for leaf in leaves if jnp.issubdtype(leaf.dtype, jnp.floating)]

@@ -129,7 +129,7 @@ def make_loss(controller, config, bounds, objective: Objective, reference, gains
             gains = jax.tree.map(lambda g: jnp.broadcast_to(g, (n_samples, *jnp.shape(g))), gains)
         run = lambda g, plant, x0: rollout(controller, config, g, plant, reference, x0).metrics
         in_axes = (0 if gains_per_sample else None, 0, 0)
-        metrics = blocks.batched(run, in_axes, block=n_samples)(gains, plants, x0s)
+        metrics = blocks.batched(run, in_axes, one_vmap=True)(gains, plants, x0s)
         return aggregate(sample_costs(metrics, objective), objective), metrics
 
     return loss
