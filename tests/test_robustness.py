@@ -488,8 +488,8 @@ def test_results_that_would_not_fit_in_memory_are_refused_before_compiling(tmp_p
     _refused(
         capsys,
         "the error series of the study (10000000 samples x 2001 records) would take about 320 GB, more than half of "
-        "this machine's 16 GB of memory; use fewer montecarlo.samples, a larger montecarlo.record_every (now 0.5) or "
-        "a shorter integration.duration",
+        "this machine's 16 GB of memory; use fewer --samples, a larger montecarlo.record_every (now 0.5) or "
+        "a shorter integration.duration",  # the sample count as the user gave it
         "montecarlo",
         "--samples",
         "10000000",
