@@ -148,7 +148,7 @@ def test_the_library_refuses_a_tampered_checkpoint_too(diverging, tmp_path):
     tic = time.perf_counter()
     with pytest.raises(tune.TuneError, match=r"checkpoint.npz: the checkpoint is corrupt"):
         plan = tune_study.check(doc, jnp.float64, evaluate=False)
-        tune_study.run(plan, folder, jnp.float64, resume=True, evaluate=False)
+        tune_study.run(plan, folder, resume=True, evaluate=False)
     assert time.perf_counter() - tic < BEFORE_COMPILING_SECONDS
     assert _contents(folder) == before
 

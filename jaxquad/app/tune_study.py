@@ -149,15 +149,10 @@ def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_f
 
 
 def run(
-    plan: tune_config.Plan,
-    out_dir,
-    dtype=jnp.float32,
-    resume: bool = False,
-    progress: Callable | None = None,
-    evaluate: bool = True,
+    plan: tune_config.Plan, out_dir, resume: bool = False, progress: Callable | None = None, evaluate: bool = True
 ) -> dict:
-    """Tune the gains of a scenario by its Plan (``check``; module docstring) and return the report
-    (``report.json``).
+    """Tune the gains of a scenario by its Plan (``check``; module docstring), in the Plan's dtype, and
+    return the report (``report.json``).
 
     Raises TuneError naming the checkpoint file (``resume``) before anything is compiled. Prints on
     stderr, and reports, each setting given that has no effect (``tune_warnings.unread``).
@@ -192,7 +187,7 @@ def run(
     if diagnosis is not None:
         report["diagnostics"] = diagnosis
     if evaluate:
-        report.update(_evaluate(plan, tables, dtype, out_dir, result.history))
+        report.update(_evaluate(plan, tables, out_dir, result.history))
     io.write_json(out_dir / "report.json", report)
     return report
 
@@ -224,9 +219,9 @@ def _scenario_trajectory(scenario: Scenario, dtype) -> dict:
     return compare.own_run(setup, setup.config.log_every)[0]
 
 
-def _evaluate(plan: tune_config.Plan, tables: dict, dtype, out_dir: Path, history: list) -> dict:
+def _evaluate(plan: tune_config.Plan, tables: dict, out_dir: Path, history: list) -> dict:
     """Monte Carlo studies of the validation samples (module docstring) and the figures."""
-    scenario = plan.scenario
+    scenario, dtype = plan.scenario, plan.dtype
     flown, smooth = tune_config.switching_laws(scenario)
     tuned = [("tuned_flown", tune_config.with_gains(plan.validation, tables))]
     if smooth:

@@ -2,7 +2,7 @@
 
 ``plan`` resolves the study of a Scenario's ``[montecarlo]`` section once: the effective chunk
 size (``studies.montecarlo.chunk_size_for``), the records of each sample's error series
-(``record_steps``), the Setup (``build``; or the caller's, already built), the dispersions
+(``record_steps``), the Setup (``build``), the dispersions
 (``dispersion``) and the study's settings and fingerprint (``identity``: the scenario, the dtype and
 the platform, which change its bits). A study argument not accepted is a ScenarioError naming its
 key; nothing is compiled.
@@ -45,7 +45,11 @@ class StudyPlan(NamedTuple):
     dtype: str
     platform: dict
     settings: dict
-    fingerprint: str
+
+    @property
+    def fingerprint(self) -> str:
+        """The study's fingerprint (``identity.fingerprint`` of its settings)."""
+        return identity.fingerprint(self.settings)
 
     @property
     def series_bytes(self) -> int:
@@ -54,9 +58,8 @@ class StudyPlan(NamedTuple):
         return samples * self.records * len(montecarlo.SERIES) * jnp.dtype(self.dtype).itemsize
 
 
-def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
-    """The StudyPlan of ``scenario`` in ``dtype`` (module docstring); ``setup``: its Setup where the
-    caller has built it already."""
+def plan(scenario: Scenario, dtype) -> StudyPlan:
+    """The StudyPlan of ``scenario`` in ``dtype`` (module docstring)."""
     settings, config = scenario.montecarlo, sim_config(scenario)
     named = lambda key: scenario.named(f"montecarlo.{key}")
     try:
@@ -69,7 +72,7 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
     scenario = scenario.with_({"montecarlo.chunk_size": chunk_size})
     name, here = jnp.dtype(dtype).name, platform()
     study_settings = identity.settings(scenario, dtype=name, **here)
-    setup = scenario_lib.build(scenario, dtype) if setup is None else setup
+    setup = scenario_lib.build(scenario, dtype)
     return StudyPlan(
         scenario,
         setup,
@@ -78,7 +81,6 @@ def plan(scenario: Scenario, dtype, setup: Setup | None = None) -> StudyPlan:
         name,
         here,
         study_settings,
-        identity.fingerprint(study_settings),
     )
 
 

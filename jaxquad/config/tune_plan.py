@@ -41,6 +41,7 @@ __all__ = [
     "check",
     "draw_batch",
     "gains_tables",
+    "given_bounds",
     "objective_of",
     "optimizer_settings",
     "plan",
@@ -97,9 +98,7 @@ def bounds_of(scenario: Scenario, gains) -> tuple:
 
 def with_gains(scenario: Scenario, tables: dict) -> Scenario:
     """``scenario`` with the gains ``tables`` (``gains_tables``) laid over its own."""
-    return scenario.with_(
-        {f"{section}.{key}": value for section, keys in tables.items() for key, value in keys.items()}
-    )
+    return scenario.with_(identity.flat(tables))
 
 
 def _horizon_changes(scenario: Scenario, duration: float, dt: float | None = None) -> dict:
@@ -176,9 +175,9 @@ def gains_tables(gains, scenario: Scenario) -> dict:
 
 class Plan(NamedTuple):
     """What a tuning run of a scenario needs, each part made once: the scenario, its optimiser
-    ``settings``, the ``training`` and ``validation`` scenarios (the flown law), the set-ups built from
-    them (``train``, ``flown``, in the run's dtype), the ``problem`` they make and the validation
-    study of the default gains (``validation_study``, of the ``flown`` set-up); ``identity``: the
+    ``settings``, the ``training`` and ``validation`` scenarios (the flown law), the ``problem`` of
+    their set-ups in the run's ``dtype`` (a name), the validation study of the default gains
+    (``validation_study``: the flown set-up is its ``setup``); ``identity``: the
     whole set-up (``config.identity.settings``: scenario, bounds, optimiser, objective, samples, the
     dtype and the XLA options this process runs with, which change the last bits), as ``run.json``
     and a checkpoint record it."""
@@ -187,8 +186,7 @@ class Plan(NamedTuple):
     settings: tune.Settings
     training: Scenario
     validation: Scenario
-    train: Setup
-    flown: Setup
+    dtype: str
     problem: tune.Problem
     validation_study: StudyPlan
     identity: dict
@@ -229,7 +227,8 @@ def plan(scenario: Scenario, dtype, check_study: Callable[[StudyPlan], object] |
     training set-up's gains."""
     training, validation = check(scenario)
     settings, objective = optimizer_settings(scenario), objective_of(scenario)
-    setup = identity.settings(scenario, dtype=jnp.dtype(dtype).name, xla_flags=xla_flags.options())
+    name = jnp.dtype(dtype).name
+    setup = identity.settings(scenario, dtype=name, xla_flags=xla_flags.options())
     train = scenario_lib.build(training, dtype)
     study = study_config.plan(validation, dtype)  # builds the flown set-up
     if check_study is not None:
@@ -252,4 +251,4 @@ def plan(scenario: Scenario, dtype, check_study: Callable[[StudyPlan], object] |
         validation_config=flown.config,
         width=None if width is None else gain_paths.parse(train.gains, width),
     )
-    return Plan(scenario, settings, training, validation, train, flown, problem, study, setup)
+    return Plan(scenario, settings, training, validation, name, problem, study, setup)

@@ -24,6 +24,7 @@ import dataclasses
 import keyword
 from typing import TYPE_CHECKING, Any, ClassVar
 
+from jaxquad.config import identity
 from jaxquad.config.keys import Key, ScenarioError, check
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, SECTIONS
 
@@ -49,7 +50,7 @@ def _thawed(value):
 
 @dataclasses.dataclass(frozen=True)
 class Section:
-    """One table of a scenario: its keys as fields (``keys``), its nested tables as fields holding
+    """One table of a scenario: its keys as fields (``schema``), its nested tables as fields holding
     Sections. ``PATH`` is its dotted path ("" for the scenario), ``KIND`` the kind of a kinded table
     (None otherwise)."""
 
@@ -193,20 +194,12 @@ def _build(node: dict, path: str) -> Section:
     return cls(**values)
 
 
-def _dotted(node: dict, path: str = "") -> frozenset:
-    """The dotted keys (not tables) that a document gives."""
-    out: set = set()
-    for name, value in node.items():
-        full = f"{path}.{name}" if path else name
-        out |= _dotted(value, full) if isinstance(value, dict) else {full}
-    return frozenset(out)
-
-
 def from_document(doc: dict, given_as: dict | None = None) -> Scenario:
     """The Scenario of a validated document (``validate.validate``), remembering the keys it gives
     and, in ``given_as``, the keys that a command-line option gave (``{"montecarlo.samples": "--samples"}``)."""
     scenario = _build(doc, "")
-    return dataclasses.replace(scenario, given=_dotted(doc), given_as=dict(given_as or {}))  # type: ignore[call-arg]
+    given = frozenset(identity.flat(doc))  # the dotted keys it gives
+    return dataclasses.replace(scenario, given=given, given_as=dict(given_as or {}))  # type: ignore[call-arg]
 
 
 if TYPE_CHECKING:

@@ -52,10 +52,10 @@ def _given(args) -> tuple:
 
 
 def _settings(table: dict, x64: bool) -> dict:
-    """The run's settings (``run_dir``) of a ``[compare]`` table: all but the directory."""
+    """The run's settings (``run_dir``) of a ``[compare]`` table (``identity.settings``: all but the directory)."""
     from jaxquad.config import identity
 
-    return {**identity.flat({"compare": {k: v for k, v in table.items() if k != "dir"}}), "dtype": dtype_name(x64)}
+    return identity.settings({"compare": table}, dtype=dtype_name(x64))
 
 
 def _progress(tic: float, header: str, line):

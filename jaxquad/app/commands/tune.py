@@ -149,12 +149,7 @@ def tune(args) -> int:
     line = Line()
     try:
         report = tune_study.run(
-            plan,
-            out_dir,
-            dtype,
-            resume=args.resume,
-            progress=_tune_printer(iterations, line),
-            evaluate=not args.no_evaluate,
+            plan, out_dir, resume=args.resume, progress=_tune_printer(iterations, line), evaluate=not args.no_evaluate
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
