@@ -60,16 +60,15 @@ def unread(scenario: Scenario) -> list:
         ", ".join(m for m in tune.METHODS if name in tune.READS[m])
         + (", and the gradient methods with tune.starts > 1" if name in tune.SPREAD else "")
     )
-    shown = lambda value: json.dumps(list(value) if isinstance(value, tuple) else value)
     lines = [
-        f"tune.{name} = {shown(value)} has no effect with tune.method = {json.dumps(settings.method)} "
+        f"tune.{name} = {json.dumps(value)} has no effect with tune.method = {json.dumps(settings.method)} "
         f"(read by {readers(name)})"
         for name in tune.unread(settings)
         if f"tune.{name}" in given and (value := scenario.tune.value(name)) != default[name] and name not in diagnosed
     ]
     kind = scenario.controller.kind
     lines += [
-        f"tune.bounds.{name} = {shown(value)} has no effect with controller.kind = {json.dumps(kind)} "
+        f"tune.bounds.{name} = {json.dumps(value)} has no effect with controller.kind = {json.dumps(kind)} "
         "(a gain of another law)"
         for name, value in tune_config.given_bounds(scenario).items()
         if name not in laws.tunable(kind)

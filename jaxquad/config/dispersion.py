@@ -19,22 +19,17 @@ from jaxquad.studies import sampling
 __all__ = ["dispersions"]
 
 
-def _listed(value):
-    """A list key's value (a tuple in the Scenario) as the list the file gives, or None."""
-    return list(value) if isinstance(value, tuple) else value
-
-
 def _distribution(spec: Section, base):
     """The Uniform, Normal or Choice of one ``[montecarlo...]`` section, or None for ``fixed``."""
     if spec.kind == "uniform":
-        return sampling.Uniform(_listed(spec.low), _listed(spec.high))
+        return sampling.Uniform(spec.low, spec.high)
     if spec.kind == "normal":
         low = -math.inf if base.low is None else base.low
         high = math.inf if base.high is None else base.high
         low, high = (low if spec.low is None else spec.low), (high if spec.high is None else spec.high)
-        return sampling.Normal(_listed(spec.mean), _listed(spec.std), _listed(low), _listed(high))
+        return sampling.Normal(spec.mean, spec.std, low, high)
     if spec.kind == "choice":
-        return sampling.Choice(_listed(spec.values), _listed(spec.weights))
+        return sampling.Choice(spec.values, spec.weights)
     return None
 
 

@@ -80,10 +80,9 @@ def _tuned_bounds(scenario: Scenario) -> dict:
     kind = scenario.controller.kind
     given = {name: value for name, value in given_bounds(scenario).items() if name in laws.tunable(kind)}
     if not given:
-        written = {name: list(value) for name, value in given_bounds(scenario).items()}
         raise tune.TuneError(
-            f"tune.bounds = {shown(written)}: expected at least one tuned gain of controller.kind = {shown(kind)}; "
-            f"accepted: {', '.join(laws.tunable(kind))}"
+            f"tune.bounds = {shown(given_bounds(scenario))}: expected at least one tuned gain of controller.kind = "
+            f"{shown(kind)}; accepted: {', '.join(laws.tunable(kind))}"
         )
     return given
 
@@ -214,7 +213,7 @@ def check(scenario: Scenario) -> tuple:
     mass = qabc_gains.POSITION.gamma_m.key
     if mass in given and scenario.controller.position.value(mass) == 0.0:
         raise tune.TuneError(
-            f"tune.bounds.{mass} = {shown(list(given[mass]))}: controller.position.{mass} = 0 builds the loop "
+            f"tune.bounds.{mass} = {shown(given[mass])}: controller.position.{mass} = 0 builds the loop "
             f"without mass adaptation; expected a starting controller.position.{mass} > 0 to tune it from"
         )
     return training_scenario(scenario), validation_scenario(scenario)

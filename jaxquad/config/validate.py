@@ -181,16 +181,11 @@ def _check_attitude(scenario: Scenario) -> None:
     init = scenario.initial
     q = init.quaternion
     if q is not None and math.hypot(*q) < 1e-12:
-        raise ScenarioError(f"initial.quaternion = {shown(list(q))}: expected a quaternion of non-zero norm")
+        raise ScenarioError(f"initial.quaternion = {shown(q)}: expected a quaternion of non-zero norm")
     axis = init.attitude_axis
     components = [axis] * 3 if isinstance(axis, (int, float)) else axis
     if q is None and math.hypot(*components) < 1e-12:
-        raise ScenarioError(f"initial.attitude_axis = {shown(_listed(axis))}: expected a non-zero axis")
-
-
-def _listed(value):
-    """A field value as the file wrote it (a tuple as a list), for a message."""
-    return list(value) if isinstance(value, tuple) else value
+        raise ScenarioError(f"initial.attitude_axis = {shown(axis)}: expected a non-zero axis")
 
 
 def _check_dispersed_gains(doc: dict) -> None:
