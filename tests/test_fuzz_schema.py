@@ -469,8 +469,8 @@ def test_a_scenario_file_and_sets_are_valid_or_refused_in_one_line(tmp_path_fact
     args = cli.build_parser().parse_args(argv)
     given = _given_paths(fragment) | _set_paths(sets)
     try:
-        simulate._check_output(args)
-        loaded, _, _ = simulate._scenario_and_precision(args)
+        merged = simulate._check_output(args)
+        loaded, _, _ = simulate._scenario_and_precision(args, merged)
     except (scenario.ScenarioError, run_dir.RunDirError) as err:
         _check_refusal(err, given, ("--set ", f"{option} = ", f"{option} "))
         return

@@ -11,6 +11,7 @@ from cli_helpers import SETS
 from jaxquad.app import cli
 from jaxquad.config import identity, schema, typed
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config import validate as validation
 from jaxquad.config.files import merged
 
 
@@ -79,7 +80,9 @@ def test_one_tune_run_validates_once_and_builds_each_distinct_setup_once(tmp_pat
     after) is built once."""
     validated, built = [], []
     validate, build = scenario_lib.validate, scenario_lib.build
-    monkeypatch.setattr(scenario_lib, "validate", lambda doc, *given: validated.append(doc) or validate(doc, *given))
+    counted = lambda doc, *given: validated.append(doc) or validate(doc, *given)
+    for module in (scenario_lib, validation):  # the face and the module that defines it
+        monkeypatch.setattr(module, "validate", counted)
     monkeypatch.setattr(scenario_lib, "build", lambda s, dtype: built.append((s, jnp.dtype(dtype))) or build(s, dtype))
     tiny = [
         "tune.method=random",

@@ -222,10 +222,11 @@ def montecarlo(args) -> int:
         return error("montecarlo", err)
     from jaxquad.config import scenario as scenario_lib
     from jaxquad.config import study_plan as study_config
+    from jaxquad.config import validate as validation
 
     try:
         given_as = {f"montecarlo.{key}": _OPTIONS[key] for key in _given_settings(args)}
-        scenario = scenario_lib.load(args.config, overrides, given_as=given_as)
+        scenario = validation.validate(given, given_as)  # the files read once
         out_dir = Path(args.out or scenario.montecarlo.dir)
         from jaxquad.app import study_dir
 

@@ -75,15 +75,18 @@ def _metrics_table(metrics: dict, units: dict) -> str:
     return "\n".join(f"  {k.ljust(width)}  {v.ljust(value_width)}  {units[k]}" for k, v in values.items())
 
 
-def _scenario_and_precision(args):
-    """(scenario, x64, study) of ``jaxquad simulate``: from --config/--set, or from --study/--sample."""
+def _scenario_and_precision(args, given: dict | None):
+    """(scenario, x64, study) of ``jaxquad simulate``: from --config/--set (merged into ``given``), or
+    from --study/--sample."""
     from jaxquad.app import study_dir
     from jaxquad.config import scenario as scenario_lib
+    from jaxquad.config import validate as validation
 
     if args.study is None:
         if args.sample is not None:
             raise scenario_lib.ScenarioError(f"--sample = {args.sample}: expected --study DIR with it")
-        return scenario_lib.load(args.config, args.set, args.gains), bool(args.x64), None
+        assert given is not None  # _check_output merged the files
+        return validation.validate(given), bool(args.x64), None
     if args.config is not None or args.set or args.gains is not None:
         raise scenario_lib.ScenarioError(
             "--study: expected no --config, --gains or --set with it (the study fixes the scenario)"
@@ -183,11 +186,13 @@ def _write(result, output, out_dir: Path, name: str, summary: dict) -> list:
     return written
 
 
-def _check_output(args) -> None:
-    """The output directory's checks that need neither JAX nor a validated scenario (``run_dir.check``)."""
+def _check_output(args) -> dict | None:
+    """The output directory's checks that need neither JAX nor a validated scenario (``run_dir.check``);
+    the merged files of ``--config``, ``--gains`` and ``--set`` (None with ``--study``)."""
     from jaxquad.app import run_dir
     from jaxquad.config import files, identity
 
+    doc = None
     if args.study is not None:
         out, settings = (args.out or args.study / f"sample_{args.sample}"), None
     else:
@@ -196,6 +201,7 @@ def _check_output(args) -> None:
         settings = identity.settings(doc, dtype=dtype_name(args.x64))
     if out is not None and (args.study is None or args.sample is not None):
         run_dir.check(out, "--out", "simulate", settings, overwrite=args.overwrite)
+    return doc
 
 
 def simulate(args) -> int:
@@ -204,7 +210,7 @@ def simulate(args) -> int:
     from jaxquad.config.keys import ScenarioError
 
     try:
-        _check_output(args)
+        given = _check_output(args)
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("simulate", err)
     from jaxquad.app import study_dir
@@ -212,7 +218,7 @@ def simulate(args) -> int:
     from jaxquad.config import scenario as scenario_lib
 
     try:
-        scenario, x64, study = _scenario_and_precision(args)
+        scenario, x64, study = _scenario_and_precision(args, given)
         default_dir = args.study / f"sample_{args.sample}" if study else scenario.output.dir
         out_dir = Path(args.out or default_dir)
         settings = identity.settings(scenario, dtype=dtype_name(x64))

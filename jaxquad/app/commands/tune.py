@@ -114,8 +114,9 @@ def tune(args) -> int:
         if (out := args.out or files.output_dir(given, "tune")) is not None:
             run_dir.check(out, "--out", "tune", identity.settings(given, dtype=dtype_name(args.x64)), **checks)
         from jaxquad.config import scenario as scenario_lib
+        from jaxquad.config import validate as validation
 
-        scenario = scenario_lib.load(args.config, args.set)
+        scenario = validation.validate(given)  # the files read once
     except (ScenarioError, run_dir.RunDirError) as err:
         return error("tune", err)
 
