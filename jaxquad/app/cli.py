@@ -25,7 +25,9 @@ and the figures.
 Every command checks its output directory before compiling and never mixes two runs there
 (``jaxquad.app.run_dir``); ``--overwrite`` replaces the earlier run. A ``--config`` FILE may also name
 a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
-Each command is a module of ``jaxquad.app.commands``.
+Each command is a module of ``jaxquad.app.commands``. Every command keeps its compiled programs in a
+persistent compilation cache (``jaxquad.app.compile_cache``: ``~/.cache/jaxquad/jax`` by default,
+``JAXQUAD_COMPILATION_CACHE=off`` turns it off), so that its second run does not compile them again.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import argparse
 import contextlib
 import sys
 
-from jaxquad.app import failures
+from jaxquad.app import compile_cache, failures
 from jaxquad.app.commands import compare, montecarlo, simulate, tune
 from jaxquad.sim import xla_flags
 
@@ -66,8 +68,9 @@ def main(argv=None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)  # the command as typed, for "resume with: ..."
     if argv is None:  # run as a program: Ctrl-C stops it at once, even inside a compiled computation
         failures.stop_at_once_on_interrupt(args.command)
-    # Before the first computation: XLA reads its flags once. main() called in a process whose JAX
-    # runs already keeps that process's flags.
+    # Before the first computation: XLA reads its flags once, JAX its cache settings on import. main()
+    # called in a process whose JAX runs already keeps that process's flags and cache.
+    compile_cache.configure()
     with contextlib.suppress(xla_flags.BackendStartedError):
         xla_flags.configure()
     try:

@@ -22,10 +22,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxquad import trajectories
 from jaxquad.math import quaternion as quat
@@ -37,7 +38,7 @@ from jaxquad.sim import metrics as metrics_lib
 from jaxquad.sim.closed_loop import ClosedLoop, LoopState, Plant, control_step, initial_state
 from jaxquad.sim.config import SimConfig
 
-__all__ = ["EPOCH_SECONDS", "STORED_CARRIES_BYTES", "Result", "Trajectory", "clock", "rollout"]
+__all__ = ["EPOCH_SECONDS", "STORED_CARRIES_BYTES", "Chunked", "Result", "Trajectory", "chunked", "clock", "rollout"]
 
 EPOCH_SECONDS = 1.0  # below float64, the fields' clock restarts at every multiple of this (module docstring)
 # per sample, what reverse mode may keep of the carries of all steps (``_scan``): the paper study's
@@ -221,6 +222,22 @@ def _carry_bytes(carry) -> int:
     return sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(carry))
 
 
+def _chunking(config: SimConfig) -> tuple[int, int]:
+    """``(chunks, records per chunk)`` of a run: up to 100 equal chunks of its records."""
+    n_records = config.n_steps // max(config.log_every, 1)
+    n_chunks = _divisor_at_most(n_records, 100)
+    return n_chunks, n_records // n_chunks
+
+
+def _chunker(step, config: SimConfig, carry, progress) -> Callable:
+    """``chunk(carry, index) -> (carry, rows (records per chunk, leaves) or None)``: one chunk of the run,
+    checkpointed where reverse mode may not keep every step's carry (``_scan``)."""
+    chunk: Callable = functools.partial(_chunk, step, config, _chunking(config)[1], progress)
+    if config.n_steps * _carry_bytes(carry) > STORED_CARRIES_BYTES:
+        chunk = jax.checkpoint(chunk)
+    return chunk
+
+
 def _scan(step, config: SimConfig, carry, progress):
     """The whole run: ``(final carry, rows (R, leaves) or None)``.
 
@@ -232,13 +249,9 @@ def _scan(step, config: SimConfig, carry, progress):
     while they take at most ``STORED_CARRIES_BYTES`` per sample; beyond that it keeps one carry per
     chunk and recomputes each chunk's steps first, which costs one more forward pass.
     """
-    n_records = config.n_steps // max(config.log_every, 1)
-    n_chunks = _divisor_at_most(n_records, 100)
-    chunk: Callable = functools.partial(_chunk, step, config, n_records // n_chunks, progress)
-    if config.n_steps * _carry_bytes(carry) > STORED_CARRIES_BYTES:
-        chunk = jax.checkpoint(chunk)
-    carry, rows = jax.lax.scan(chunk, carry, jnp.arange(n_chunks))
-    return carry, None if rows is None else rows.reshape((n_records, -1))
+    n_chunks, _ = _chunking(config)
+    carry, rows = jax.lax.scan(_chunker(step, config, carry, progress), carry, jnp.arange(n_chunks))
+    return carry, None if rows is None else rows.reshape((-1, rows.shape[-1]))
 
 
 def _trajectory(rows, structure) -> Trajectory:
@@ -274,19 +287,114 @@ def rollout(
     Returns:
         Result(trajectory, metrics): ``metrics`` a ``metrics.Metrics``, or ``metrics.scores_type(metric)``.
     """
-    dtype = x0.pos.x.dtype
     loop = ClosedLoop(controller, config, gains, plant, ref)
+    carry0 = _initial(loop, metric, x0)
+    carry, rows = _scan(_stepper(loop, metric, carry0.y), config, carry0, progress)
+    return _result(loop, metric, carry0.y, carry, rows)
+
+
+def _initial(loop: ClosedLoop, metric: metrics_lib.Metric, x0: PlantState) -> _Carry:
+    """The carry at t = 0: the loop's initial state (``closed_loop.initial_state``), no metrics yet."""
+    dtype = x0.pos.x.dtype
     y0 = initial_state(loop, x0)
-    carry0 = _Carry(y0, metrics_lib.init(metric, dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
-    # reverse mode stores only the carry per step and recomputes the rest
-    step = jax.checkpoint(functools.partial(_step_row, loop, metric, y0))
-    carry, rows = _scan(step, config, carry0, progress)
+    return _Carry(y0, metrics_lib.init(metric, dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
+
+
+def _stepper(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState) -> Callable:
+    """``step(carry, k) -> (carry, row)`` of the scan; reverse mode stores only the carry per step and
+    recomputes the rest."""
+    return jax.checkpoint(functools.partial(_step_row, loop, metric, y0))
+
+
+def _result(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, rows) -> Result:
+    """The Result of the final ``carry`` and the ``rows`` (R, leaves) of the records (None: none)."""
     trajectory = None
     if rows is not None:  # the record's tree structure, from an abstract evaluation of one step
-        structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, metric, y0, carry0, jnp.int32(0))[1]))
+        structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, metric, y0, carry, jnp.int32(0))[1]))
         trajectory = _trajectory(rows, structure)
-    final_estimates = _estimates(carry.y.controller, dtype)
+    final_estimates = _estimates(carry.y.controller, y0.plant.pos.x.dtype)
     metrics = metrics_lib.finalize(
-        metric, carry.acc, config.window, final_estimates, carry.diverged, carry.diverge_time
+        metric, carry.acc, loop.config.window, final_estimates, carry.diverged, carry.diverge_time
     )
     return Result(trajectory=trajectory, metrics=metrics)
+
+
+def _start_program(controller, config: SimConfig, metric, gains, plant: Plant, ref, x0: PlantState) -> _Carry:
+    return _initial(ClosedLoop(controller, config, gains, plant, ref), metric, x0)
+
+
+def _advance_program(controller, config: SimConfig, metric, gains, plant: Plant, ref, y0: LoopState, carry, index):
+    loop = ClosedLoop(controller, config, gains, plant, ref)
+    return _chunker(_stepper(loop, metric, y0), config, carry, None)(carry, index)
+
+
+def _finish_program(controller, config: SimConfig, metric, gains, plant: Plant, ref, y0: LoopState, carry, rows):
+    loop = ClosedLoop(controller, config, gains, plant, ref)
+    return _result(loop, metric, y0, carry, None if rows is None else jnp.concatenate(rows))
+
+
+class Chunked(NamedTuple):
+    """``rollout`` as three programs that Python calls in turn, advancing the scan chunk by chunk:
+    ``start(gains, plant, ref, x0) -> carry``, ``advance(gains, plant, ref, y0, carry, index) -> (carry,
+    rows (records per chunk, leaves) or None)`` once per chunk, and ``finish(gains, plant, ref, y0, carry,
+    rows of every chunk) -> Result``; each a ``jax.stages.Lowered`` (``chunked``) or, after ``compile``,
+    a ``jax.stages.Compiled``.
+
+    Calling it reports progress from Python between two chunks, so that no program holds a host
+    callback: JAX keeps no program with a host callback in its persistent compilation cache, while
+    these three are kept and a second process loads them instead of compiling. The chunks and the
+    steps are those of ``rollout`` (its progress reports the same step indices); the program boundaries
+    let XLA compile the arithmetic differently, so the result equals ``rollout``'s to round-off.
+    """
+
+    start: Any
+    advance: Any
+    finish: Any
+    chunks: int
+    steps_per_chunk: int
+
+    def compile(self) -> Chunked:
+        """The three programs compiled (or loaded from the persistent compilation cache)."""
+        return self._replace(start=self.start.compile(), advance=self.advance.compile(), finish=self.finish.compile())
+
+    def __call__(self, gains, plant: Plant, ref, x0: PlantState, progress: Callable | None = None) -> Result:
+        """The rollout's Result; ``progress(step_index)`` is called once the chunk before is done, before
+        each chunk starts, with the chunk's first step index (as ``rollout`` reports it)."""
+        carry = self.start(gains, plant, ref, x0)
+        y0, rows = carry.y, []
+        for index in range(self.chunks):
+            if progress is not None:
+                jax.block_until_ready(carry)
+                progress(index * self.steps_per_chunk)
+            carry, chunk_rows = self.advance(gains, plant, ref, y0, carry, _index(index))
+            rows.append(chunk_rows)
+        return self.finish(gains, plant, ref, y0, carry, None if rows[0] is None else tuple(rows))
+
+
+def _index(index: int):
+    """A chunk's index as ``rollout``'s scan hands it to a chunk (``jnp.arange``'s integer type)."""
+    return np.asarray(index, jax.dtypes.canonicalize_dtype(jnp.int_))
+
+
+def chunked(
+    controller,
+    config: SimConfig,
+    gains,
+    plant: Plant,
+    ref,
+    x0: PlantState,
+    metric: metrics_lib.Metric = metrics_lib.SHIPPED,
+) -> Chunked:
+    """The programs of ``rollout(controller, config, gains, plant, ref, x0, metric=metric)`` run chunk by
+    chunk (``Chunked``), lowered for these arguments (arrays or ``jax.ShapeDtypeStruct``)."""
+    static = (controller, config, metric)
+    start = jax.jit(functools.partial(_start_program, *static)).lower(gains, plant, ref, x0)
+    carry = start.out_info
+    index = jax.ShapeDtypeStruct((), _index(0).dtype)
+    advance = jax.jit(functools.partial(_advance_program, *static)).lower(gains, plant, ref, carry.y, carry, index)
+    n_chunks, per_chunk = _chunking(config)
+    rows = advance.out_info[1]
+    finish = jax.jit(functools.partial(_finish_program, *static)).lower(
+        gains, plant, ref, carry.y, carry, None if rows is None else (rows,) * n_chunks
+    )
+    return Chunked(start, advance, finish, n_chunks, per_chunk * max(config.log_every, 1))

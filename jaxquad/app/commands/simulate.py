@@ -136,18 +136,15 @@ def _check_size(lowered, config) -> None:
         )
 
 
-def _lowered(setup, progress):
-    """The traced rollout of ``setup`` (``jax.stages.Lowered``); TooLargeError when its trajectory
-    would not fit in memory."""
-    import jax
+def _lowered(setup):
+    """The rollout of ``setup`` as programs run chunk by chunk, lowered (``time_loop.chunked``: progress
+    from Python, so that the persistent compilation cache keeps them); TooLargeError when its
+    trajectory would not fit in memory."""
+    from jaxquad.sim import time_loop
 
-    from jaxquad.sim.rollout import rollout
-
-    config = setup.config
-    run = jax.jit(lambda g, p, r, x: rollout(setup.controller, config, g, p, r, x, progress=progress))
-    lowered = run.lower(setup.gains, setup.plant, setup.reference, setup.x0)
-    _check_size(lowered, config)
-    return lowered
+    programs = time_loop.chunked(setup.controller, setup.config, setup.gains, setup.plant, setup.reference, setup.x0)
+    _check_size(programs.finish, setup.config)
+    return programs
 
 
 def _run(setup, lowered, progress):
@@ -161,7 +158,7 @@ def _run(setup, lowered, progress):
     compiled = lowered.compile()
     compile_seconds = time.perf_counter() - tic
     tic = time.perf_counter()
-    result = jax.block_until_ready(compiled(*arguments))
+    result = jax.block_until_ready(compiled(*arguments, progress=progress))
     run_seconds = time.perf_counter() - tic
     progress(config.n_steps)
     print(f"  compiled in {compile_seconds:.1f} s, simulated in {run_seconds:.2f} s", file=sys.stderr)
@@ -250,7 +247,7 @@ def simulate(args) -> int:
     config = setup.config
     progress = _progress_printer(config.n_steps, config.step)
     try:
-        lowered = _lowered(setup, progress)
+        lowered = _lowered(setup)
     except scenario_lib.ScenarioError as err:  # a TooLargeError
         return error("simulate", err)
     print(
