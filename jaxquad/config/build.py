@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad import trajectories
-from jaxquad.config import laws
+from jaxquad.config import kinds, laws
 from jaxquad.config.precision import check_representable
 from jaxquad.config.typed import Scenario, Section
 from jaxquad.math import quaternion as quat
@@ -52,6 +52,9 @@ def _signal(given: Section, dtype, axis=None) -> signals.Signal:
         )
     if kind == "step":
         return signals.step(pick(given.time), pick(given.size), pick(given.rise), dtype)
+    if kind == "knots":
+        values = given.values if axis is None else given.value(kinds.AXES[axis])
+        return signals.knots(values, given.start, given.end, dtype)
     if kind == "random_walk":
         return signals.random_walk(seeded(), pick(given.sigma), given.horizon, dtype)
     gust = signals.filtered_noise(seeded(), pick(given.sigma), given.correlation_time, dtype)  # "gust"

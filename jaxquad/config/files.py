@@ -39,7 +39,13 @@ __all__ = [
 ]
 
 # The default output directory of each command, by the section whose ``dir`` key gives it.
-OUTPUT_DIRS = {"output": "runs/paper", "montecarlo": "runs/montecarlo", "tune": "runs/tune", "compare": "runs/compare"}
+OUTPUT_DIRS = {
+    "output": "runs/paper",
+    "montecarlo": "runs/montecarlo",
+    "tune": "runs/tune",
+    "compare": "runs/compare",
+    "worst_case": "runs/worst-case",
+}
 # Tables whose ``kind`` is one of their keys (the control law), not the choice of their other keys.
 KIND_IS_A_KEY = ("controller",)
 

@@ -11,9 +11,20 @@ from __future__ import annotations
 from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, seed
 from jaxquad.sim.rollout import SimConfig
 
-__all__ = ["KINDED", "REFERENCE_KINDS"]
+__all__ = ["AXES", "KINDED", "REFERENCE_KINDS"]
 
 _RISE = "rise time of a C1 smoothstep (0: a hard step)"
+AXES = ("x", "y", "z")  # the knot lists of a per-axis kind "knots"
+
+
+def _knot_keys(lists: dict) -> dict:
+    """Kind ``knots``: values at equally spaced times from ``start`` to ``end``, smoothstep-joined
+    (``plant.signals.knots``: C1, bounded by its knots); ``lists``: {key: Key} of the knot values."""
+    return {
+        **lists,
+        "start": nonnegative("float", 0.0, "s", "time of the first knot"),
+        "end": nonnegative("float", 0.0, "s", "time of the last knot (> start with 2 knots or more)"),
+    }
 
 
 def _profile_keys(vector: bool) -> dict:
@@ -38,6 +49,11 @@ def _profile_keys(vector: bool) -> dict:
             ),
             "seed": seed(0, "PRNG seed of the walk"),
         },
+        "knots": _knot_keys(
+            {axis: Key("list", [0.0], "-", f"relative variation at each knot, axis {axis}", low=-1.0) for axis in AXES}
+            if vector
+            else {"values": Key("list", [0.0], "-", "relative variation at each knot", low=-1.0)}
+        ),
     }
 
 
@@ -67,6 +83,9 @@ def _disturbance_keys(unit: str, frame: str) -> dict:
             "correlation_time": positive(1.0, "s", "correlation time tau = L/V of the first-order spectrum"),
             "seed": seed(0, "PRNG seed of the gust"),
         },
+        "knots": _knot_keys(
+            {axis: Key("list", [0.0], unit, f"value at each knot, axis {axis} of {frame}") for axis in AXES}
+        ),
     }
 
 

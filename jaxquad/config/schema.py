@@ -4,7 +4,7 @@
 them (``jaxquad.config.reference.markdown``), so the reference cannot drift from the code. The tables
 come from one module each: the sections with fixed keys (``sections``), the kinded ones, whose keys
 depend on their ``kind`` (``kinds``), the Monte Carlo study (``montecarlo_sections``) and gain tuning
-(``tune_sections``); the laws and their gains are ``laws``.
+(``tune_sections``) and the worst-case search (``worst_case_sections``); the laws and their gains are ``laws``.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from jaxquad.config.montecarlo_sections import (
 )
 from jaxquad.config.sections import SCENARIO_SECTIONS
 from jaxquad.config.tune_sections import TUNE_SECTIONS
+from jaxquad.config.worst_case_sections import WORST_CASE_SECTIONS
 
 __all__ = [
     "DISPERSED",
@@ -37,7 +38,7 @@ __all__ = [
 ]
 
 # Sections with fixed keys: section -> {key: Key} ("" is the top level).
-SECTIONS = {**SCENARIO_SECTIONS, **MONTECARLO_SECTIONS, **TUNE_SECTIONS}
+SECTIONS = {**SCENARIO_SECTIONS, **MONTECARLO_SECTIONS, **TUNE_SECTIONS, **WORST_CASE_SECTIONS}
 # Sections whose keys depend on their "kind": section -> {kind: {key: Key}}.
 KINDED = {**_SCENARIO_KINDED, **MONTECARLO_KINDED}
 # Kinded sections that may omit their kind -> the kind they have then (a distribution: "fixed").

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config import identity, laws
+from jaxquad.config import derived, identity, laws, surrogate
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import study_plan as study_config
 from jaxquad.config.shown import shown
@@ -100,51 +100,23 @@ def with_gains(scenario: Scenario, tables: dict) -> Scenario:
     return scenario.with_(identity.flat(tables))
 
 
-def _horizon_changes(scenario: Scenario, duration: float, dt: float | None = None) -> dict:
-    """Integration and metrics settings of an unlogged run over ``duration`` (the metrics window and
-    the settling time are shortened to fit it)."""
-    metrics = scenario.metrics
-    changes = {
-        "integration.duration": duration,
-        "metrics.window": min(metrics.window, duration),
-        "metrics.settle_time": min(metrics.settle_time, duration),
-        "output.trajectory": False,
-        "output.figures": False,
-    }
-    if dt is not None:
-        changes["integration.dt"] = dt
-    return changes
-
-
-def _derived(scenario: Scenario, changes: dict, section: str) -> Scenario:
-    """``scenario`` with ``changes``, its relations checked (``relations``); its errors name the
-    ``[tune]`` section that caused them."""
-    try:
-        return scenario_lib.relations(scenario.with_(changes))
-    except scenario_lib.ScenarioError as err:
-        raise scenario_lib.ScenarioError(f"[{section}] gives a run that is not accepted: {err}") from None
-
-
 def training_scenario(scenario: Scenario) -> Scenario:
     """The scenario of the training runs (module docstring)."""
     train = scenario.tune.train
-    changes = _horizon_changes(scenario, train.duration, train.dt)
-    if _law(scenario).switching is not None:
-        changes[_law(scenario).switching] = scenario.tune.switching
-    changes[_law(scenario).guard] = scenario.tune.guard
+    changes = {**derived.horizon_changes(scenario, train.duration, train.dt), **surrogate.changes(scenario)}
     bounds = scenario.divergence
     changes.update({f"divergence.{name}": train.divergence_margin * bounds.value(name) for name in bounds.schema()})
-    return _derived(scenario, changes, "tune.train")
+    return derived.derived(scenario, changes, "tune.train")
 
 
 def validation_scenario(scenario: Scenario, switching: str | None = None) -> Scenario:
     """The scenario of the validation runs (its own law, or ``switching``)."""
     validation = scenario.tune.validation
-    changes = _horizon_changes(scenario, validation.duration or scenario.integration.duration)
+    changes = derived.horizon_changes(scenario, validation.duration or scenario.integration.duration)
     changes.update({"montecarlo.samples": validation.samples, "montecarlo.seed": validation.seed})
     if switching is not None and _law(scenario).switching is not None:
         changes[_law(scenario).switching] = switching
-    return _derived(scenario, changes, "tune.validation")
+    return derived.derived(scenario, changes, "tune.validation")
 
 
 def switching_laws(scenario: Scenario) -> tuple:

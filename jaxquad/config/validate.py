@@ -13,6 +13,7 @@ import numpy as np
 
 from jaxquad.config import typed
 from jaxquad.config.keys import ScenarioError, check
+from jaxquad.config.kinds import AXES
 from jaxquad.config.lookup import section, values
 from jaxquad.config.schema import KIND_DEFAULTS, KINDED, LAW_SECTIONS, SECTIONS
 from jaxquad.config.shown import shown, shown_key
@@ -129,7 +130,8 @@ def _check_rotors(scenario: Scenario) -> None:
             f"= {shown(given.speed_min)}"
         )
     vehicle, mass = scenario.vehicle, scenario.truth.mass
-    growth = abs(mass.amplitude) if mass.kind == "sinusoid" else mass.size if mass.kind == "step" else 0.0
+    growth = {"sinusoid": lambda: abs(mass.amplitude), "step": lambda: mass.size, "knots": lambda: max(mass.values)}
+    growth = growth.get(mass.kind, lambda: 0.0)()
     weight = vehicle.mass * (1.0 + max(0.0, growth)) * vehicle.gravity
     lift = 4.0 * given.k_f * float(given.speed_max) * given.speed_max  # inf, not OverflowError, at 1e300
     if lift <= weight:
@@ -149,6 +151,19 @@ def _check_walks(scenario: Scenario) -> None:
             raise ScenarioError(
                 f"{given.PATH}.horizon = {shown(given.horizon)}: the walk holds on [0, horizon] only; expected >= "
                 f"integration.duration = {shown(duration)}"
+            )
+
+
+def _check_knots(scenario: Scenario) -> None:
+    """Knots span a time interval: ``end > start`` wherever a kind ``knots`` has 2 knots or more."""
+    for given in (scenario.truth.mass, scenario.truth.inertia, scenario.disturbance.force, scenario.disturbance.torque):
+        if given.kind != "knots":
+            continue
+        lists = [given.values] if "values" in given.schema() else [given.value(axis) for axis in AXES]
+        if max(len(values) for values in lists) > 1 and not given.end > given.start:
+            raise ScenarioError(
+                f"{given.PATH}.end = {shown(given.end)}: expected > {given.PATH}.start = {shown(given.start)} "
+                "(the knots span [start, end])"
             )
 
 
@@ -230,6 +245,7 @@ def relations(scenario: Scenario) -> Scenario:
     _check_rotors(scenario)
     _check_window(scenario)
     _check_walks(scenario)
+    _check_knots(scenario)
     _check_attitude(scenario)
     _check_log_every(scenario)
     return scenario

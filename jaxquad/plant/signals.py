@@ -5,8 +5,13 @@ A ``Signal`` is
     s(t) = c + a sin(ω t + φ)                       offset and sinusoid
              + Δ S((t − t_s) / t_r)                 step of size Δ at t_s, rise time t_r
              + Σ_k b_k sin(ν_k t + φ_k)             a finite spectral series
+             + v_i + (v_{i+1} − v_i) S(u − i)      knots: u = (t − t_0)/h, i = ⌊u⌋, clipped to [0, N − 1]
 
-where ``S`` is the C¹ smoothstep ``3u² − 2u³`` on [0, 1] (a hard step when ``t_r = 0``). The series
+where ``S`` is the C¹ smoothstep ``3u² − 2u³`` on [0, 1] (a hard step when ``t_r = 0``). The knots are
+N values ``v_i`` at times ``t_0 + i h`` (``knots``), joined by smoothsteps: the path is C¹ (its slope is
+0 at every knot, at most 1.5 |v_{i+1} − v_i| / h between), and each value between two knots is a
+convex combination of theirs, so a box ``|v_i| ≤ b`` bounds the whole path exactly; before t_0 it holds
+v_0, after the last knot v_{N−1}. They are what a worst-case search varies (``studies.worst_case``). The series
 represents two random processes, drawn from a PRNG key:
 
 * ``random_walk``: the Karhunen–Loève expansion of a Wiener process on [0, T], truncated at K
@@ -19,8 +24,9 @@ represents two random processes, drawn from a PRNG key:
   ``φ_k ~ U(0, 2π)``, so ``Var s(t) ≈ 0.987 σ²`` at every t.
 
 Every path is smooth, so an RK4 integrator keeps its order and gradients flow through. Leaves are
-``()`` arrays (``(B,)`` when batched), the series ``(K,)``; K is 0 without a series, so a signal
-without one costs nothing for it. One pytree covers every kind, so samples of any mix stack. The
+``()`` arrays (``(B,)`` when batched), the series ``(K,)`` and the knots ``(N,)``; K and N are 0
+without a series or knots, so a signal without them costs nothing for them (and computes the bits it
+computed before knots existed). One pytree covers every kind, so samples of any mix stack. The
 sines are ``jaxquad.math.elementary.sin``: a vector polynomial in float32, the library's in float64.
 """
 
@@ -41,6 +47,8 @@ __all__ = [
     "Signal",
     "constant",
     "filtered_noise",
+    "knot_value",
+    "knots",
     "per_axis",
     "random_walk",
     "sinusoid",
@@ -67,6 +75,9 @@ class Signal(NamedTuple):
         series_amplitude: (K,) b_k; K = 0 without a series.
         series_frequency: (K,) ν_k [rad/s].
         series_phase: (K,) φ_k [rad].
+        knot_values: (N,) v_i; N = 0 without knots.
+        knot_start: () t_0 [s], the time of the first knot.
+        knot_spacing: () h [s] between knots (> 0 where N > 1).
     """
 
     offset: jnp.ndarray
@@ -79,14 +90,27 @@ class Signal(NamedTuple):
     series_amplitude: jnp.ndarray
     series_frequency: jnp.ndarray
     series_phase: jnp.ndarray
+    knot_values: jnp.ndarray
+    knot_start: jnp.ndarray
+    knot_spacing: jnp.ndarray
 
 
 def _signal(
-    dtype, offset=0.0, amplitude=0.0, frequency=0.0, phase=0.0, step_time=0.0, step_size=0.0, step_rise=0.0, series=None
+    dtype,
+    offset=0.0,
+    amplitude=0.0,
+    frequency=0.0,
+    phase=0.0,
+    step_time=0.0,
+    step_size=0.0,
+    step_rise=0.0,
+    series=None,
+    knotted=None,
 ) -> Signal:
     scalar = lambda v: jnp.asarray(v, dtype)
     empty = jnp.zeros((0,), dtype)
     b, nu, phi = (empty, empty, empty) if series is None else series
+    v, t0, h = (empty, 0.0, 1.0) if knotted is None else knotted
     return Signal(
         scalar(offset),
         scalar(amplitude),
@@ -98,6 +122,9 @@ def _signal(
         b,
         nu,
         phi,
+        jnp.asarray(v, dtype),
+        scalar(t0),
+        scalar(h),
     )
 
 
@@ -137,6 +164,28 @@ def filtered_noise(key, sigma, correlation_time, dtype=jnp.float64) -> Signal:
     return _signal(dtype, series=(amplitude, frequency, phase))
 
 
+def knots(values, start, end, dtype=jnp.float64) -> Signal:
+    """Knots ``values`` (N,) at N equally spaced times from ``start`` to ``end`` [s], smoothstep-joined
+    (module docstring); N ≥ 2 and end > start, or N = 1 (a constant)."""
+    values = jnp.asarray(values, dtype)
+    count = values.shape[-1]
+    spacing = (end - start) / (count - 1) if count > 1 else 1.0
+    return _signal(dtype, knotted=(values, start, spacing))
+
+
+def knot_value(values, start, spacing, t):
+    """The knots' path at t (module docstring): values (N,), start and spacing () [s], t () [s] -> ()."""
+    count = values.shape[-1]
+    if count == 1:
+        return values[0]
+    u = jnp.clip((t - start) / spacing, 0.0, count - 1.0)
+    i = jnp.clip(jnp.floor(u), 0.0, count - 2.0)
+    s = u - i
+    i = i.astype(jnp.int32)
+    low, high = values[i], values[i + 1]
+    return low + (high - low) * (s * s * (3.0 - 2.0 * s))
+
+
 def per_axis(make, *values, dtype=jnp.float64) -> Vector3:
     """A Vector3 of Signals ``make(value_1[i], ..., dtype=dtype)``, one per axis i; each value is a
     scalar (the same on every axis) or 3 of them."""
@@ -155,9 +204,12 @@ def value(signal: Signal, t):
     series = jnp.sum(
         signal.series_amplitude * elementary.sin(signal.series_frequency * t + signal.series_phase), axis=-1
     )
-    return (
+    total = (
         signal.offset
         + signal.amplitude * elementary.sin(signal.frequency * t + signal.phase)
         + signal.step_size * _smoothstep(t, signal.step_time, signal.step_rise)
         + series
     )
+    if signal.knot_values.shape[-1] == 0:  # static: a signal without knots computes nothing for them
+        return total
+    return total + knot_value(signal.knot_values, signal.knot_start, signal.knot_spacing, t)
