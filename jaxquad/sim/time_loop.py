@@ -281,7 +281,8 @@ def rollout(
         ref: the reference pytree (trajectories.Reference).
         x0: PlantState at t = 0 (component form).
         progress: optional host function ``progress(step_index)``, called at the start of each of
-            (up to) 100 equal chunks of the run.
+            (up to) 100 equal chunks of the run: a host callback, which keeps the program out of JAX's
+            persistent compilation cache (``chunked`` reports the same steps from Python instead).
         metric: the metrics accumulated (static): a ``metrics.Metric``, by default ``metrics.SHIPPED``.
 
     Returns:

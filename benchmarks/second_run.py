@@ -1,0 +1,116 @@
+"""How fast a command starts on its second run: ``jaxquad simulate`` twice, each in a fresh process,
+sharing a fresh persistent compilation cache (``jaxquad.app.compile_cache``).
+
+    python benchmarks/second_run.py [--runs 2] [--out benchmarks/results/second_run.json] [-- ARGS ...]
+
+ARGS are given to ``jaxquad simulate`` (default: the paper scenario in float32, ``--set
+output.figures=false``: the figures are drawn after the simulation and do not move its start).
+
+Each run is ``python -c DRIVER simulate ARGS --out DIR``, where DRIVER does what the ``jaxquad`` program
+does (``compile_cache.configure()``, then ``cli.main``) after importing JAX and the modules that
+``jaxquad simulate`` imports before it simulates, and writes the wall-clock time once those imports
+are done on stderr. Two moments of each run, on the wall clock of this machine:
+
+* *imports done*: the time the driver writes after its imports;
+* *simulating started*: the time this script reads the first progress line ("simulating   0.0 %")
+  from the run's stderr, a pipe. ``jaxquad simulate`` writes that line when the first chunk is about
+  to run, after the scenario is read and built, the rollout traced and its programs compiled (or
+  loaded from the cache).
+
+``start_s`` is the second minus the first: what a second run should bring under 2 s. A module
+imported after *imports done* counts in ``start_s``, and so does the pipe's delay. The JSON also
+holds each run's compile time (``timing_s.compile`` of its ``summary.json``), its wall time and the
+entries in the cache after it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from simulate import _environment, _loadavg
+
+RESULTS = Path(__file__).resolve().parent / "results"
+DEFAULT_ARGS = ["--set", "output.figures=false"]
+IMPORTED = "imports done at "
+STARTED = "simulating   0.0 %"
+DRIVER = f"""
+import sys, time
+from jaxquad.app import cli, compile_cache
+compile_cache.configure()
+import jax, jax.numpy
+import jaxquad.app.commands.simulate, jaxquad.app.io, jaxquad.app.study_dir
+import jaxquad.config.scenario, jaxquad.sim.metrics, jaxquad.sim.time_loop
+print("{IMPORTED}" + repr(time.time()), file=sys.stderr, flush=True)
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def run_once(args: list[str], out: Path, cache: Path) -> dict:
+    """One ``jaxquad simulate ARGS --out OUT`` in a fresh process, the cache in ``cache``: its moments."""
+    env = {**os.environ, "JAXQUAD_COMPILATION_CACHE": str(cache), "PYTHONUNBUFFERED": "1"}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    command = [sys.executable, "-c", DRIVER, "simulate", *args, "--out", str(out)]
+    tic = time.time()
+    proc = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
+    imported = started = None
+    lines = []
+    assert proc.stderr is not None
+    for line in proc.stderr:
+        now = time.time()
+        lines.append(line.rstrip("\n"))
+        if line.startswith(IMPORTED):
+            imported = float(line[len(IMPORTED) :])
+        elif started is None and STARTED in line:
+            started = now
+    code = proc.wait()
+    wall = time.time() - tic
+    if code != 0 or imported is None or started is None:
+        raise SystemExit(f"jaxquad simulate failed (exit code {code}):\n" + "\n".join(lines[-20:]))
+    summary = json.loads((out / "summary.json").read_text())
+    return {
+        "imports_s": round(imported - tic, 3),
+        "start_s": round(started - imported, 3),
+        "compile_s": round(summary["timing_s"]["compile"], 3),
+        "wall_s": round(wall, 3),
+        "cache_entries": sum(1 for _ in cache.iterdir()),
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--runs", type=int, default=2, help="runs sharing one fresh cache (default 2)")
+    parser.add_argument("--out", type=Path, default=RESULTS / "second_run.json")
+    parser.add_argument("args", nargs="*", help="arguments of jaxquad simulate (after --)")
+    options = parser.parse_args()
+    args = options.args or DEFAULT_ARGS
+    started, load_before = datetime.datetime.now(datetime.UTC), _loadavg()
+    with tempfile.TemporaryDirectory(prefix="jaxquad-second-run-") as folder:
+        cache = Path(folder) / "cache"
+        runs = []
+        for i in range(options.runs):
+            runs.append(run_once(args, Path(folder) / f"run{i}", cache))
+            print(f"run {i + 1}: " + ", ".join(f"{k} {v}" for k, v in runs[-1].items()), file=sys.stderr)
+    from jaxquad.app import io
+
+    result = {
+        "environment": _environment("second_run", "full", started, load_before),
+        "simulate_args": args,
+        "moments": "start_s: from the driver's imports done to the first progress line read (module docstring)",
+        "runs": runs,
+    }
+    io.write_json(options.out, result)
+    print(f"wrote {options.out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
