@@ -73,6 +73,7 @@ def _samples(trajectory):
             norm(vec(tr.vel[k])),
             norm(vec(tr.omega[k])),
             jnp.asarray(tr.saturated[k]),
+            None,  # the paper's vehicle has no rotor model (tests/test_rotor_margin.py has one)
         )
 
 
@@ -85,6 +86,7 @@ FAMILIES = (
     metrics.guard,
     metrics.peaks,
     metrics.saturation,
+    metrics.rotor,
 )
 
 

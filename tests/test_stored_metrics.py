@@ -11,7 +11,8 @@ round-off (``RTOL``).
 
 The file keeps the names of that run: ``s_bar_flip_rate`` is now ``surface_flip_rate``, and the two
 logged estimates ``psi_hat_final``, ``Lambda_hat_final`` were the first and second fields of the law's
-state (zeros where it has fewer), now ``estimates_final.<field>``."""
+state (zeros where it has fewer), now ``estimates_final.<field>``; it predates the rotor-speed margin
+(``rotor_ratio_peak``, ``rotor_ratio_pmean``)."""
 
 import json
 import os
@@ -39,6 +40,8 @@ def _with_stored_names(metrics: dict) -> dict:
     estimates += [np.zeros(3)] * (2 - len(estimates))
     metrics["psi_hat_final"], metrics["Lambda_hat_final"] = estimates
     metrics["s_bar_flip_rate"] = metrics.pop("surface_flip_rate")
+    for name in ("rotor_ratio_peak", "rotor_ratio_pmean"):  # the stored run predates them
+        metrics.pop(name)
     return metrics
 
 

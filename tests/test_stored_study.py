@@ -17,11 +17,13 @@ from jaxquad.app import study_dir
 from jaxquad.config import scenario
 
 STORED = json.loads((Path(__file__).parent / "data" / "stored_study_float64.json").read_text())
+NEWER = ("rotor_ratio_peak", "rotor_ratio_pmean")  # metrics that the stored run predates
 
 
 def test_a_batched_study_equals_the_stored_columns_bitwise():
     study = study_dir.run(scenario.load(overrides=STORED["overrides"]), None, jnp.float64, figures=False)
-    assert set(study.columns) == set(STORED["columns"])
+    assert set(study.columns) - set(STORED["columns"]) == set(NEWER)
+    assert set(STORED["columns"]) <= set(study.columns)
     for name, hexes in STORED["columns"].items():
         got = np.ravel(np.asarray(study.columns[name], np.float64))
         expected = np.asarray([float.fromhex(h) for h in hexes])

@@ -200,6 +200,22 @@ _OBJECTIVE_KEYS = {
         open_low=False,
         high=0.99,
     ),
+    "rotor_margin": _weight(
+        "rotor_margin",
+        "-",
+        "weight of the smooth barrier relu(r - rotor_onset)^2/(1 - rotor_onset)^2 on the rotor-speed margin r, "
+        "the power mean of order 8 over the run of each rotor's abs(2w - speed_max - speed_min)/(speed_max - "
+        "speed_min) (0 midway between the limits, 1 at either; 0 without a rotor model)",
+    ),
+    "rotor_onset": Key(
+        "float",
+        _OBJECTIVE["rotor_onset"],
+        "-",
+        "rotor-speed margin where its barrier starts",
+        low=0.0,
+        open_low=False,
+        high=0.99,
+    ),
     "rate_limit": positive(
         _OBJECTIVE["rate_limit"], "rad/s", "body rate of the barrier's value 1 (default: the divergence bound)"
     ),

@@ -14,6 +14,9 @@ these). With step index k, step length h and N steps:
 * peaks over the whole run: speed ‖v‖ [m/s] and body rate ‖ω‖ [rad/s] (what the divergence
   bounds test), thrust and per-axis torque; the fraction of steps at which an actuator limit acted
   (thrust or torque clip, or the rotor mixer's).
+* rotor-speed margin over the whole run: each rotor's ratio ``r_i = |2ω_i − (ω_max + ω_min)| / (ω_max −
+  ω_min)`` (``rotor_ratio``: 0 midway between the speed limits, 1 at either), its peak and its power
+  mean of order 8, ``(mean_{k,i} r_{k,i}⁸)^{1/8}`` (0 without a rotor model).
 * the controller's final state, its adaptive estimates (``estimates_final``: the law's own
   NamedTuple, each Vector3 as a (3,) array).
 * steps after a divergence are not counted.
@@ -66,6 +69,8 @@ __all__ = [
     "named_arrays",
     "peaks",
     "position",
+    "rotor",
+    "rotor_ratio",
     "saturation",
     "scalar_fields",
     "scores_type",
@@ -94,8 +99,9 @@ class MetricsWindow:
 class Sample(NamedTuple):
     """Values logged at the start of step ``step`` (its index k): p̃ (Vector3) [m], attitude error () [rad],
     thrust () [N], torque (Vector3) [N m], the sliding variable ``surface`` (Vector3) [rad/s], guard
-    flag (), speed ‖v‖ () [m/s], body rate ‖ω‖ () [rad/s] and saturation flag () (a thrust, torque or
-    rotor-speed limit acted)."""
+    flag (), speed ‖v‖ () [m/s], body rate ‖ω‖ () [rad/s], saturation flag () (a thrust, torque or
+    rotor-speed limit acted) and the rotor speeds' ratios to their limits (4,) [-] (``rotor_ratio``;
+    None without a rotor model)."""
 
     step: jnp.ndarray
     pos_err: Vector3
@@ -107,6 +113,7 @@ class Sample(NamedTuple):
     speed: jnp.ndarray
     rate: jnp.ndarray
     saturated: jnp.ndarray
+    rotor_ratio: jnp.ndarray | None
 
 
 class Weights(NamedTuple):
@@ -355,6 +362,42 @@ class SaturationScores(NamedTuple):
 saturation = _fraction_of_steps("saturated", SaturationScores)
 
 
+def rotor_ratio(speeds, speed_min, speed_max):
+    """How close each rotor speed is to its limits: ``r_i = |2ω_i − (ω_max + ω_min)| / (ω_max − ω_min)``
+    [-], 0 midway between them, 1 at either; ``speeds`` ω (4,) [rad/s], the limits () [rad/s]; (4,)."""
+    return jnp.abs(2.0 * speeds - (speed_max + speed_min)) / (speed_max - speed_min)
+
+
+# the rotor-speed margin over the run: the peak of max_i r_i and the power mean (mean_{k,i} r_{k,i}⁸)^{1/8}
+class RotorScores(NamedTuple):
+    """``rotor_ratio_peak``: max over the run's steps k and rotors i of ``r_{k,i}`` (``rotor_ratio``);
+    ``rotor_ratio_pmean``: their power mean of order 8, ``(Σ_k Σ_i r_{k,i}⁸ / (4 N))^{1/8}`` over the N
+    steps counted, which lies between their RMS and their peak and, unlike the peak, has a gradient
+    from every step (weighted by ``r⁷``, so the steps nearest a limit dominate). Both 0 without a rotor
+    model."""
+
+    rotor_ratio_peak: Annotated[jnp.ndarray, "-"]
+    rotor_ratio_pmean: Annotated[jnp.ndarray, "-"]
+
+
+def _rotor_update(state, sample: Sample, w: Weights):
+    if sample.rotor_ratio is None:  # no rotor model: nothing to add, and nothing added to the program
+        return state
+    peak, total = state
+    r = sample.rotor_ratio
+    square = r * r
+    return _keep(w, jnp.maximum(peak, jnp.max(r)), peak), total + w.use * jnp.sum(square * square * square * square)
+
+
+def _rotor_finalize(state, counts: Counts, window: MetricsWindow) -> RotorScores:
+    peak, total = state
+    mean = total / (4.0 * jnp.maximum(counts.all, 1.0))
+    return RotorScores(peak, safe_sqrt(safe_sqrt(safe_sqrt(mean))))  # the 8th root; derivative 0 at 0
+
+
+rotor = Metric(lambda dtype: _zeros(dtype, "s", "s"), _rotor_update, _rotor_finalize, RotorScores)
+
+
 def _fields(types) -> list:
     """``(name, Annotated type)`` of every field of the NamedTuple types ``types``, in order."""
     return [item for t in types for item in get_type_hints(t, include_extras=True).items()]
@@ -373,7 +416,7 @@ def chain(*metrics: Metric) -> Metric:
     )
 
 
-SHIPPED = chain(position, attitude, thrust, torque, chattering, guard, peaks, saturation)
+SHIPPED = chain(position, attitude, thrust, torque, chattering, guard, peaks, saturation, rotor)
 
 
 class Accumulator(NamedTuple):

@@ -119,16 +119,18 @@ def _diverging(config: SimConfig, y_next: LoopState, pos_err):
     return bad | (norm(x_next.vel) > config.max_speed) | (norm(x_next.omega) > config.max_rate)
 
 
-def _record(k, t, y: LoopState, actuation, diag):
-    """The metrics Sample and the Trajectory record (component form) of step ``k`` at time ``t``."""
+def _record(k, t, y: LoopState, actuation, diag, rotors):
+    """The metrics Sample and the Trajectory record (component form) of step ``k`` at time ``t``;
+    ``rotors`` the plant's Rotors (None without a rotor model)."""
     x, c = y.plant, y.controller
     dtype = t.dtype
     command, saturated = actuation
     pos_err = x.pos - diag.pos_des  # the true tracking errors
     att_err = quat.angle(quat.multiply(quat.conjugate(diag.quat_des), x.quat))
     speed, rate = norm(x.vel), norm(x.omega)
+    ratio = None if rotors is None else metrics_lib.rotor_ratio(x.rotor_speed, rotors.speed_min, rotors.speed_max)
     sample = metrics_lib.Sample(
-        k, pos_err, att_err, command.thrust, command.torque, diag.surface, diag.guard, speed, rate, saturated
+        k, pos_err, att_err, command.thrust, command.torque, diag.surface, diag.guard, speed, rate, saturated, ratio
     )
     rotor_speed = tuple(jnp.zeros(4, dtype) if x.rotor_speed is None else x.rotor_speed)
     record = Trajectory(
@@ -175,7 +177,7 @@ def _step(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _C
     on_clock, tau = clock(loop, k, t.dtype)
     y_next, (actuation, diag) = control_step(on_clock, errors, y_in, tau)
     y_next = _renormalize(y_next)
-    sample, record = _record(k, t, y_in, actuation, diag)
+    sample, record = _record(k, t, y_in, actuation, diag, loop.plant.rotors)
     bad = _diverging(loop.config, y_next, sample.pos_err)
     valid = jnp.logical_not(carry.diverged)
     diverged = carry.diverged | bad

@@ -26,7 +26,17 @@ class Objective:
            + effort · ‖τ_rms‖ [N m] + chattering · ‖TV(τ)/s‖ [N m/s]
            + limits · (guard fraction + saturation fraction)
            + barrier · (B(ω_peak/rate_limit) + B(v_peak/speed_limit))
+           + rotor_margin · B_rotor(rotor_ratio_pmean)
     B(r) = relu(r − onset)² / (1 − onset)²     (0 below ``barrier_onset`` of a bound, 1 at it; C¹)
+    B_rotor: B with ``rotor_onset`` for its onset
+
+    ``rotor_ratio_pmean`` () [-] is the rotor-speed margin over the whole run (``sim.metrics.rotor``):
+    the power mean ``(mean_{k,i} r_{k,i}⁸)^{1/8}`` over steps k and rotors i of ``r = |2ω_i − (ω_max +
+    ω_min)| / (ω_max − ω_min)``, 0 midway between the speed limits and 1 at either. It grows with the
+    time the rotors spend near a limit and how near they come (it is the smooth counterpart of the
+    saturation fraction), and its gradient has a share from every step; a plant without a rotor model
+    gives 0, and the term with it. Its onset is its own: the ratio's level in hover is the vehicle's
+    (0.41 for ``lee434``), not a fraction of a bound.
 
     ``window``: ``"run"`` (the default) scores position and attitude over the whole run, ``"final"``
     over the final metrics window only, which a loop can game by a violent transient; ``transient``
@@ -34,7 +44,7 @@ class Objective:
     whole-run metrics; the peaks ‖ω‖ [rad/s] and ‖v‖ [m/s] are what the divergence bounds test
     (``SimConfig.max_rate``, ``max_speed``: the default limits), so the barrier grows smoothly before a
     sample diverges instead of a penalty that jumps when it does. The guard and saturation fractions
-    count steps, so their term jumps; it is off by default. A diverged sample is scored
+    count steps, so their term jumps; it is off by default, as is the rotor margin. A diverged sample is scored
     pessimistically: its whole-run terms (up to the divergence) whatever ``window`` says, the
     barrier, and the ``divergence`` penalty; never less than that penalty, and finite with a finite
     gradient. ``aggregate``: ``"mean"`` or ``"cvar"``, the mean of the worst ``ceil((1 − alpha) N)``
@@ -49,6 +59,8 @@ class Objective:
     limits: float = 0.0
     barrier: float = 1.0
     barrier_onset: float = 0.7
+    rotor_margin: float = 0.0
+    rotor_onset: float = 0.5
     divergence: float = 10.0
     rate_limit: float = 15.0
     speed_limit: float = 30.0
@@ -64,6 +76,7 @@ def check_objective(objective: Objective) -> None:
         ("alpha", 0.0 <= objective.alpha < 1.0, "a number in [0, 1)"),
         ("window", objective.window in ("run", "final"), "one of 'run', 'final'"),
         ("barrier_onset", 0.0 <= objective.barrier_onset < 1.0, "a number in [0, 1)"),
+        ("rotor_onset", 0.0 <= objective.rotor_onset < 1.0, "a number in [0, 1)"),
     ]
     for name, ok, accepted in checks:
         if not ok:
@@ -95,6 +108,7 @@ def sample_costs(metrics, objective: Objective):
         + objective.chattering * variation
         + objective.limits * (metrics.guard_fraction + metrics.saturation_fraction)
         + objective.barrier * barriers
+        + objective.rotor_margin * barrier(metrics.rotor_ratio_pmean, objective.rotor_onset)
     )
     return cost + objective.divergence * diverged.astype(cost.dtype)
 
