@@ -80,6 +80,10 @@ API = {
             "study_plan",
             "compare_plan",
             "tune_plan",
+            "derived",
+            "surrogate",
+            "worst_case_sections",
+            "worst_case_plan",
         ],
     ),
     "studies": (
@@ -105,6 +109,10 @@ API = {
             "tuning.checkpoint",
             "tuning.loop",
             "tuning.errors",
+            "worst_case.box",
+            "worst_case.problem",
+            "worst_case.settings",
+            "worst_case.methods",
         ],
     ),
     "sim": (

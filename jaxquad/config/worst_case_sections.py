@@ -58,10 +58,10 @@ _SEARCH = {
 }
 
 _BOUNDS = {
-    "mass": nonnegative("float", 0.2, "-", "|m(t)/m0 - 1| <= bound (0: mass not searched)", high=0.9),
-    "inertia": nonnegative("float", 0.0, "-", "|J_ii(t)/J0_ii - 1| <= bound per axis (0: not searched)", high=0.9),
-    "force": nonnegative("float", 0.2, "m0 g", "|f_d,i(t)| <= bound m0 g per axis of {I} (0: not searched)"),
-    "torque": nonnegative("float", 0.0, "rad/s^2", "|tau_d,i(t)| <= bound J0_ii per axis of {B} (0: not searched)"),
+    "mass": nonnegative("float", 0.2, "-", "abs(m(t)/m0 - 1) <= bound (0: mass not searched)", high=0.9),
+    "inertia": nonnegative("float", 0.0, "-", "abs(J_ii(t)/J0_ii - 1) <= bound per axis (0: not searched)", high=0.9),
+    "force": nonnegative("float", 0.2, "m0 g", "abs(f_d,i(t)) <= bound m0 g per axis of {I} (0: not searched)"),
+    "torque": nonnegative("float", 0.0, "rad/s^2", "abs(tau_d,i(t)) <= bound J0_ii per axis of {B} (0: not searched)"),
 }
 
 WORST_CASE_SECTIONS = {"worst_case": _SEARCH, "worst_case.bounds": _BOUNDS}

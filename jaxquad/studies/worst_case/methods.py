@@ -36,6 +36,7 @@ import numpy as np
 import optax
 
 from jaxquad.plant import signals
+from jaxquad.studies.tuning.population import Normal
 from jaxquad.studies.worst_case.box import Box, knot_times, uniform
 from jaxquad.studies.worst_case.problem import Problem, Score, ascent_direction, scores
 from jaxquad.studies.worst_case.settings import Settings
@@ -182,13 +183,6 @@ def _cmaes(problem: Problem, settings: Settings, dtype, separable: bool) -> Sear
 
     flown = scores(problem)
     shape = problem.box.shape
-
-    class Normal:  # CMA-ES's randn from a Generator it owns, so that the pickled strategy carries it
-        def __init__(self, seed):
-            self.generator = np.random.default_rng(seed)
-
-        def __call__(self, *size):
-            return self.generator.standard_normal(size)
 
     def start() -> State:
         options = {"seed": settings.seed + 1, "verbose": -9, "CMA_diagonal": separable, "randn": Normal(settings.seed)}

@@ -22,7 +22,7 @@ class Settings:
 
     method: str = "gradient"
     restarts: int = 8
-    learning_rate: float = 0.05
+    learning_rate: float = 0.2
     sigma: float = 0.5
     batch: int = 64
     seed: int = 0
