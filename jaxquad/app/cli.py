@@ -22,6 +22,11 @@ per iteration, and writes DIR/gains.toml, which ``jaxquad simulate --gains DIR/g
 (``jaxquad.app.comparison``; FILE holds a ``[compare]`` table) and writes DIR/comparison.md, comparison.json
 and the figures.
 
+``jaxquad worst-case [--config FILE] [--set key=value ...] [--budget SECONDS] [--method M] [--out DIR]
+[--resume] [--x64]`` searches the time-varying uncertainty of ``[worst_case.bounds]`` that maximises
+``worst_case.objective`` (``jaxquad.app.worst_case_study``) and writes DIR/summary.json and worst.toml,
+which ``jaxquad simulate --config DIR/worst.toml --x64`` flies.
+
 Every command checks its output directory before compiling and never mixes two runs there
 (``jaxquad.app.run_dir``); ``--overwrite`` replaces the earlier run. A ``--config`` FILE may also name
 a scenario of the library (``jaxquad/config/scenarios/``), e.g. ``loop``.
@@ -37,7 +42,7 @@ import contextlib
 import sys
 
 from jaxquad.app import compile_cache, failures
-from jaxquad.app.commands import compare, montecarlo, simulate, tune
+from jaxquad.app.commands import compare, montecarlo, simulate, tune, worst_case
 from jaxquad.sim import xla_flags
 
 __all__ = ["build_parser", "main"]
@@ -55,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every command; each sets ``handler(args) -> exit code``."""
     parser = _Parser(prog="jaxquad", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (simulate, montecarlo, tune, compare):
+    for command in (simulate, montecarlo, tune, compare, worst_case):
         command.add_parser(sub)
     return parser
 

@@ -149,10 +149,11 @@ def _toml_value(value) -> str:
 
 def write_toml(path, tables: dict, header: str = "") -> None:
     """Write ``{"section.sub": {key: value}}`` (numbers, strings, booleans and lists of them) as TOML,
-    atomically; ``header`` lines become ``#`` comments at the top."""
+    atomically; ``header`` lines become ``#`` comments at the top; a first section ``""`` holds the
+    top-level keys."""
     lines = [f"# {line}".rstrip() for line in header.splitlines()]
     for section, keys in tables.items():
-        lines += ["", f"[{section}]"] + [
+        lines += (["", f"[{section}]"] if section else [""]) + [
             f"{name} = {_toml_value(np.asarray(v).tolist() if hasattr(v, 'shape') else v)}" for name, v in keys.items()
         ]
     with atomic_path(path) as tmp:

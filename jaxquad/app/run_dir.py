@@ -31,7 +31,12 @@ __all__ = ["MARKER", "PROGRESS", "RunDirError", "check", "finished", "prepare"]
 
 MARKER = "run.json"
 # The entries of an unfinished run, by command, that hold results to continue from (``prepare``'s ``progress``).
-PROGRESS = {"montecarlo": ("chunks",), "tune": ("checkpoint.npz",), "compare": ("studies",)}
+PROGRESS = {
+    "montecarlo": ("chunks",),
+    "tune": ("checkpoint.npz",),
+    "compare": ("studies",),
+    "worst-case": ("checkpoint.pkl",),
+}
 _AGAIN = "pass --overwrite to replace it"
 
 
