@@ -63,6 +63,7 @@ nav:
   - Control laws and comparisons: control-laws.md
   - Monte Carlo studies: monte-carlo.md
   - Gain tuning: tuning.md
+  - Worst-case search: worst-case.md
   - Vehicles: vehicles.md
   - Performance and benchmarks: performance.md
   - Deviations from the paper: paper-deviations.md

@@ -94,7 +94,7 @@ def search_figure(summary: dict, title: str = ""):
         if rank["max"] is not None and np.isfinite(rank["max"]):
             ax.axhline(rank["max"], color=f"C{i + 1}", ls="--", lw=1.0, label=f"{kind}: max of {rank['samples']}")
     unit = metrics_lib.units()[summary["objective"]]
-    ax.set_xlim(left=0.0)  # from the search's start: the first point comes after compiling
+    ax.set_xlim(0.0, 1.03 * curve[-1, 0])  # from the search's start: the first point comes after compiling
     ax.set_xlabel("wall clock, compilation included [s]")
     ax.set_ylabel(f"{summary['objective']} [{unit}]")
     ax.grid(alpha=0.3)
