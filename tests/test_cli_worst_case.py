@@ -12,9 +12,12 @@ import jax
 import numpy as np
 import pytest
 from cli_helpers import SETS, _float64_after_each_command  # noqa: F401 (an autouse fixture)
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from test_figures import UNIT, _data_extent, _labelled, trajectory
 
-from jaxquad.app import cli, worst_case_study
+from jaxquad.app import cli, worst_case_figures, worst_case_study
 from jaxquad.config import worst_case_plan
+from jaxquad.studies import worst_case
 
 # A search of 2 gradient iterations over 4 knots of mass and force on a 2 s horizon, ranked against
 # 8 samples of each Monte Carlo stream (one batch each), of the PID law: its programs trace in half the
@@ -166,3 +169,38 @@ def test_bad_input_is_one_line_before_anything_is_traced(args, line, tmp_path, c
     assert code == 2 and len(lines) == 1 and lines[0].startswith(line), lines
     assert compile_events == [] and not (tmp_path / "out").exists()
     assert time.perf_counter() - tic < 10.0
+
+
+def test_the_figures_label_every_axis_and_leave_the_data_uncovered():
+    """The three figures, from synthetic runs and a box of three channels (torque's bounds differ by
+    axis): a unit on every axis that shows data, legends off the data, at most one parenthesis in a
+    title, one pair of bound lines per distinct bound."""
+    box = worst_case.Box(("mass", "force", "torque"), (0.2, 6.86, 6.86, 6.86, 1.0, 1.0, 1.75), 5, 20.0)
+    times = np.linspace(0.0, 20.0, 101)
+    paths = np.asarray(box.bound)[:, None] * np.sin(np.linspace(0.0, 3.0, 101))[None, :]
+    knots = np.asarray(box.bound)[:, None] * np.sin(np.linspace(0.0, 3.0, 5))[None, :]
+    rank = {"samples": 8, "above": 8, "diverged": 0, "max": 1.5, "median": 1.0, "p999": 1.49}
+    summary = {"method": "gradient", "objective": "pos_rms_window", "dims": 35, "worst_cost_float64": 2.0}
+    summary |= {"curve": [[10.0 + i, 1.0 + 0.1 * i] for i in range(10)], "rank": {"mc_uniform": rank}}
+    made = {
+        "signals": worst_case_figures.signals_figure(box, times, paths, knots, "paper"),
+        "response": worst_case_figures.response_figure({"worst case": trajectory(), "own": trajectory()}, "paper"),
+        "search": worst_case_figures.search_figure(summary, "paper"),
+    }
+    for name, fig in made.items():
+        FigureCanvasAgg(fig)
+        fig.draw_without_rendering()
+        renderer = fig.canvas.get_renderer()
+        for ax in fig.axes:
+            assert ax.has_data() and UNIT.search(_labelled(ax, "x")) and UNIT.search(_labelled(ax, "y")), name
+            extents = [extent for other in fig.axes if (extent := _data_extent(other))]
+            legend = ax.get_legend()
+            assert legend is None or not any(legend.get_window_extent(renderer).overlaps(e) for e in extents), name
+        assert fig.get_suptitle().count("(") <= 1, name
+    bounds = [
+        [t.get_text() for t in ax.get_legend().get_texts() if t.get_text().startswith("bound")]
+        for ax in made["signals"].axes
+    ]
+    assert bounds == [["bound"], ["bound"], ["bound x, y", "bound z"]]
+    units = [label[label.index("[") :] for label in (ax.get_ylabel() for ax in made["response"].axes)]
+    assert units == ["[m]", "[deg]", "[1/s]", "[N m]", "[kg]"]  # the errors, then psi_hat, Lambda_hat, mass_hat

@@ -79,7 +79,7 @@ def response_figure(runs: dict, title: str = ""):
         ax.grid(alpha=0.3, which="both")
     _legend(axes[0])
     axes[-1].set_xlabel("t [s]")
-    _title(fig, "Response under the worst case (solid) and the scenario's own signals (dashed)", title)
+    _title(fig, "Response, worst case solid and the scenario's own signals dashed", title)
     return fig
 
 
