@@ -46,7 +46,7 @@ def directory(environ: MutableMapping[str, str] = os.environ) -> Path | None:
     if given == OFF:
         return None
     if given:
-        return Path(given).expanduser()
+        return Path(given).expanduser().absolute()
     if environ.get("JAX_COMPILATION_CACHE_DIR"):
         return Path(environ["JAX_COMPILATION_CACHE_DIR"])
     return Path(environ.get("XDG_CACHE_HOME") or Path.home() / ".cache").expanduser() / DEFAULT

@@ -190,9 +190,12 @@ def _step(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _C
     return carry, record, valid
 
 
-def _step_row(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, k):
-    """``_step`` with its record as one row of leaves (one store per step), NaN after a divergence."""
+def _step_row(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, k, seen=None):
+    """``_step`` with its record as one row of leaves (one store per step), NaN after a divergence;
+    the record's tree structure is appended to the list ``seen`` (where given) as the step is traced."""
     carry, record, valid = _step(loop, metric, y0, carry, k)
+    if seen is not None:
+        seen.append(jax.tree.structure(record))
     return carry, jnp.where(valid, jnp.stack(jax.tree.leaves(record), axis=-1), jnp.nan)
 
 
@@ -303,17 +306,19 @@ def _initial(loop: ClosedLoop, metric: metrics_lib.Metric, x0: PlantState) -> _C
     return _Carry(y0, metrics_lib.init(metric, dtype), jnp.asarray(False), jnp.asarray(jnp.nan, dtype))
 
 
-def _stepper(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState) -> Callable:
-    """``step(carry, k) -> (carry, row)`` of the scan; reverse mode stores only the carry per step and
-    recomputes the rest."""
-    return jax.checkpoint(functools.partial(_step_row, loop, metric, y0))
+def _stepper(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, seen=None) -> Callable:
+    """``step(carry, k) -> (carry, row)`` of the scan (``_step_row``, ``seen`` its list of structures);
+    reverse mode stores only the carry per step and recomputes the rest."""
+    return jax.checkpoint(functools.partial(_step_row, loop, metric, y0, seen=seen))
 
 
-def _result(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, rows) -> Result:
-    """The Result of the final ``carry`` and the ``rows`` (R, leaves) of the records (None: none)."""
+def _result(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _Carry, rows, structure=None) -> Result:
+    """The Result of the final ``carry`` and the ``rows`` (R, leaves) of the records (None: none) of
+    tree ``structure`` (None: from an abstract evaluation of one step)."""
     trajectory = None
-    if rows is not None:  # the record's tree structure, from an abstract evaluation of one step
-        structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, metric, y0, carry, jnp.int32(0))[1]))
+    if rows is not None:
+        if structure is None:
+            structure = jax.tree.structure(jax.eval_shape(lambda: _step(loop, metric, y0, carry, jnp.int32(0))[1]))
         trajectory = _trajectory(rows, structure)
     final_estimates = _estimates(carry.y.controller, y0.plant.pos.x.dtype)
     metrics = metrics_lib.finalize(
@@ -326,14 +331,16 @@ def _start_program(controller, config: SimConfig, metric, gains, plant: Plant, r
     return _initial(ClosedLoop(controller, config, gains, plant, ref), metric, x0)
 
 
-def _advance_program(controller, config: SimConfig, metric, gains, plant: Plant, ref, y0: LoopState, carry, index):
+def _advance_program(
+    controller, config: SimConfig, metric, seen, gains, plant: Plant, ref, y0: LoopState, carry, index
+):
     loop = ClosedLoop(controller, config, gains, plant, ref)
-    return _chunker(_stepper(loop, metric, y0), config, carry, None)(carry, index)
+    return _chunker(_stepper(loop, metric, y0, seen), config, carry, None)(carry, index)
 
 
-def _finish_program(controller, config: SimConfig, metric, gains, plant: Plant, ref, y0: LoopState, carry, rows):
+def _finish_program(controller, config: SimConfig, metric, structure, gains, plant: Plant, ref, y0, carry, rows):
     loop = ClosedLoop(controller, config, gains, plant, ref)
-    return _result(loop, metric, y0, carry, None if rows is None else jnp.concatenate(rows))
+    return _result(loop, metric, y0, carry, None if rows is None else jnp.concatenate(rows), structure)
 
 
 class Chunked(NamedTuple):
@@ -394,10 +401,12 @@ def chunked(
     start = jax.jit(functools.partial(_start_program, *static)).lower(gains, plant, ref, x0)
     carry = start.out_info
     index = jax.ShapeDtypeStruct((), _index(0).dtype)
-    advance = jax.jit(functools.partial(_advance_program, *static)).lower(gains, plant, ref, carry.y, carry, index)
+    seen: list = []  # the record's structure, seen as advance is traced: finish need not trace a step again
+    advancing = jax.jit(functools.partial(_advance_program, *static, seen))
+    advance = advancing.lower(gains, plant, ref, carry.y, carry, index)
     n_chunks, per_chunk = _chunking(config)
     rows = advance.out_info[1]
-    finish = jax.jit(functools.partial(_finish_program, *static)).lower(
+    finish = jax.jit(functools.partial(_finish_program, *static, seen[0] if seen else None)).lower(
         gains, plant, ref, carry.y, carry, None if rows is None else (rows,) * n_chunks
     )
     return Chunked(start, advance, finish, n_chunks, per_chunk * max(config.log_every, 1))
