@@ -35,10 +35,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.app import io, worst_case_figures
+from jaxquad.app import compile_cache, exported, io, worst_case_figures
 from jaxquad.app.run_dir import PROGRESS
 from jaxquad.app.settings_diff import differences
-from jaxquad.config import derived, worst_case_plan
+from jaxquad.config import derived, identity, worst_case_plan
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config.keys import ScenarioError
 from jaxquad.config.typed import Scenario
@@ -106,8 +106,9 @@ def run(plan: worst_case_plan.Plan, out_dir, state: wc.State | None = None, prog
     checkpoints = Checkpoints(out_dir / CHECKPOINT, plan.identity)
     dtype = jnp.dtype(plan.dtype)
     told = (lambda name, s: progress(name, s, plan.budget)) if progress is not None else None
-    found = wc.run(wc.make(plan.problem, plan.settings, dtype), plan.budget, state, told, checkpoints.save)
-    rank = {kind: _rank(found, _monte_carlo(plan, kind, progress)) for kind in RANKED}
+    compiler = _compiler(plan)
+    found = wc.run(wc.make(plan.problem, plan.settings, dtype, compiler), plan.budget, state, told, checkpoints.save)
+    rank = {kind: _rank(found, _monte_carlo(plan, kind, progress, compiler)) for kind in RANKED}
     jax.config.update("jax_enable_x64", True)
     worst = worst_case_plan.worst_scenario(plan.scenario, found)
     io.write_toml(out_dir / "worst.toml", _tables(worst.document()), _header(plan, found))
@@ -130,12 +131,21 @@ def run(plan: worst_case_plan.Plan, out_dir, state: wc.State | None = None, prog
     return {**summary, "figures": [p.name for p in figures]}
 
 
-def _monte_carlo(plan: worst_case_plan.Plan, kind: str, progress: Progress | None) -> np.ndarray:
+def _compiler(plan: worst_case_plan.Plan) -> Callable:
+    """The search's ``compiler``: its traced programs kept beside the compilation cache
+    (``app.exported``, in ``exported/`` of ``compile_cache.directory()``), so that a second run of
+    the same set-up neither traces nor compiles; plain ``jax.jit`` with the cache off."""
+    folder = compile_cache.directory()
+    return exported.programs(None if folder is None else folder / "exported", identity.fingerprint(plan.identity))
+
+
+def _monte_carlo(plan: worst_case_plan.Plan, kind: str, progress: Progress | None, compiler: Callable) -> np.ndarray:
     """(samples,) the ranking values (``Score.key``) of ``worst_case.samples`` draws of ``kind``."""
     samples, settings = plan.scenario.worst_case.samples, dataclasses.replace(plan.settings, method=kind)
     budget = wc.Budget(None, math.ceil(samples / settings.batch))
     told = (lambda name, s: progress(name, s, budget)) if progress is not None else None
-    return wc.run(wc.make(plan.problem, settings, jnp.dtype(plan.dtype)), budget, progress=told).costs()[:samples]
+    search = wc.make(plan.problem, settings, jnp.dtype(plan.dtype), compiler)
+    return wc.run(search, budget, progress=told).costs()[:samples]
 
 
 def _rank(found: wc.Found, costs: np.ndarray) -> dict:

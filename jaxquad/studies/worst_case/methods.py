@@ -38,7 +38,7 @@ import optax
 from jaxquad.plant import signals
 from jaxquad.studies.tuning.population import Normal
 from jaxquad.studies.worst_case.box import Box, knot_times, uniform
-from jaxquad.studies.worst_case.problem import Problem, Score, ascent_direction, scores
+from jaxquad.studies.worst_case.problem import Problem, Score, ascent_direction, jit, scores
 from jaxquad.studies.worst_case.settings import Settings
 
 __all__ = [
@@ -154,34 +154,40 @@ def _score(flown, z) -> Score:
     return Score(np.asarray(cost, np.float64), np.asarray(diverged))
 
 
-def _gradient(problem: Problem, settings: Settings, dtype) -> Search:
+def _gradient(problem: Problem, settings: Settings, dtype, compiler: Callable) -> Search:
     optimizer = optax.adam(settings.learning_rate)
     direction = ascent_direction(problem)
-    flown = scores(problem)
+    flown = scores(problem, compiler)
 
-    @jax.jit
-    def ascend(z, opt_state):
+    shape = (settings.restarts, *problem.box.shape)
+    init = jax.vmap(optimizer.init)
+    # Adam's state travels as its list of arrays: a program keeps plain arrays (``app.exported``)
+    state_tree = jax.tree.structure(jax.eval_shape(init, jax.ShapeDtypeStruct(shape, jnp.dtype(dtype))))
+
+    def step_up(z, opt_leaves):
         _, grad = direction(z)
         with jax.numpy_dtype_promotion("standard"):  # optax's bias correction: a float to an int count
-            updates, opt_state = jax.vmap(optimizer.update)(-grad, opt_state, z)
-        return z + updates, opt_state
+            updates, opt_state = jax.vmap(optimizer.update)(-grad, jax.tree.unflatten(state_tree, opt_leaves), z)
+        return z + updates, jax.tree.leaves(opt_state)
+
+    ascend = compiler(step_up, "ascend")
 
     def start() -> State:
         z = uniform(problem.box, jax.random.key(settings.seed), settings.restarts, dtype)
-        return State(inner=jax.tree.map(np.asarray, (z, jax.vmap(optimizer.init)(z))))
+        return State(inner=jax.tree.map(np.asarray, (z, jax.tree.leaves(init(z)))))
 
     def step(state: State) -> State:
-        z, opt_state = state.inner
+        z, opt_leaves = state.inner
         state = state.offered(z, _score(flown, z), False)
-        return state._replace(inner=jax.tree.map(np.asarray, ascend(z, opt_state)))
+        return state._replace(inner=jax.tree.map(np.asarray, ascend(z, opt_leaves)))
 
     return Search("gradient", problem.box, start, step)
 
 
-def _cmaes(problem: Problem, settings: Settings, dtype, separable: bool) -> Search:
+def _cmaes(problem: Problem, settings: Settings, dtype, separable: bool, compiler: Callable) -> Search:
     import cma  # the optional dependency group "tuning"
 
-    flown = scores(problem)
+    flown = scores(problem, compiler)
     shape = problem.box.shape
 
     def start() -> State:
@@ -233,11 +239,13 @@ def family_box(box: Box) -> Box:
     return dataclasses.replace(box, knots=knots)
 
 
-def _monte_carlo(problem: Problem, settings: Settings, dtype, kind: str) -> Search:
+def _monte_carlo(problem: Problem, settings: Settings, dtype, kind: str, compiler: Callable) -> Search:
     box = problem.box if kind == "uniform" else family_box(problem.box)
-    flown = scores(problem._replace(box=box))
+    flown = scores(problem._replace(box=box), compiler)
     make = uniform if kind == "uniform" else families
-    draw = jax.jit(lambda i: make(box, jax.random.fold_in(jax.random.key(settings.seed), i), settings.batch, dtype))
+    draw = compiler(
+        lambda i: make(box, jax.random.fold_in(jax.random.key(settings.seed), i), settings.batch, dtype), f"draw_{kind}"
+    )
 
     def step(state: State) -> State:
         z = draw(state.iteration)
@@ -246,14 +254,15 @@ def _monte_carlo(problem: Problem, settings: Settings, dtype, kind: str) -> Sear
     return Search(f"mc_{kind}", box, State, step)
 
 
-def make(problem: Problem, settings: Settings, dtype) -> Search:
-    """The Search of ``settings.method`` (``METHODS``) on ``problem``; candidates in ``dtype``."""
+def make(problem: Problem, settings: Settings, dtype, compiler: Callable = jit) -> Search:
+    """The Search of ``settings.method`` (``METHODS``) on ``problem``; candidates in ``dtype``; its
+    programs compiled by ``compiler(fun, name)`` (default ``problem.jit``: ``jax.jit``)."""
     method = settings.method
     if method == "gradient":
-        return _gradient(problem, settings, dtype)
+        return _gradient(problem, settings, dtype, compiler)
     if method in ("cmaes", "sep_cmaes"):
-        return _cmaes(problem, settings, dtype, method == "sep_cmaes")
-    return _monte_carlo(problem, settings, dtype, method.removeprefix("mc_"))
+        return _cmaes(problem, settings, dtype, method == "sep_cmaes", compiler)
+    return _monte_carlo(problem, settings, dtype, method.removeprefix("mc_"), compiler)
 
 
 def run(

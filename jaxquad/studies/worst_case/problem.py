@@ -10,6 +10,7 @@ position RMS [m]); a candidate that diverges is worse than any that does not (``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -21,7 +22,7 @@ from jaxquad.sim.rollout import rollout
 from jaxquad.sim.setup import Setup
 from jaxquad.studies.worst_case.box import Box, plant_with, values
 
-__all__ = ["Problem", "Score", "ascent_direction", "cost", "scores"]
+__all__ = ["Problem", "Score", "ascent_direction", "cost", "jit", "scores"]
 
 
 class Problem(NamedTuple):
@@ -51,11 +52,17 @@ def cost(setup: Setup, box: Box, objective: str, z):
     return getattr(metrics, objective), metrics.diverged
 
 
-def scores(problem: Problem):
-    """A jitted ``z (B, C, N) -> (cost (B,), diverged (B,))`` of candidates flown on the flown law, in
-    blocks of lanes (``blocks.batched``)."""
+def jit(fun: Callable, name: str) -> Callable:
+    """The default compiler of a search's programs: ``jax.jit`` (``name`` names the program for a
+    compiler that keeps programs, such as ``app.exported.programs``)."""
+    return jax.jit(fun)
+
+
+def scores(problem: Problem, compiler: Callable = jit):
+    """A compiled ``z (B, C, N) -> (cost (B,), diverged (B,))`` of candidates flown on the flown law, in
+    blocks of lanes (``blocks.batched``); ``compiler(fun, name)`` compiles it (default ``jit``)."""
     one = lambda z: cost(problem.flown, problem.box, problem.objective, z)
-    return jax.jit(blocks.batched(one, (0,)))
+    return compiler(blocks.batched(one, (0,)), "scores")
 
 
 def ascent_direction(problem: Problem):
