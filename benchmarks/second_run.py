@@ -1,7 +1,7 @@
 """How fast a command starts on its second run: ``jaxquad simulate`` twice, each in a fresh process,
 sharing a fresh persistent compilation cache (``jaxquad.app.compile_cache``).
 
-    python benchmarks/second_run.py [--runs 2] [--out benchmarks/results/second_run.json] [-- ARGS ...]
+    python benchmarks/second_run.py [--runs 2] [--repeats 3] [--out benchmarks/results/second_run.json] [-- ARGS ...]
 
 ARGS are given to ``jaxquad simulate`` (default: the paper scenario in float32, ``--set
 output.figures=false``: the figures are drawn after the simulation and do not move its start).
@@ -20,7 +20,9 @@ are done on stderr. Two moments of each run, on the wall clock of this machine:
 ``start_s`` is the second minus the first: what a second run should bring under 2 s. A module
 imported after *imports done* counts in ``start_s``, and so does the pipe's delay. The JSON also
 holds each run's compile time (``timing_s.compile`` of its ``summary.json``), its wall time and the
-entries in the cache after it.
+entries in the cache after it. The runs are repeated ``--repeats`` times, each time with a fresh
+cache, and ``median`` holds each run's median over the repeats (the machine is shared: the load
+averages are in the JSON).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import argparse
 import datetime
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -85,27 +88,38 @@ def run_once(args: list[str], out: Path, cache: Path) -> dict:
     }
 
 
+def _shown(run: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in run.items())
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=2, help="runs sharing one fresh cache (default 2)")
+    parser.add_argument("--repeats", type=int, default=3, help="times the runs are repeated (default 3)")
     parser.add_argument("--out", type=Path, default=RESULTS / "second_run.json")
     parser.add_argument("args", nargs="*", help="arguments of jaxquad simulate (after --)")
     options = parser.parse_args()
     args = options.args or DEFAULT_ARGS
     started, load_before = datetime.datetime.now(datetime.UTC), _loadavg()
-    with tempfile.TemporaryDirectory(prefix="jaxquad-second-run-") as folder:
-        cache = Path(folder) / "cache"
-        runs = []
-        for i in range(options.runs):
-            runs.append(run_once(args, Path(folder) / f"run{i}", cache))
-            print(f"run {i + 1}: " + ", ".join(f"{k} {v}" for k, v in runs[-1].items()), file=sys.stderr)
+    repeats = []
+    for repeat in range(options.repeats):
+        with tempfile.TemporaryDirectory(prefix="jaxquad-second-run-") as folder:
+            cache, runs = Path(folder) / "cache", []
+            for i in range(options.runs):
+                runs.append(run_once(args, Path(folder) / f"run{i}", cache))
+                print(f"repeat {repeat + 1}, run {i + 1}: " + _shown(runs[-1]), file=sys.stderr)
+            repeats.append(runs)
+    median = [{k: statistics.median(r[i][k] for r in repeats) for k in repeats[0][i]} for i in range(options.runs)]
+    for i, run in enumerate(median):
+        print(f"median, run {i + 1}: " + _shown(run), file=sys.stderr)
     from jaxquad.app import io
 
     result = {
         "environment": _environment("second_run", "full", started, load_before),
         "simulate_args": args,
         "moments": "start_s: from the driver's imports done to the first progress line read (module docstring)",
-        "runs": runs,
+        "median": median,
+        "repeats": repeats,
     }
     io.write_json(options.out, result)
     print(f"wrote {options.out}", file=sys.stderr)

@@ -16,7 +16,7 @@ flags, the devices and the versions of JAX and XLA), so it belongs to the machin
 settings, and it must be set before JAX is imported, before any scenario is read.
 
 Every program is kept (``MIN_COMPILE_SECONDS``): the many small ones of a scenario's set-up add up
-to seconds. JAX keeps no program with a host callback (``jax.debug.callback``), which is why
+(docs/performance.md). JAX keeps no program with a host callback (``jax.debug.callback``), which is why
 ``jaxquad simulate`` reports its progress from Python between chunks (``sim.time_loop.chunked``).
 The directory is not bounded (JAX bounds it by ``JAX_COMPILATION_CACHE_MAX_SIZE`` only with the
 ``filelock`` package installed); removing it loses nothing but the compilations.
