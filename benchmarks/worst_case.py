@@ -24,7 +24,8 @@ Writes ``benchmarks/results/worst_case.json``::
      Monte Carlo's 99.9th percentile of all its samples)}}, "best_mc", "ratios"}}}
 
 and ``benchmarks/results/worst_case.png`` (median best cost against time per case and method).
-``--summary-only`` rebuilds both from the runs kept in ``benchmarks/results/worst_case_runs/``.
+``--summary-only`` rebuilds both from the runs kept in ``benchmarks/results/worst_case_runs/``
+(``environment.runs`` says when they were written and, in ``launch``, the command that ran them).
 """
 
 from __future__ import annotations
@@ -129,7 +130,8 @@ def _launch(args, jobs: list) -> None:
 
 
 def _median_curve(runs: list, budget: float) -> list:
-    """The median over runs of the best cost so far, on a grid of 61 times over the budget."""
+    """The median over runs of the best cost so far, on a grid of 61 times over the budget, where every
+    run has scored a candidate (None before)."""
     grid = np.linspace(0.0, budget, 61)
     rows = []
     for run in runs:
@@ -137,7 +139,7 @@ def _median_curve(runs: list, budget: float) -> list:
         best = np.array([c for _, c in run["curve"]] or [np.nan])
         index = np.searchsorted(times, grid, side="right") - 1
         rows.append(np.where(index >= 0, best[np.clip(index, 0, None)], np.nan))
-    median = np.nanmedian(np.array(rows), axis=0) if rows else grid * np.nan
+    median = np.median(np.array(rows), axis=0) if rows else grid * np.nan  # NaN until every run has one
     return [[float(t), None if np.isnan(c) else float(c)] for t, c in zip(grid, median)]
 
 
@@ -183,8 +185,10 @@ def figure(cases: dict, budget: float, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(cases), figsize=(4.2 * len(cases), 3.6), squeeze=False, sharey=True)
-    for ax, (case, entry) in zip(axes[0], cases.items()):
+    columns = min(2, len(cases))
+    rows = -(-len(cases) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(6.0 * columns, 3.8 * rows), squeeze=False, sharey=True)
+    for ax, (case, entry) in zip(axes.flat, cases.items()):
         for method, record in entry["methods"].items():
             points = [(t, c) for t, c in record["curve"] if c is not None]
             if points:
@@ -193,8 +197,9 @@ def figure(cases: dict, budget: float, path: Path) -> None:
         ax.set_xlabel("wall clock [s], compilation included")
         ax.set_xlim(0.0, budget)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("worst final-window position RMS found [m]")
-    axes[0][-1].legend(loc="lower right", fontsize=8)
+    for row in axes:
+        row[0].set_ylabel("worst pos_rms_window found [m]")
+    axes.flat[0].legend(loc="lower right", fontsize=8)
     fig.suptitle("Worst-case search, paper scenario (median of the seeds)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -236,8 +241,10 @@ def main() -> None:
         for seed in range(args.seeds)
         for method in methods
     ]
+    mode = f"budget {args.budget:g} s, {args.seeds} seeds, {args.parallel} in parallel, one core each"
     if not args.summary_only:
         RUNS.mkdir(parents=True, exist_ok=True)
+        io.write_json(RUNS / "launch.json", _environment("worst_case", mode, started, load))
         _log(f"{len(jobs)} runs of {args.budget:g} s, {args.parallel} at a time")
         _launch(args, jobs)
     runs: dict = {}
@@ -245,11 +252,17 @@ def main() -> None:
         if path.exists():
             runs.setdefault(case, {}).setdefault(method, []).append(json.loads(path.read_text()))
     summary = summarise(runs, args.budget)
-    mode = f"budget {args.budget:g} s, {args.seeds} seeds, {args.parallel} in parallel, one core each"
-    io.write_json(
-        args.out,
-        {"budget_s": args.budget, "environment": _environment("worst_case", mode, started, load), "cases": summary},
-    )
+    environment = _environment("worst_case", mode, started, load)
+    written = sorted(path.stat().st_mtime for _, _, _, path in jobs if path.exists())
+    stamp = lambda t: datetime.datetime.fromtimestamp(t).isoformat(timespec="seconds")
+    launch = RUNS / "launch.json"
+    environment["runs"] = {  # when the runs summarised were written, and how they were launched
+        "count": len(written),
+        "first_written": stamp(written[0]) if written else None,
+        "last_written": stamp(written[-1]) if written else None,
+        "launch": json.loads(launch.read_text()) if launch.exists() else None,
+    }
+    io.write_json(args.out, {"budget_s": args.budget, "environment": environment, "cases": summary})
     figure(summary, args.budget, args.out.with_suffix(".png"))
     print(_table(summary))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
