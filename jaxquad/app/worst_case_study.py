@@ -48,6 +48,9 @@ from jaxquad.studies import worst_case as wc
 
 __all__ = ["CHECKPOINT", "RANKED", "UNITS", "Checkpoints", "WorstCaseError", "resumed", "run"]
 
+# Settings that no program depends on: a second run that changes only these loads the same programs.
+UNTRACED = ("worst_case.budget", "worst_case.iterations", "worst_case.samples", "worst_case.method")
+
 CHECKPOINT = PROGRESS["worst-case"][0]  # the checkpoint file in the output directory
 RANKED = ("mc_uniform", "mc_families")  # the Monte Carlo streams the worst case is ranked against
 UNITS = {"mass": "-", "inertia": "-", "force": "N", "torque": "N m"}  # of the knot values and bounds
@@ -134,9 +137,11 @@ def run(plan: worst_case_plan.Plan, out_dir, state: wc.State | None = None, prog
 def _compiler(plan: worst_case_plan.Plan) -> Callable:
     """The search's ``compiler``: its traced programs kept beside the compilation cache
     (``app.exported``, in ``exported/`` of ``compile_cache.directory()``), so that a second run of
-    the same set-up neither traces nor compiles; plain ``jax.jit`` with the cache off."""
+    the same set-up neither traces nor compiles (also with another budget, Monte Carlo sample count or
+    method: ``UNTRACED``); plain ``jax.jit`` with the cache off."""
     folder = compile_cache.directory()
-    return exported.programs(None if folder is None else folder / "exported", identity.fingerprint(plan.identity))
+    traced = {key: value for key, value in plan.identity.items() if key not in UNTRACED}
+    return exported.programs(None if folder is None else folder / "exported", identity.fingerprint(traced))
 
 
 def _monte_carlo(plan: worst_case_plan.Plan, kind: str, progress: Progress | None, compiler: Callable) -> np.ndarray:
