@@ -1,21 +1,25 @@
-"""How fast a command starts on its second run: ``jaxquad simulate`` twice, each in a fresh process,
-sharing a fresh persistent compilation cache (``jaxquad.app.compile_cache``).
+"""How fast a command starts on its second run: ``jaxquad simulate`` (or ``jaxquad worst-case``) twice,
+each in a fresh process, sharing a fresh persistent compilation cache (``jaxquad.app.compile_cache``).
 
-    python benchmarks/second_run.py [--runs 2] [--repeats 3] [--out benchmarks/results/second_run.json] [-- ARGS ...]
+    python benchmarks/second_run.py [--command simulate|worst-case] [--runs 2] [--repeats 3] [--out FILE] [-- ARGS ...]
 
-ARGS are given to ``jaxquad simulate`` (default: the paper scenario in float32, ``--set
-output.figures=false``: the figures are drawn after the simulation and do not move its start).
+ARGS are given to the command (default ``DEFAULT_ARGS``: the paper scenario in float32; for simulate
+``--set output.figures=false``, the figures are drawn after the simulation and do not move its start;
+for worst-case a 5 s budget and 64 Monte Carlo samples). ``--out`` defaults to
+``benchmarks/results/second_run.json`` (simulate) and ``second_run_worst_case.json``.
 
-Each run is ``python -c DRIVER simulate ARGS --out DIR``, where DRIVER does what the ``jaxquad`` program
+Each run is ``python -c DRIVER COMMAND ARGS --out DIR``, where DRIVER does what the ``jaxquad`` program
 does (``compile_cache.configure()``, then ``cli.main``) after importing JAX and the modules that
-``jaxquad simulate`` imports before it simulates, and writes the wall-clock time once those imports
+the command imports before it simulates, and writes the wall-clock time once those imports
 are done on stderr. Two moments of each run, on the wall clock of this machine:
 
 * *imports done*: the time the driver writes after its imports;
-* *simulating started*: the time this script reads the first progress line ("simulating   0.0 %")
-  from the run's stderr, a pipe. ``jaxquad simulate`` writes that line when the first chunk is about
-  to run, after the scenario is read and built, the rollout traced and its programs compiled (or
-  loaded from the cache).
+* *simulating started*: the time this script reads the command's first progress line from the run's
+  stderr, a pipe. ``jaxquad simulate`` writes "simulating   0.0 %" when the first chunk is about to
+  run, after the scenario is read and built, the rollout traced and its programs compiled (or
+  loaded from the cache). ``jaxquad worst-case`` writes its first line ("iteration=1") when the
+  search's first iteration has run, after its programs are traced and compiled (or loaded: its
+  traced programs too, ``app.exported``): a moment later than its start by one iteration.
 
 ``start_s`` is the second minus the first: what a second run should bring under 2 s. A module
 imported after *imports done* counts in ``start_s``, and so does the pipe's delay. The JSON also
@@ -42,26 +46,43 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from simulate import _environment, _loadavg
 
 RESULTS = Path(__file__).resolve().parent / "results"
-DEFAULT_ARGS = ["--set", "output.figures=false"]
 IMPORTED = "imports done at "
-STARTED = "simulating   0.0 %"
-DRIVER = f"""
+# command -> its default arguments, its first progress line, the modules it imports before it simulates
+COMMANDS = {
+    "simulate": (
+        ["--set", "output.figures=false"],
+        "simulating   0.0 %",
+        "jaxquad.app.commands.simulate, jaxquad.app.io, jaxquad.app.study_dir, jaxquad.config.scenario, "
+        "jaxquad.sim.metrics, jaxquad.sim.time_loop",
+    ),
+    "worst-case": (
+        ["--budget", "5", "--set", "worst_case.samples=64"],
+        "iteration=1",
+        "jaxquad.app.commands.worst_case, jaxquad.app.worst_case_study, jaxquad.config.worst_case_plan, "
+        "jaxquad.config.scenario, jaxquad.studies.worst_case",
+    ),
+}
+
+
+def driver(command: str) -> str:
+    """The driver's source (module docstring) for ``command``."""
+    return f"""
 import sys, time
 from jaxquad.app import cli, compile_cache
 compile_cache.configure()
 import jax, jax.numpy
-import jaxquad.app.commands.simulate, jaxquad.app.io, jaxquad.app.study_dir
-import jaxquad.config.scenario, jaxquad.sim.metrics, jaxquad.sim.time_loop
+import {COMMANDS[command][2]}
 print("{IMPORTED}" + repr(time.time()), file=sys.stderr, flush=True)
 sys.exit(cli.main(sys.argv[1:]))
 """
 
 
-def run_once(args: list[str], out: Path, cache: Path) -> dict:
-    """One ``jaxquad simulate ARGS --out OUT`` in a fresh process, the cache in ``cache``: its moments."""
+def run_once(name: str, args: list[str], out: Path, cache: Path) -> dict:
+    """One ``jaxquad NAME ARGS --out OUT`` in a fresh process, the cache in ``cache``: its moments."""
     env = {**os.environ, "JAXQUAD_COMPILATION_CACHE": str(cache), "PYTHONUNBUFFERED": "1"}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
-    command = [sys.executable, "-c", DRIVER, "simulate", *args, "--out", str(out)]
+    command = [sys.executable, "-c", driver(name), name, *args, "--out", str(out)]
+    marker = COMMANDS[name][1]
     tic = time.time()
     proc = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
     imported = started = None
@@ -72,17 +93,23 @@ def run_once(args: list[str], out: Path, cache: Path) -> dict:
         lines.append(line.rstrip("\n"))
         if line.startswith(IMPORTED):
             imported = float(line[len(IMPORTED) :])
-        elif started is None and STARTED in line:
+        elif started is None and marker in line:
             started = now
     code = proc.wait()
     wall = time.time() - tic
     if code != 0 or imported is None or started is None:
-        raise SystemExit(f"jaxquad simulate failed (exit code {code}):\n" + "\n".join(lines[-20:]))
+        raise SystemExit(f"jaxquad {name} failed (exit code {code}):\n" + "\n".join(lines[-20:]))
     summary = json.loads((out / "summary.json").read_text())
+    # simulate's compile time; worst-case's first iteration, from the search's start (compiling included)
+    compiled = (
+        {"compile_s": summary["timing_s"]["compile"]}
+        if name == "simulate"
+        else {"first_iteration_s": summary["curve"][0][0]}
+    )
     return {
         "imports_s": round(imported - tic, 3),
         "start_s": round(started - imported, 3),
-        "compile_s": round(summary["timing_s"]["compile"], 3),
+        **{key: round(value, 3) for key, value in compiled.items()},
         "wall_s": round(wall, 3),
         "cache_entries": sum(1 for _ in cache.iterdir()),
     }
@@ -96,17 +123,20 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=2, help="runs sharing one fresh cache (default 2)")
     parser.add_argument("--repeats", type=int, default=3, help="times the runs are repeated (default 3)")
-    parser.add_argument("--out", type=Path, default=RESULTS / "second_run.json")
-    parser.add_argument("args", nargs="*", help="arguments of jaxquad simulate (after --)")
+    parser.add_argument("--command", choices=tuple(COMMANDS), default="simulate")
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("args", nargs="*", help="arguments of the command (after --)")
     options = parser.parse_args()
-    args = options.args or DEFAULT_ARGS
+    args = options.args or COMMANDS[options.command][0]
+    name = "second_run.json" if options.command == "simulate" else "second_run_worst_case.json"
+    out_file = options.out or RESULTS / name
     started, load_before = datetime.datetime.now(datetime.UTC), _loadavg()
     repeats = []
     for repeat in range(options.repeats):
         with tempfile.TemporaryDirectory(prefix="jaxquad-second-run-") as folder:
             cache, runs = Path(folder) / "cache", []
             for i in range(options.runs):
-                runs.append(run_once(args, Path(folder) / f"run{i}", cache))
+                runs.append(run_once(options.command, args, Path(folder) / f"run{i}", cache))
                 print(f"repeat {repeat + 1}, run {i + 1}: " + _shown(runs[-1]), file=sys.stderr)
             repeats.append(runs)
     median = [{k: statistics.median(r[i][k] for r in repeats) for k in repeats[0][i]} for i in range(options.runs)]
@@ -116,13 +146,14 @@ def main() -> int:
 
     result = {
         "environment": _environment("second_run", "full", started, load_before),
-        "simulate_args": args,
+        "command": options.command,
+        "simulate_args" if options.command == "simulate" else "args": args,
         "moments": "start_s: from the driver's imports done to the first progress line read (module docstring)",
         "median": median,
         "repeats": repeats,
     }
-    io.write_json(options.out, result)
-    print(f"wrote {options.out}", file=sys.stderr)
+    io.write_json(out_file, result)
+    print(f"wrote {out_file}", file=sys.stderr)
     return 0
 
 
