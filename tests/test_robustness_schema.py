@@ -20,12 +20,12 @@ from test_robustness import BEFORE_COMPILING_SECONDS, _main
 from test_robustness_fresh_process import _fresh
 
 from jaxquad.app import io
-from jaxquad.config import dispersion, gain_keys, scenario, schema
+from jaxquad.config import dispersion, gain_keys, scenario, schema, worst_case_plan
 from jaxquad.config import tune_plan as tune_config
 from jaxquad.config.keys import SEED_MAX
 from jaxquad.config.shown import EXCERPT, shown
 from jaxquad.plant import sensors, signals
-from jaxquad.studies import montecarlo
+from jaxquad.studies import montecarlo, worst_case
 from jaxquad.studies.tuning import candidates
 
 SEED_RANGE = f"expected an integer >= 0 and <= {SEED_MAX}"
@@ -97,6 +97,11 @@ def _extra_starts(loaded):
     return np.ravel(candidates.starting_points(jnp.zeros(3), settings)[1:])  # row 0: the scenario's
 
 
+def _search_starts(loaded):  # the gradient search's starting knots
+    plan = worst_case_plan.plan(loaded, jnp.float64)
+    return np.ravel(worst_case.make(plan.problem, plan.settings, jnp.float64).start().inner[0])
+
+
 SEED_DRAWS = {
     "truth.mass.seed": _walk("mass"),
     "truth.inertia.seed": _walk("inertia"),
@@ -107,6 +112,7 @@ SEED_DRAWS = {
     "tune.seed": _extra_starts,
     "tune.train.seed": _tuning_batch("tune.train"),
     "tune.validation.seed": _tuning_batch("tune.validation"),
+    "worst_case.seed": _search_starts,
 }
 # What makes each seed draw: a random walk, a gust, sensor noise, a dispersed parameter, extra starts.
 SEEDED = {
