@@ -155,7 +155,7 @@ def _monte_carlo(plan: worst_case_plan.Plan, kind: str, progress: Progress | Non
 
 def _rank(found: wc.Found, costs: np.ndarray) -> dict:
     """How ``found`` ranks among the Monte Carlo ranking values ``costs`` (module docstring)."""
-    key = math.inf if found.diverged else found.cost
+    key = found.state.key
     finite = costs[np.isfinite(costs)]
     stats = {
         name: float(of(finite)) if finite.size else math.nan
@@ -177,17 +177,8 @@ def _flown(scenario: Scenario) -> tuple:
 
 def _paths(found: wc.Found, times: np.ndarray) -> np.ndarray:
     """(C, T) each searched channel's knot signal at ``times`` [s], in its unit (``Box``)."""
-    box = found.box
-    knots = jnp.asarray(_knots(found))
-    spacing = box.horizon / (box.knots - 1)
-    path = jax.vmap(jax.vmap(lambda v, t: signals.knot_value(v, 0.0, spacing, t), (None, 0)), (0, None))
-    return np.asarray(path(knots, jnp.asarray(times)))
-
-
-def _knots(found: wc.Found) -> np.ndarray:
-    """(C, N) the knot values of ``found`` as the search flew them (``wc.values`` in its dtype) and as
-    ``worst.toml`` holds them, in float64."""
-    return np.asarray(wc.values(found.box, jnp.asarray(found.z)), np.float64)
+    path = lambda v, t: signals.value(signals.knots(v, 0.0, found.box.horizon, jnp.float64), t)
+    return np.asarray(jax.vmap(jax.vmap(path, (None, 0)), (0, None))(jnp.asarray(found.knots()), jnp.asarray(times)))
 
 
 def _tables(document: dict, prefix: str = "") -> dict:
@@ -213,7 +204,7 @@ def _header(plan: worst_case_plan.Plan, found: wc.Found) -> str:
 def _summary(plan: worst_case_plan.Plan, found: wc.Found, confirmed: float, diverged: bool, rank: dict) -> dict:
     box, state = found.box, found.state
     labels = box.labels()
-    knots = _knots(found)
+    knots = found.knots()
     unit = lambda label: UNITS[label.partition(".")[0]]
     return {
         "scenario": plan.scenario.name,

@@ -14,7 +14,6 @@ with step ``tune.train.dt``; validation flies the scenario's own law and step ov
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -54,13 +53,12 @@ __all__ = [
 
 def optimizer_settings(scenario: Scenario) -> tune.Settings:
     """The optimiser's Settings of a scenario's ``[tune]`` section (its keys are Settings' field names)."""
-    return tune.Settings(**{f.name: scenario.tune.value(f.name) for f in dataclasses.fields(tune.Settings)})
+    return scenario.tune.into(tune.Settings)
 
 
 def objective_of(scenario: Scenario) -> tune.Objective:
     """The Objective of a scenario's ``[tune.objective]`` section (its keys are Objective's field names)."""
-    weights = scenario.tune.objective
-    return tune.Objective(**{f.name: weights.value(f.name) for f in dataclasses.fields(tune.Objective)})
+    return scenario.tune.objective.into(tune.Objective)
 
 
 def _law(scenario: Scenario) -> laws.Law:

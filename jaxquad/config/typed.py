@@ -70,6 +70,11 @@ class Section:
         """The value of this section's scenario key ``key``."""
         return getattr(self, attribute(key))
 
+    def into(self, cls):
+        """The dataclass ``cls`` whose fields are keys of this section, each given its value here (the
+        ``[tune]`` keys make a ``studies.tuning.Settings``)."""
+        return cls(**{f.name: self.value(f.name) for f in dataclasses.fields(cls)})
+
     def named(self, dotted: str) -> str:
         """How the user gave the key ``dotted`` of the scenario: the command-line option that set it
         (``given_as``), else the key itself; messages about it name it so."""

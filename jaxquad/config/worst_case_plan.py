@@ -14,7 +14,6 @@ sections (kind ``knots``) and the search's horizon as its duration, at its own s
 
 from __future__ import annotations
 
-import dataclasses
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -73,9 +72,7 @@ def budget(scenario: Scenario) -> worst_case.Budget:
 
 def settings(scenario: Scenario) -> worst_case.Settings:
     """The Settings of ``[worst_case]`` (its keys are the Settings' field names)."""
-    return worst_case.Settings(
-        **{f.name: scenario.worst_case.value(f.name) for f in dataclasses.fields(worst_case.Settings)}
-    )
+    return scenario.worst_case.into(worst_case.Settings)
 
 
 def search_scenario(scenario: Scenario) -> Scenario:
@@ -119,8 +116,7 @@ def worst_scenario(scenario: Scenario, found: worst_case.Found) -> Scenario:
     """The scenario flying the knots ``found`` over the search's horizon at its own step (module
     docstring): each searched channel's section is replaced by a kind ``knots``; the knot values are
     the search's, in its float dtype, written as float64."""
-    knots = np.asarray(worst_case.values(found.box, jnp.asarray(found.z)), np.float64)
-    rows = iter(knots)
+    rows = iter(found.knots())
     changes = derived.horizon_changes(scenario, found.box.horizon)
     del changes["output.trajectory"], changes["output.figures"]
     doc = derived.derived(scenario, changes, "worst_case").document()

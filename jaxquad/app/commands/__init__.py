@@ -6,10 +6,13 @@ after the input is checked."""
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
-__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "dtype_name", "error", "path"]
+from jaxquad.app import failures
+
+__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "announce_resumable", "dtype_name", "error", "path"]
 
 CONFIG_HELP = "scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier ones)"
 
@@ -45,3 +48,14 @@ def add_overwrite(parser) -> None:
 def dtype_name(x64: bool) -> str:
     """The float dtype of a run, by name: float64 with ``--x64``, else float32."""
     return "float64" if x64 else "float32"
+
+
+def announce_resumable(head: str, args, continuing: bool) -> None:
+    """Start a command that checkpoints and resumes (``tune``, ``worst-case``): print its ``head`` line, with
+    what ``--resume`` found, and the compiling line on stderr, and have an interrupt print the command
+    that resumes it (``failures.note``); ``args.argv`` is the command line as given."""
+    found = (" (resuming)" if continuing else " (nothing to resume: starting)") if args.resume else ""
+    print(head + found, file=sys.stderr)
+    print("  compiling (the first iteration includes it) ...", file=sys.stderr)
+    resumed = args.argv + ([] if args.resume else ["--resume"])
+    failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import math
-import shlex
 import sys
 import time
 from pathlib import Path
 
-from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, announce_resumable, dtype_name, error, path
 
 __all__ = ["add_parser", "tune"]
 
@@ -138,15 +136,10 @@ def tune(args) -> int:
     except (scenario_lib.ScenarioError, tune.TuneError, run_dir.RunDirError) as err:
         return error("tune", err)
     iterations = plan.settings.iterations
-    print(
-        f"jaxquad tune: scenario {scenario.name!r}, {jnp.dtype(dtype).name}, into {out_dir}"
-        + ((" (resuming)" if continuing else " (nothing to resume: starting)") if args.resume else ""),
-        file=sys.stderr,
+    announce_resumable(
+        f"jaxquad tune: scenario {scenario.name!r}, {jnp.dtype(dtype).name}, into {out_dir}", args, continuing
     )
-    print("  compiling (the first iteration includes it) ...", file=sys.stderr)
     tic = time.perf_counter()
-    resumed = args.argv + ([] if args.resume else ["--resume"])
-    failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")
     line = Line()
     try:
         report = tune_study.run(

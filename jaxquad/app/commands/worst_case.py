@@ -4,13 +4,11 @@
 from __future__ import annotations
 
 import json
-import shlex
 import sys
 import time
 from pathlib import Path
 
-from jaxquad.app import failures
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, dtype_name, error, path
+from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, announce_resumable, dtype_name, error, path
 
 __all__ = ["add_parser", "worst_case"]
 
@@ -137,17 +135,13 @@ def worst_case(args) -> int:
     except (ScenarioError, run_dir.RunDirError) as err:  # ScenarioError: a WorstCaseError too
         return error(COMMAND, err)
     box = plan.problem.box
-    print(
+    head = (
         f"jaxquad {COMMAND}: scenario {scenario.name!r}, {plan.dtype}, {plan.settings.method} over "
         f"{', '.join(box.channels)} ({box.dims} knots), {box.horizon:g} s at dt = {plan.search.integration.dt:g} s, "
         f"into {out_dir}"
-        + ((" (resuming)" if continuing else " (nothing to resume: starting)") if args.resume else ""),
-        file=sys.stderr,
     )
-    print("  compiling (the first iteration includes it) ...", file=sys.stderr)
+    announce_resumable(head, args, continuing)
     tic = time.perf_counter()
-    resumed = args.argv + ([] if args.resume else ["--resume"])
-    failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")
     line = Line()
     try:
         summary = worst_case_study.run(plan, out_dir, state, progress=_printer(line))

@@ -37,7 +37,7 @@ import optax
 
 from jaxquad.plant import signals
 from jaxquad.studies.tuning.population import Normal
-from jaxquad.studies.worst_case.box import Box, knot_times, uniform
+from jaxquad.studies.worst_case.box import Box, knot_times, uniform, values
 from jaxquad.studies.worst_case.problem import Problem, Score, ascent_direction, jit, scores
 from jaxquad.studies.worst_case.settings import Settings
 
@@ -97,14 +97,18 @@ class State(NamedTuple):
     costs: tuple = ()
     inner: Any = None
 
+    @property
+    def key(self) -> float:
+        """The ranking value of the best so far (``Score.key``: +inf where it diverged; −inf before any)."""
+        return -math.inf if self.z is None else float(Score(np.array([self.cost]), np.array([self.diverged])).key()[0])
+
     def offered(self, z: np.ndarray, score: Score, keep_costs: bool) -> State:
         """This state after the candidates ``z`` (B, C, N) with ``score``: the best kept (diverged
         before any cost), the evaluations counted, their costs kept where ``keep_costs``."""
         keys = score.key()
         i = int(np.argmax(keys))
-        best = (self.cost if not self.diverged else math.inf) if self.z is not None else -math.inf
         state = self
-        if keys[i] > best:
+        if keys[i] > self.key:
             state = state._replace(z=np.asarray(z[i]), cost=float(score.cost[i]), diverged=bool(score.diverged[i]))
         costs = (*self.costs, keys) if keep_costs else self.costs
         return state._replace(evaluations=self.evaluations + len(keys), costs=costs)
@@ -140,6 +144,11 @@ class Found(NamedTuple):
     @property
     def diverged(self) -> bool:
         return self.state.diverged
+
+    def knots(self) -> np.ndarray:
+        """(C, N) the knot values of the best candidate as the search flew them (``values`` in its
+        dtype), as float64."""
+        return np.asarray(values(self.box, jnp.asarray(self.z)), np.float64)
 
     def costs(self) -> np.ndarray:
         """(E,) every candidate's ranking value (Monte Carlo), or an empty array."""

@@ -68,12 +68,10 @@ def scores(problem: Problem, compiler: Callable = jit):
 def ascent_direction(problem: Problem):
     """``z (R, C, N) -> (smooth cost (R,), ∇_z smooth cost (R, C, N))`` of R independent points."""
 
-    def smooth(z):
-        value, diverged = cost(problem.smooth, problem.box, problem.objective, z)
-        return value, diverged
-
     def one(z):
-        (value, _), grad = jax.value_and_grad(smooth, has_aux=True)(z)
+        (value, _), grad = jax.value_and_grad(
+            lambda z: cost(problem.smooth, problem.box, problem.objective, z), has_aux=True
+        )(z)
         return value, jnp.where(jnp.all(jnp.isfinite(grad)), grad, 0.0)
 
     return jax.vmap(one)
