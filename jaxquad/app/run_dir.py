@@ -33,7 +33,7 @@ MARKER = "run.json"
 # The entries of an unfinished run, by command, that hold results to continue from (``prepare``'s ``progress``).
 PROGRESS = {
     "montecarlo": ("chunks",),
-    "tune": ("checkpoint.npz",),
+    "tune": ("checkpoint.npz", "rounds.pkl"),
     "compare": ("studies",),
     "worst-case": ("checkpoint.pkl",),
 }

@@ -15,6 +15,8 @@ derived scenarios, their set-ups, the Problem and the optimiser's Settings, each
   the tuned gains under the training law (not for a law without switching);
 * ``report.json``: the run's warnings (``tune_warnings``: settings without effect, then the run's),
   those studies' mean metrics and the tuned-to-default ratios;
+* with ``tune.adversary.rounds`` > 0 (minimax tuning): ``rounds.pkl``, ``summary.json`` and
+  ``minimax.png`` (``app.minimax_study``);
 * ``loss.png``, ``gains.png``, ``envelopes.png`` (validation error envelopes before and after) and
   ``trajectory.png`` (the scenario's own run before and after).
 """
@@ -32,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.app import io, plotting, study_dir, tune_warnings
+from jaxquad.app import io, minimax_study, plotting, study_dir, tune_warnings
 from jaxquad.app.run_dir import PROGRESS
 from jaxquad.app.settings_diff import differences
 from jaxquad.config import identity
@@ -143,16 +145,25 @@ def check(scenario: Scenario, dtype=jnp.float32, evaluate: bool = True, resume_f
     (``NpzCheckpoints.check``); nothing is compiled or written."""
     sized_by = ("tune.validation.samples", "tune.validation.duration (default: integration.duration)")
     plan = tune_config.plan(scenario, dtype, (lambda study: study_dir.fits(study, sized_by)) if evaluate else None)
-    if resume_from is not None:
+    if resume_from is not None and plan.search is None:
         NpzCheckpoints(Path(resume_from) / CHECKPOINT, plan.identity).check()
+    elif resume_from is not None:
+        minimax_study.checkpoints(plan, resume_from).load()
     return plan
 
 
 def run(
-    plan: tune_config.Plan, out_dir, resume: bool = False, progress: Callable | None = None, evaluate: bool = True
+    plan: tune_config.Plan,
+    out_dir,
+    resume: bool = False,
+    progress: Callable | None = None,
+    evaluate: bool = True,
+    searching: Callable | None = None,
 ) -> dict:
     """Tune the gains of a scenario by its Plan (``check``; module docstring), in the Plan's dtype, and
-    return the report (``report.json``).
+    return the report (``report.json``); with ``tune.adversary.rounds`` > 0 by minimax tuning
+    (``app.minimax_study``: its rounds' searches and the fresh ones call ``searching``), whose
+    summary the report holds under ``minimax``.
 
     Raises TuneError naming the checkpoint file (``resume``) before anything is compiled. Prints on
     stderr, and reports, each setting given that has no effect (``tune_warnings.unread``).
@@ -166,28 +177,43 @@ def run(
     for text in unread:
         print(f"  warning: {text}", file=sys.stderr, flush=True)
     diagnosis = _diagnose(problem, settings, out_dir) if scenario.tune.diagnose else None
-    result = tune.tune(problem, settings, checkpoints=checkpoints, resume=resume, progress=progress)
-    io.write_json(out_dir / "history.json", result.history)
-    tables = tune_config.gains_tables(result.best.gains, scenario)
+    if plan.search is None:
+        result = tune.tune(problem, settings, checkpoints=checkpoints, resume=resume, progress=progress)
+        history, gains, best = result.history, result.best.gains, result.best.iteration
+        chosen = f"iteration {best} of {settings.iterations}, the best validated"
+    else:
+        state, gains = minimax_study.rounds(plan, out_dir, resume, progress, searching)
+        history, best = list(state.history), settings.iterations
+        chosen = f"minimax tuning: the last of {state.rounds} rounds' final iterate"
+    io.write_json(out_dir / "history.json", history)
+    tables = tune_config.gains_tables(gains, scenario)
     tuned = [b.name for b in problem.bounds]
     header = (
-        f"Gains tuned by `jaxquad tune` (iteration {result.best.iteration} of {settings.iterations}, the best "
-        f"validated).\nTuned: {', '.join(tuned)}.\nUse: jaxquad simulate --config SCENARIO --gains gains.toml"
+        f"Gains tuned by `jaxquad tune` ({chosen}).\nTuned: {', '.join(tuned)}.\n"
+        "Use: jaxquad simulate --config SCENARIO --gains gains.toml"
     )
-    warned = [*unread, *tune_warnings.warnings(result.history)]
+    warned = [*unread, *tune_warnings.warnings(history)]
     io.write_toml(out_dir / "gains.toml", tables, "\n".join([header, *(f"Warning: {text}." for text in warned)]))
     report = {
         "warnings": warned,
-        "best_iteration": result.best.iteration,
+        "best_iteration": best,
         "iterations": settings.iterations,
         "tuned": tuned,
         "gains": tables,
-        "seconds": result.history[-1]["seconds"] if result.history else 0.0,
+        "seconds": history[-1]["seconds"] if history else 0.0,
     }
     if diagnosis is not None:
         report["diagnostics"] = diagnosis
     if evaluate:
-        report.update(_evaluate(plan, tables, out_dir, result.history))
+        evaluated, columns = _evaluate(plan, tables, out_dir, history)
+        report.update(evaluated)
+        if plan.search is not None:
+            found = {
+                "default": minimax_study.fresh_searches(plan, problem.gains, "default gains", searching),
+                "tuned": minimax_study.fresh_searches(plan, gains, "tuned gains", searching),
+            }
+            report["minimax"], figure = minimax_study.write(plan, state, found, columns, out_dir)
+            report["figures"].append(figure.name)
     io.write_json(out_dir / "report.json", report)
     return report
 
@@ -219,8 +245,9 @@ def _scenario_trajectory(scenario: Scenario, dtype) -> dict:
     return compare.own_run(setup, setup.config.log_every)[0]
 
 
-def _evaluate(plan: tune_config.Plan, tables: dict, out_dir: Path, history: list) -> dict:
-    """Monte Carlo studies of the validation samples (module docstring) and the figures."""
+def _evaluate(plan: tune_config.Plan, tables: dict, out_dir: Path, history: list) -> tuple:
+    """Monte Carlo studies of the validation samples (module docstring) and the figures: ``(the
+    report's entries, {"default": columns, "tuned": columns} of the flown law's studies)``."""
     scenario, dtype = plan.scenario, plan.dtype
     flown, smooth = tune_config.switching_laws(scenario)
     tuned = [("tuned_flown", tune_config.with_gains(plan.validation, tables))]
@@ -251,12 +278,13 @@ def _evaluate(plan: tune_config.Plan, tables: dict, out_dir: Path, history: list
             _flights(plan.validation, scenario.tune.validation.samples),
         ),
     )
-    return {
+    entries = {
         "laws": {"flown": flown, "smooth": smooth},
         "validation": rows,
         "ratios_flown": ratios,
         "figures": [p.name for p in figures],
     }
+    return entries, {label: studies[f"{label}_flown"].columns for label in ("default", "tuned")}
 
 
 def _flights(scenario: Scenario, samples: int) -> str:

@@ -65,18 +65,20 @@ class WorstCaseError(ScenarioError):
 
 @dataclass(frozen=True)
 class Checkpoints:
-    """The search's State at ``path`` (one atomic pickle): ``{"setup", "state"}``, the setup being the
-    run's identity (``Plan.identity``), which a resumed run must share."""
+    """A run's state at ``path`` (one atomic pickle): ``{"setup", "state"}``, the setup being the
+    run's identity (``Plan.identity``), which a resumed run must share, and the state one of ``kind``
+    (the search's ``studies.worst_case.State``; minimax tuning's rounds keep theirs the same way)."""
 
     path: Path
     setup: dict
+    kind: type = wc.State
 
-    def save(self, state: wc.State) -> None:
+    def save(self, state) -> None:
         record = {"setup": self.setup, "state": state}
         with io.atomic_path(self.path) as tmp:
             tmp.write_bytes(pickle.dumps(record))
 
-    def load(self) -> wc.State | None:
+    def load(self):
         """The State saved, None where there is none; WorstCaseError where it cannot be read or is of
         another set-up (naming the keys that differ)."""
         if not self.path.exists():
@@ -86,9 +88,9 @@ class Checkpoints:
             setup, state = record["setup"], record["state"]
         except Exception:  # a truncated, corrupt or foreign file: whatever unpickling it raises
             raise WorstCaseError(f"{self.path}: the checkpoint cannot be read; {_AGAIN}") from None
-        if setup != self.setup or not isinstance(state, wc.State):
+        if setup != self.setup or not isinstance(state, self.kind):
             raise WorstCaseError(
-                f"{self.path}: a checkpoint of another worst-case set-up ({differences(setup, self.setup)}); "
+                f"{self.path}: a checkpoint of another set-up ({differences(setup, self.setup)}); "
                 f"resume refused, {_AGAIN}"
             )
         return state

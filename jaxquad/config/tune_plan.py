@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad.config import derived, identity, laws, surrogate
+from jaxquad.config import derived, identity, laws, surrogate, worst_case_plan
 from jaxquad.config import scenario as scenario_lib
 from jaxquad.config import study_plan as study_config
 from jaxquad.config.shown import shown
@@ -149,7 +149,9 @@ class Plan(NamedTuple):
     (``validation_study``: the flown set-up is its ``setup``); ``identity``: the
     whole set-up (``config.identity.settings``: scenario, bounds, optimiser, objective, samples, the
     dtype and the XLA options this process runs with, which change the last bits), as ``run.json``
-    and a checkpoint record it."""
+    and a checkpoint record it; ``search``: the worst-case search of minimax tuning
+    (``worst_case_plan.Plan`` of the scenario's ``[worst_case]`` sections; None where
+    ``tune.adversary.rounds`` is 0)."""
 
     scenario: Scenario
     settings: tune.Settings
@@ -159,6 +161,7 @@ class Plan(NamedTuple):
     problem: tune.Problem
     validation_study: StudyPlan
     identity: dict
+    search: worst_case_plan.Plan | None = None
 
 
 def check(scenario: Scenario) -> tuple:
@@ -179,6 +182,14 @@ def check(scenario: Scenario) -> tuple:
             f"tune.phi_start = {shown(settings.phi_start)}: controller.kind = {shown(scenario.controller.kind)} "
             "has no switching width to anneal; expected none"
         )
+    adversary = scenario.tune.adversary
+    if adversary.rounds > 0 and settings.iterations % adversary.rounds:
+        raise tune.TuneError(
+            f"tune.adversary.rounds = {shown(adversary.rounds)}: expected a divisor of tune.iterations = "
+            f"{shown(settings.iterations)} (each round runs as many gain iterations)"
+        )
+    if adversary.rounds > 0:
+        worst_case_plan.check(scenario)
     given = _tuned_bounds(scenario)
     mass = qabc_gains.POSITION.gamma_m.key
     if mass in given and scenario.controller.position.value(mass) == 0.0:
@@ -220,4 +231,5 @@ def plan(scenario: Scenario, dtype, check_study: Callable[[StudyPlan], object] |
         validation_config=flown.config,
         width=None if width is None else gain_paths.parse(train.gains, width),
     )
-    return Plan(scenario, settings, training, validation, name, problem, study, setup)
+    search = worst_case_plan.plan(scenario, dtype) if scenario.tune.adversary.rounds > 0 else None
+    return Plan(scenario, settings, training, validation, name, problem, study, setup, search)

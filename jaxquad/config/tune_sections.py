@@ -1,8 +1,8 @@
 """The ``[tune]`` sections of gain tuning (``jaxquad tune``): the optimiser's settings, the tuned gains'
-bounds, the training and validation samples and the objective.
+bounds, the training and validation samples, the objective and the adversary of minimax tuning.
 
-The defaults of the settings and of the objective are those of ``studies.tuning.Settings`` and
-``studies.tuning.Objective``.
+The defaults of the settings, of the objective and of the adversary are those of
+``studies.tuning.Settings``, ``studies.tuning.Objective`` and ``studies.minimax.Adversary``.
 """
 
 from __future__ import annotations
@@ -13,12 +13,13 @@ from jaxquad.config.keys import Key, dataclass_defaults, nonnegative, positive, 
 from jaxquad.controllers import qabc
 from jaxquad.controllers.gain_spec import Gain
 from jaxquad.math import smooth
-from jaxquad.studies import tuning
+from jaxquad.studies import minimax, tuning
 
 __all__ = ["TUNE_SECTIONS"]
 
 _SETTINGS = dataclass_defaults(tuning.Settings)
 _OBJECTIVE = dataclass_defaults(tuning.Objective)
+_ADVERSARY = dataclass_defaults(minimax.Adversary)
 
 
 def _count(default, doc):
@@ -240,10 +241,28 @@ _OBJECTIVE_KEYS = {
     "alpha": nonnegative("float", _OBJECTIVE["alpha"], "-", "CVaR level, in [0, 1)", high=0.999),
 }
 
+_ADVERSARY_KEYS = {
+    "rounds": nonnegative(
+        "int",
+        _ADVERSARY["rounds"],
+        "-",
+        "minimax tuning: rounds of a worst-case search ([worst_case]) against the current gains, then "
+        "tune.iterations / rounds gain iterations on the training samples and the worst cases found so far "
+        "(0: plain tuning)",
+    ),
+    "slots": _count(_ADVERSARY["slots"], "training samples that fly the worst cases found so far, shared among them"),
+    "searches": _count(
+        3,
+        "fresh worst-case searches (seeds worst_case.seed + 0, 1, ...) of the default and the tuned gains after "
+        "minimax tuning; the rounds' searches take the seeds after them",
+    ),
+}
+
 TUNE_SECTIONS = {
     "tune": _TUNE,
     "tune.bounds": _BOUNDS,
     "tune.train": _TRAIN,
     "tune.validation": _VALIDATION,
     "tune.objective": _OBJECTIVE_KEYS,
+    "tune.adversary": _ADVERSARY_KEYS,
 }

@@ -51,6 +51,7 @@ __all__ = [
     "knots",
     "per_axis",
     "random_walk",
+    "silent",
     "sinusoid",
     "step",
     "value",
@@ -184,6 +185,19 @@ def knot_value(values, start, spacing, t):
     i = i.astype(jnp.int32)
     low, high = values[i], values[i + 1]
     return low + (high - low) * (s * s * (3.0 - 2.0 * s))
+
+
+def silent(signal: Signal) -> Signal:
+    """``signal`` with every term's size 0 (c, a, Δ, b_k and v_i): s(t) = 0 exactly, with the same
+    leaves' shapes, so that it stacks with ``signal`` (its times, rates and spacing kept finite)."""
+    zero = jnp.zeros_like
+    return signal._replace(
+        offset=zero(signal.offset),
+        amplitude=zero(signal.amplitude),
+        step_size=zero(signal.step_size),
+        series_amplitude=zero(signal.series_amplitude),
+        knot_values=zero(signal.knot_values),
+    )
 
 
 def per_axis(make, *values, dtype=jnp.float64) -> Vector3:

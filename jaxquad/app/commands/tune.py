@@ -74,6 +74,22 @@ def _tune_printer(iterations: int, line):
     return report
 
 
+def _search_printer(budget, line):
+    """A ``searching(label, method, state)`` callback of minimax tuning (``app.minimax_study``) on the
+    ``progress.Line`` ``line``: which search, its iteration, the worst cost so far and its seconds; its
+    last line (when ``budget``, a ``worst_case.Budget``, is spent) stays."""
+
+    def report(label: str, method: str, state) -> None:
+        worst = f"{state.cost:.5g}" + (" (diverged)" if state.diverged else "")
+        line.show(
+            f"  {label}: worst-case search ({method})  iteration={state.iteration}  worst={worst}  "
+            f"elapsed={state.seconds:.1f} s",
+            last=budget.spent(state.seconds, state.iteration),
+        )
+
+    return report
+
+
 def _report_table(report: dict) -> str:
     """The before/after validation table of ``jaxquad tune``'s report, each metric with its unit
     (``metrics.units``; "-": none)."""
@@ -93,6 +109,33 @@ def _report_table(report: dict) -> str:
             + "".join(io.number(rows[n][metric], ".5g").rjust(16) for n in names)
             + (io.number(ratio, ".3f").rjust(15) if ratio is not None else "".rjust(15))
             + f"  {units[metric]}"
+        )
+    return "\n".join(lines)
+
+
+def _minimax_table(summary: dict) -> str:
+    """The worst case of fresh searches and the validation Monte Carlo, default against tuned gains."""
+    from jaxquad.app import io
+
+    rows = [
+        ("worst case (median of seeds)", "worst", summary["objective"] + " [m]"),
+        ("validation cost (median)", "mc_median", "tuning objective [-]"),
+        ("validation position RMS (median)", "mc_pos_rms_median", "m"),
+        ("validation diverged", "diverged", f"of {summary['default']['samples']}"),
+    ]
+    lines = [
+        "  " + "minimax".ljust(34) + "default".rjust(12) + "tuned".rjust(12) + "tuned/default".rjust(15) + "  unit"
+    ]
+    for name, key, unit in rows:
+        default, tuned = summary["default"][key], summary["tuned"][key]
+        ratio = io.number(tuned / default, ".3f") if default else ""
+        lines.append(
+            "  "
+            + name.ljust(34)
+            + io.number(default, ".5g").rjust(12)
+            + io.number(tuned, ".5g").rjust(12)
+            + ratio.rjust(15)
+            + f"  {unit}"
         )
     return "\n".join(lines)
 
@@ -142,8 +185,14 @@ def tune(args) -> int:
     tic = time.perf_counter()
     line = Line()
     try:
+        searching = None if plan.search is None else _search_printer(plan.search.budget, line)
         report = tune_study.run(
-            plan, out_dir, resume=args.resume, progress=_tune_printer(iterations, line), evaluate=not args.no_evaluate
+            plan,
+            out_dir,
+            resume=args.resume,
+            progress=_tune_printer(iterations, line),
+            evaluate=not args.no_evaluate,
+            searching=searching,
         )
     except (scenario_lib.ScenarioError, tune.TuneError) as err:
         return error("tune", err)
@@ -152,11 +201,14 @@ def tune(args) -> int:
     run_dir.finished(out_dir)
     if "validation" in report:
         print(_report_table(report))
+    if "minimax" in report:
+        print(_minimax_table(report["minimax"]))
     for text in report["warnings"]:
         print(f"  warning: {text}", file=sys.stderr)
     print(
         f"  done in {time.perf_counter() - tic:.1f} s; best validated iteration {report['best_iteration']}; wrote "
         f"{out_dir}/gains.toml, history.json, report.json"
+        + (", summary.json" if "minimax" in report else "")
         + (", " + ", ".join(report["figures"]) if "figures" in report else ""),
         file=sys.stderr,
     )
