@@ -20,11 +20,15 @@ stuck one (it rises even for tiny steps: a staircase), also not charged to the b
 
     OUT/summary.json   {"studies": {NAME: {"budget_s", "objective", "methods": {METHOD: {"gradient_based",
                         "validation_cost" [per seed], "median", "diverged" [per seed],
-                        "curve" [[t, median cost], ...]}}, "winner"}}}
+                        "curve" [[t, median cost], ...]}}, "winner", "ties",
+                        "default_gains": {"validation_cost", "diverged"}}}}
     OUT/summary.md     the table;  OUT/NAME.png  median validation cost against wall-clock
+
+``winner`` is the method of the lowest median, ``ties`` the methods it does not beat beyond the seed
+spread (``tied``: their seeds' ranges overlap; ``[winner]`` alone where it wins).
     OUT/runs/NAME-METHOD-SEED.json  each run (its marks, costs, stall landscape and last iterate's gains)
 
-    python tuning/compare_optimizers.py --budget 300 --seeds 3 --parallel 2
+    python tuning/compare_optimizers.py --budget 120 --seeds 3 --parallel 2
 
 ``--summary-only`` runs nothing and rebuilds the summary and figures from the runs in ``OUT/runs``
 (those of the same studies, methods and seeds).
@@ -132,6 +136,26 @@ def run_one(config: Path, method: str, seed: int, budget: float, sets: list, x64
     )
 
 
+def default_cost(config: Path, sets: list, x64: bool) -> dict:
+    """The study's default gains scored as each run's iterates are: ``{"validation_cost", "diverged"}``
+    on its validation samples, flown law (in this process)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    from jax.flatten_util import ravel_pytree
+
+    from jaxquad.config import scenario
+    from jaxquad.config import tune_plan as tune_config
+    from jaxquad.studies import tuning as tune
+    from jaxquad.studies.tuning import candidates
+
+    problem = tune_config.plan(scenario.load(layers(config), sets), jnp.float64 if x64 else jnp.float32).problem
+    u0, unravel = ravel_pytree(tune.to_unconstrained(problem.gains, problem.bounds))
+    evaluate = jax.jit(candidates.many(candidates.validation_loss(problem), unravel))
+    values, metrics = evaluate(u0[None], problem.gains, problem.validation.plants, problem.validation.x0s)
+    return {"validation_cost": float(values[0]), "diverged": int(np.sum(np.asarray(metrics.diverged)))}
+
+
 def _stall(problem, unravel, u, learning_rate: float) -> dict:
     """The landscape at the last iterate ``u`` (flat, unconstrained) of a gradient method (module docstring)."""
     import jax
@@ -226,18 +250,36 @@ def summarise(runs: dict, budget: float) -> dict:
         }
     objective = next(iter(runs.values()))[0]["objective"]
     winner = min(methods, key=lambda m: methods[m]["median"])
-    return {"budget_s": budget, "objective": objective, "methods": methods, "winner": winner}
+    return {
+        "budget_s": budget,
+        "objective": objective,
+        "methods": methods,
+        "winner": winner,
+        "ties": tied(methods, winner),
+    }
+
+
+def tied(methods: dict, winner: str) -> list:
+    """The methods (``winner`` first) whose seeds' range [min, max] of validation cost overlaps the
+    winner's: those the winner does not beat beyond the seed spread. ``[winner]`` alone where it
+    does: its worst seed is below every other method's best."""
+    low = lambda m: min(methods[m]["validation_cost"])
+    high = lambda m: max(methods[m]["validation_cost"])
+    return [winner, *(m for m in methods if m != winner and low(m) <= high(winner))]
 
 
 def _table(summary: dict) -> str:
     lines = []
     for name, study in summary["studies"].items():
         lines += [
-            f"### {name} ({study['budget_s']:.0f} s per run, compilation included; winner: {study['winner']})",
+            f"### {name} ({study['budget_s']:.0f} s per run, compilation included; {_verdict(study)})",
             "",
             "| method | gradient-based | median validation cost | per seed | diverged (validation) | iterations |",
             "|---|---|---|---|---|---|",
         ]
+        if "default_gains" in study:
+            default = study["default_gains"]
+            lines.append(f"| (default gains) | | {default['validation_cost']:.4f} | | {default['diverged']} | |")
         for method, row in study["methods"].items():
             seeds = ", ".join(f"{c:.4f}" for c in row["validation_cost"])
             lines.append(
@@ -265,6 +307,12 @@ def _table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def _verdict(study: dict) -> str:
+    """``winner: M`` where it wins beyond the seed spread (``tied``), else ``tie: M1, M2`` (lowest median first)."""
+    ties = study.get("ties", [study["winner"]])
+    return f"winner: {ties[0]}" if len(ties) == 1 else f"tie: {', '.join(ties)}"
+
+
 def _figure(name: str, study: dict, path: Path) -> None:
     import matplotlib
 
@@ -279,7 +327,7 @@ def _figure(name: str, study: dict, path: Path) -> None:
         ax.plot(t, cost, "o-", label=method + (" (gradient)" if row["gradient_based"] else ""))
     ax.set_yscale("log")
     ax.set_xlabel("wall-clock time [s] (compilation included)")
-    ax.set_ylabel("median validation cost (best training iterate so far)")
+    ax.set_ylabel("median validation cost [-] (best training iterate so far)")
     ax.set_title(f"{name}: {study['budget_s']:.0f} s per run")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
@@ -307,6 +355,12 @@ def main(argv=None) -> int:
         config, method, seed, out = args.worker
         run_one(Path(config), method, int(seed), args.budget, args.set, args.x64, Path(out))
         return 0
+    from jaxquad.sim import xla_flags
+
+    xla_flags.configure()  # as the workers do, before this process's own JAX work (default_cost)
+    import jax
+
+    jax.config.update("jax_enable_x64", args.x64)
     from jaxquad.studies.tuning import METHODS as ACCEPTED
 
     methods = args.methods.split(",")
@@ -347,6 +401,7 @@ def main(argv=None) -> int:
         found = {m: seeds for m, seeds in found.items() if seeds}
         if found:
             summary["studies"][name] = summarise(found, args.budget)
+            summary["studies"][name]["default_gains"] = default_cost(config, args.set, args.x64)
             _figure(name, summary["studies"][name], args.out / f"{name}.png")
     from jaxquad.app import io
 

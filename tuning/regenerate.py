@@ -37,13 +37,14 @@ STAGING = Path("runs/regenerate")  # where each command writes, relative to ROOT
 _JAXQUAD = [sys.executable, "-m", "jaxquad.app.cli"]
 _PAPER = ["--config", "tuning/paper/tune.toml"]
 _BASELINE = [*_PAPER, "--config", "tuning/baselines/tune.toml", "--set"]
-_COMPARE_OPTIMIZERS = [sys.executable, "tuning/compare_optimizers.py", "--seeds", "1"]
+_COMPARE_OPTIMIZERS = [sys.executable, "tuning/compare_optimizers.py"]
 _VALIDATION_64 = ["--set", "tune.validation.samples=64"]
 
 # tuning/results/NAME -> the command that makes it, less its output option (added by ``command``).
 STUDIES = {
     "paper": [*_JAXQUAD, "tune", *_PAPER],
     "robust": [*_JAXQUAD, "tune", *_PAPER, "--config", "tuning/robust/tune.toml"],
+    "minimax": [*_JAXQUAD, "tune", *_PAPER, "--config", "tuning/minimax/tune.toml"],
     "crazyflie": [*_JAXQUAD, "tune", "--config", "crazyflie", "--config", "tuning/crazyflie/tune.toml"],
     "lee434": [*_JAXQUAD, "tune", "--config", "lee434", "--config", "tuning/lee434/tune.toml"],
     "baselines/euler_fts": [*_JAXQUAD, "tune", *_BASELINE, "controller.kind=euler_fts", "--no-evaluate"],
@@ -53,8 +54,8 @@ STUDIES = {
     + ["--set", "tune.validate_every=5"],
     "baselines/compare": [*_JAXQUAD, "compare", "--config", "tuning/baselines/compare.toml"],
     "baselines/stress": [*_JAXQUAD, "compare", "--config", "tuning/baselines/stress.toml"],
-    "compare": [*_COMPARE_OPTIMIZERS, *_VALIDATION_64],
-    "compare-paper-rerun": [*_COMPARE_OPTIMIZERS, *_PAPER, *_VALIDATION_64],
+    "compare": [*_COMPARE_OPTIMIZERS, "--seeds", "3", "--budget", "120", *_VALIDATION_64],
+    "compare-paper-rerun": [*_COMPARE_OPTIMIZERS, "--seeds", "1", *_PAPER, *_VALIDATION_64],
 }
 
 
