@@ -142,6 +142,10 @@ def test_rounds_resumed_from_a_checkpoint_equal_the_rounds_run_straight(plan):
             "jaxquad tune: error: worst_case.bounds = {mass = 0, force = 0}: expected a bound > 0",
         ),
         (["tune.adversary.slots=0"], "jaxquad tune: error: tune.adversary.slots = 0: expected"),
+        (
+            ["tune.adversary.rounds=2", "tune.phi_start=1.0"],
+            "jaxquad tune: error: tune.phi_start = 1.0: expected none with tune.adversary.rounds = 2",
+        ),
     ],
 )
 def test_bad_adversary_settings_are_one_line_before_anything_is_traced(sets, line, tmp_path, capsys, monkeypatch):

@@ -188,6 +188,11 @@ def check(scenario: Scenario) -> tuple:
             f"tune.adversary.rounds = {shown(adversary.rounds)}: expected a divisor of tune.iterations = "
             f"{shown(settings.iterations)} (each round runs as many gain iterations)"
         )
+    if adversary.rounds > 0 and settings.phi_start is not None:
+        raise tune.TuneError(
+            f"tune.phi_start = {shown(settings.phi_start)}: expected none with tune.adversary.rounds = "
+            f"{shown(adversary.rounds)} (each round would anneal phi again from its start)"
+        )
     if adversary.rounds > 0:
         worst_case_plan.check(scenario)
     given = _tuned_bounds(scenario)
