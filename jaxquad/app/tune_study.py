@@ -206,14 +206,14 @@ def run(
         report["diagnostics"] = diagnosis
     if evaluate:
         evaluated, columns = _evaluate(plan, tables, out_dir, history)
-        report.update(evaluated)
         if plan.search is not None:
             found = {
                 "default": minimax_study.fresh_searches(plan, problem.gains, "default gains", searching),
                 "tuned": minimax_study.fresh_searches(plan, gains, "tuned gains", searching),
             }
             report["minimax"], figure = minimax_study.write(plan, state, found, columns, out_dir)
-            report["figures"].append(figure.name)
+            evaluated["figures"] = [*evaluated["figures"], figure.name]
+        report.update(evaluated)
     io.write_json(out_dir / "report.json", report)
     return report
 
