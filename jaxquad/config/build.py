@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad import trajectories
-from jaxquad.config import kinds, laws
+from jaxquad.config import kinds, laws, validate
 from jaxquad.config.precision import check_representable
 from jaxquad.config.typed import Scenario, Section
 from jaxquad.math import quaternion as quat
@@ -142,14 +142,16 @@ def sim_config(scenario: Scenario) -> SimConfig:
     """The static SimConfig of ``[integration]``, ``[divergence]``, ``[metrics]``, ``[output]`` and the mixer."""
     integ, div, met, out = scenario.integration, scenario.divergence, scenario.metrics, scenario.output
     sampled = integ.mode == "sampled"
+    attitude, steps = validate.periods(integ)
     rotor_keys = scenario.vehicle.rotors
     return SimConfig(
         dt=integ.dt,
         duration=integ.duration,
         integrator=integ.method,
         mode=integ.mode,
-        control_substeps=int(round(integ.control_dt / integ.dt)) if sampled else 1,
-        delay_steps=int(round(integ.delay / integ.control_dt)) if sampled else 0,
+        control_substeps=int(round(attitude / integ.dt)) if sampled else 1,
+        attitude_steps=steps if sampled else 1,
+        delay_steps=int(round(integ.delay / attitude)) if sampled else 0,
         mixer_smoothing=rotor_keys.smoothing if "smoothing" in rotor_keys.schema() else SimConfig.mixer_smoothing,
         log_every=out.log_every if out.trajectory or out.figures else 0,  # the figures draw the records
         metrics_window=met.window,

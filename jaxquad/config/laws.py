@@ -42,13 +42,15 @@ class Law(NamedTuple):
     sections of its gains and options; ``switching``: the dotted key
     of its switching law, which tuning replaces by a smooth one, and ``width``: the name of that
     law's boundary-layer width (both None for a law without switching); ``guard``: the dotted key of
-    its singularity guard, which tuning flies smooth."""
+    its singularity guard, which tuning flies smooth; ``loops``: whether its position and attitude loops
+    run apart (a cascade, ``Controller.loops``: ``integration.rates``)."""
 
     build: Callable
     sections: tuple
     guard: str
     switching: str | None = None
     width: str | None = None
+    loops: bool = False
 
 
 def _vec(value, dtype) -> Vector3:
@@ -126,6 +128,7 @@ LAWS = {
         "controller.position.guard",
         switching="controller.attitude.switching",
         width=qasmc_gains.ATTITUDE.phi.key,
+        loops=True,
     ),
     "euler_fts": Law(
         _euler_fts,
@@ -133,6 +136,7 @@ LAWS = {
         "controller.position.guard",
         switching="controller.euler.switching",
         width=euler_fts_gains.EULER.width.key,
+        loops=True,
     ),
     "se3": Law(_se3, LAW_SECTIONS["se3"], "controller.se3.guard"),
     "pid": Law(_pid, LAW_SECTIONS["pid"], "controller.pid.guard"),

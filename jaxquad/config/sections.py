@@ -160,6 +160,20 @@ _INTEGRATION = {
     ),
 }
 
+_RATES = {
+    "position": positive(
+        None,
+        "Hz",
+        "sampled mode: rate of the position loop, whose outputs (thrust, desired attitude, its rates) are held "
+        "between its updates; a whole fraction of the attitude rate (default: the attitude rate)",
+    ),
+    "attitude": positive(
+        None,
+        "Hz",
+        "sampled mode: rate of the attitude loop, 1/integration.control_dt when given (default: 1/control_dt)",
+    ),
+}
+
 _DIVERGENCE = {
     "max_position_error": positive(_SIM["max_position_error"], "m", "a sample is diverged past this ||p - p_d||"),
     "max_speed": positive(_SIM["max_speed"], "m/s", "... or past this ||v||"),
@@ -201,6 +215,7 @@ SCENARIO_SECTIONS = {
     "controller.se3": _SE3,
     "controller.pid": _PID,
     "integration": _INTEGRATION,
+    "integration.rates": _RATES,
     "divergence": _DIVERGENCE,
     "metrics": _METRICS,
     "sensors": _SENSORS,

@@ -84,11 +84,61 @@ def _whole(ratio: float, tolerance: float) -> bool:
     return math.isfinite(ratio) and abs(ratio - round(ratio)) <= tolerance  # inf: control_dt = 1e308
 
 
-def _check_integration(scenario: Scenario) -> None:
-    """dt divides the run; in sampled mode control_dt is a multiple of dt and divides the run, and the
-    delay a multiple of control_dt."""
+def periods(integration) -> tuple:
+    """``(T_a [s], A)`` of sampled mode: the attitude loop's period, ``1/integration.rates.attitude`` or
+    ``integration.control_dt``, and the attitude periods per position period, ``T_p / T_a`` with
+    ``T_p = 1/integration.rates.position`` (default T_a, so A = 1: both loops every period)."""
+    rates = integration.rates
+    attitude = 1.0 / rates.attitude if rates.attitude is not None else integration.control_dt
+    position = 1.0 / rates.position if rates.position is not None else attitude
+    return attitude, max(1, round(position / attitude))
+
+
+def _check_rates(scenario: Scenario) -> None:
+    """``[integration.rates]``: sampled mode only, the attitude rate that of control_dt where both are
+    given, the position period a whole multiple of the attitude period, and the loops apart only for a
+    cascade law."""
+    from jaxquad.config import laws  # the laws import the controllers, which this module does not need
+
     integ = scenario.integration
-    dt, duration, control_dt, delay = integ.dt, integ.duration, integ.control_dt, integ.delay
+    rates = integ.rates
+    given = [name for name in ("position", "attitude") if rates.value(name) is not None]
+    if not given:
+        return
+    first = f"integration.rates.{given[0]} = {shown(rates.value(given[0]))}"
+    if integ.mode != "sampled":
+        raise ScenarioError(
+            f"{first}: expected none with integration.mode = {shown(integ.mode)} (rates need 'sampled')"
+        )
+    product = integ.control_dt * rates.attitude if rates.attitude is not None else 1.0
+    if "integration.control_dt" in scenario.given and not (_whole(product, 1e-6) and round(product) == 1):
+        raise ScenarioError(
+            f"integration.rates.attitude = {shown(rates.attitude)}: expected 1/integration.control_dt = "
+            f"{1.0 / integ.control_dt:.9g} where both are given (the attitude loop's period is control_dt)"
+        )
+    attitude, steps = periods(integ)
+    ratio = (1.0 / rates.position) / attitude if rates.position is not None else 1.0
+    if not _whole(ratio, 1e-6) or round(ratio) < 1:
+        raise ScenarioError(
+            f"integration.rates.position = {shown(rates.position)}: expected the attitude rate "
+            f"{1.0 / attitude:.9g} Hz divided by a whole number (its period a whole multiple of the attitude loop's)"
+        )
+    if steps > 1 and not laws.LAWS[scenario.controller.kind].loops:
+        raise ScenarioError(
+            f"{first}: controller.kind = {shown(scenario.controller.kind)} has no position and attitude loops "
+            "apart; expected the two rates equal (a cascade law: qabc_qasmc, euler_fts)"
+        )
+
+
+def _check_integration(scenario: Scenario) -> None:
+    """dt divides the run; in sampled mode the attitude loop's period (control_dt, or
+    ``integration.rates``: ``_check_rates``) is a multiple of dt, the position loop's divides the run,
+    and the delay is a multiple of the attitude loop's period."""
+    integ = scenario.integration
+    _check_rates(scenario)
+    dt, duration, delay = integ.dt, integ.duration, integ.delay
+    control_dt, steps = periods(integ)
+    key = "integration.rates.attitude" if integ.rates.attitude is not None else "integration.control_dt"
     if duration / dt > MAX_STEPS:
         raise ScenarioError(
             f"integration.duration = {shown(duration)}: gives {duration / dt:.3g} steps of integration.dt = "
@@ -100,16 +150,17 @@ def _check_integration(scenario: Scenario) -> None:
             "number of steps (at least 1)"
         )
     if integ.mode == "sampled":
+        value = integ.rates.attitude if integ.rates.attitude is not None else control_dt
         if not _whole(control_dt / dt, 1e-6) or round(control_dt / dt) < 1:
+            period = "period" if integ.rates.attitude is not None else "value"
             raise ScenarioError(
-                f"integration.control_dt = {shown(control_dt)}: must be a whole multiple of integration.dt = "
-                f"{shown(dt)}"
+                f"{key} = {shown(value)}: its {period} must be a whole multiple of integration.dt = {shown(dt)}"
             )
-        periods = duration / control_dt
-        if not _whole(periods, 1e-6 * max(1.0, periods)) or round(periods) < 1:
+        count = duration / (control_dt * steps)
+        if not _whole(count, 1e-6 * max(1.0, count)) or round(count) < 1:
+            loop = "the position loop's period" if steps > 1 else f"{key}'s period"
             raise ScenarioError(
-                f"integration.control_dt = {shown(control_dt)}: must divide integration.duration = {shown(duration)}"
-                " (at least once)"
+                f"{key} = {shown(value)}: {loop} must divide integration.duration = {shown(duration)} (at least once)"
             )
     if delay > 0.0 and (integ.mode != "sampled" or not _whole(delay / control_dt, 1e-6)):
         raise ScenarioError(
@@ -179,7 +230,8 @@ def _check_window(scenario: Scenario) -> None:
 def _check_log_every(scenario: Scenario) -> None:
     """log_every divides the steps of the run."""
     integ, log_every = scenario.integration, scenario.output.log_every
-    n_steps = round(integ.duration / (integ.control_dt if integ.mode == "sampled" else integ.dt))
+    attitude, steps = periods(integ)
+    n_steps = round(integ.duration / (attitude * steps if integ.mode == "sampled" else integ.dt))
     if n_steps % log_every:
         raise ScenarioError(f"output.log_every = {shown(log_every)}: must divide the {n_steps} steps of the run")
 

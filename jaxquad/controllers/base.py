@@ -10,6 +10,16 @@ true ``m(t)``, ``J(t)``) and returns ``Controller(init, step)``:
   command to apply, the time derivative of the internal state (continuous-time adaptation laws),
   and a ``Diagnostics`` record of what the controller computed.
 
+A cascade law (``outer_loop.cascade``) also gives its two loops apart, ``Loops(outer, inner)``, so
+that a rollout can run them at their own rates (``sim.closed_loop``, ``integration.rates``):
+
+* ``outer(gains, state, plant_state, reference, t) -> (held, {field: rate})``: the position loop,
+  what it hands the attitude loop (held between its updates) and the rates of its own state fields;
+* ``inner(gains, state, plant_state, held) -> (command, {field: rate}, diagnostics)``: the attitude
+  loop on the held values and its own measurement.
+
+``step`` is the two in turn at one instant, the state rate the union of their fields' rates.
+
 ``t`` [s] is the time on the reference's clock, and a law uses it only through the reference: in
 float64 it is the run's time; below float64 the rollout hands the time since the current epoch
 with the reference rebased to it (``jaxquad.sim.time_loop``), which is the same curve at the same
@@ -26,15 +36,23 @@ import jax.numpy as jnp
 from jaxquad.math.quaternion import Quaternion
 from jaxquad.math.vector import Vector3
 
-__all__ = ["Controller", "Diagnostics"]
+__all__ = ["Controller", "Diagnostics", "Loops"]
+
+
+class Loops(NamedTuple):
+    """A cascade's position loop ``outer`` and attitude loop ``inner``, apart (module docstring)."""
+
+    outer: Callable
+    inner: Callable
 
 
 class Controller(NamedTuple):
-    """``init(gains) -> state`` and ``step(gains, state, x, ref, t) -> (command, state_rate, diagnostics)``
-    (module docstring)."""
+    """``init(gains) -> state`` and ``step(gains, state, x, ref, t) -> (command, state_rate, diagnostics)``;
+    ``loops``: a cascade's Loops (None: a law whose loops do not run apart) (module docstring)."""
 
     init: Callable
     step: Callable
+    loops: Loops | None = None
 
 
 class Diagnostics(NamedTuple):

@@ -43,7 +43,7 @@ import jax.numpy as jnp
 
 from jaxquad import trajectories
 from jaxquad.controllers import feedforward, qabc
-from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.controllers.base import Controller, Diagnostics, Loops
 from jaxquad.controllers.thrust_vector import limited_command, reference_motions, thrust_vector
 from jaxquad.math.vector import Vector3
 from jaxquad.plant.dynamics import Command
@@ -181,20 +181,28 @@ def position_loop(vehicle, options: qabc.PositionOptions) -> PositionLoop:
 
 
 def cascade(outer: PositionLoop, inner: AttitudeLoop, state_type) -> Controller:
-    """``Controller(init, step)`` of ``outer`` cascaded into ``inner`` (the contract in the module docstring):
-    the gains are ``(position, attitude)`` for the two loops, the state is the flat NamedTuple ``state_type``
-    of both loops' fields."""
+    """``Controller(init, step, loops)`` of ``outer`` cascaded into ``inner`` (the contract in the module
+    docstring): the gains are ``(position, attitude)`` for the two loops, the state is the flat NamedTuple
+    ``state_type`` of both loops' fields; ``loops`` gives the two apart (``base.Loops``: the outer
+    loop's Target is what the inner loop holds)."""
 
     def init(gains):
         return state_type(**outer.init(gains.position), **inner.init(gains.attitude))
 
-    def step(gains, state, x, ref, t):
-        target, outer_rate = outer.step(gains.position, state, x, ref, t, inner.coordinates)
+    def position(gains, state, x, ref, t):
+        return outer.step(gains.position, state, x, ref, t, inner.coordinates)
+
+    def attitude(gains, state, x, target: Target):
         torque, inner_rate, surface = inner.step(gains.attitude, state, x, target)
         quat_des, omega_des = inner.coordinates.diagnose(target.attitude, target.rate)
         diagnostics = Diagnostics(
             pos_des=target.pos_des, quat_des=quat_des, omega_des=omega_des, surface=surface, guard=target.guard
         )
-        return Command(thrust=target.thrust, torque=torque), state_type(**outer_rate, **inner_rate), diagnostics
+        return Command(thrust=target.thrust, torque=torque), inner_rate, diagnostics
 
-    return Controller(init=init, step=step)
+    def step(gains, state, x, ref, t):
+        target, outer_rate = position(gains, state, x, ref, t)
+        command, inner_rate, diagnostics = attitude(gains, state, x, target)
+        return command, state_type(**outer_rate, **inner_rate), diagnostics
+
+    return Controller(init=init, step=step, loops=Loops(outer=position, inner=attitude))

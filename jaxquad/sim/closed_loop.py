@@ -11,6 +11,16 @@ and one control step in either mode of ``SimConfig``.
   (zero-order hold) over those sub-steps and its internal state advances by forward Euler over the
   control period. With ``delay_steps = n`` the command applied is the one computed n periods
   earlier (a transport delay; before t = 0 the vehicle flew the command of t = 0).
+* multi-rate ``"sampled"`` (``attitude_steps = A > 1``, a cascade law's ``Controller.loops``): one
+  step is a position-loop period T_p = A T_a. At its start the position loop runs on the measured
+  state and its outputs are held over the period: the thrust, Q_d (or η_d) with ω_d and ω̇_d, ṽ and
+  p_d. Inside it, the attitude loop runs every T_a = ``control_substeps`` dt on the held values and
+  its own measurement (the sensor errors of attitude period k A + j), its command held over its
+  ``control_substeps`` plant steps. Each loop's adaptation advances by forward Euler over its own
+  period: the attitude loop's fields (Λ̂) by T_a after each of its updates, the position loop's (ψ̂,
+  m̂) by T_p at the period's end, from their rates at its start. A delay of n attitude periods
+  queues the attitude loop's commands as the sampled step queues its own. With A = 1 this is the
+  sampled step, bit for bit. The step logs what acts at the period's start.
 """
 
 from __future__ import annotations
@@ -146,6 +156,17 @@ def _continuous_step(loop: ClosedLoop, errors, y: LoopState, t):
     return y._replace(plant=x, controller=c), aux
 
 
+def _delayed(config: SimConfig, queue, command) -> tuple:
+    """``(command applied, queue)``: with ``delay_steps``, the command of that many periods ago, the new
+    one queued; without, ``command`` itself."""
+    if not config.delay_steps:
+        return command, queue
+    return (
+        jax.tree.map(lambda q: q[0], queue),
+        jax.tree.map(lambda q, new: jnp.concatenate([q[1:], new[None]]), queue, command),
+    )
+
+
 def _sampled_step(loop: ClosedLoop, errors, y: LoopState, t):
     """One control period: the command (delayed through the queue), held over ``control_substeps``
     plant steps; the controller's state by forward Euler over the period."""
@@ -153,11 +174,7 @@ def _sampled_step(loop: ClosedLoop, errors, y: LoopState, t):
     integrate = INTEGRATORS[config.integrator]
     x, c, queue = y
     command, c_rate, diagnostics = loop.controller.step(loop.gains, c, _measured(errors, x), loop.ref, t)
-    if config.delay_steps:  # apply the command of delay_steps periods ago; queue the new one
-        command, queue = (
-            jax.tree.map(lambda q: q[0], queue),
-            jax.tree.map(lambda q, new: jnp.concatenate([q[1:], new[None]]), queue, command),
-        )
+    command, queue = _delayed(config, queue, command)
     applied, _, saturated = actuate(loop, x, command)  # logged: what acts at the start of the period
 
     def substep(i, x):
@@ -169,16 +186,55 @@ def _sampled_step(loop: ClosedLoop, errors, y: LoopState, t):
     return LoopState(x, c, queue), ((applied, saturated), diagnostics)
 
 
-def control_step(loop: ClosedLoop, errors, y: LoopState, t):
-    """One step (one control period) from ``y`` at ``t`` [s] in the config's mode (module docstring).
+def _advanced(c, rates: dict, period):
+    """The controller state ``c`` with the fields of ``rates`` advanced by forward Euler over ``period`` [s]."""
+    return c._replace(
+        **{name: jax.tree.map(lambda a, b: a + period * b, getattr(c, name), rate) for name, rate in rates.items()}
+    )
+
+
+def _multirate_step(loop: ClosedLoop, errors_at, y: LoopState, t):
+    """One position-loop period of ``attitude_steps`` attitude-loop periods (module docstring);
+    ``errors_at(j)``: the sensor errors of attitude period j of this step (None: exact)."""
+    config = loop.config
+    integrate = INTEGRATORS[config.integrator]
+    outer, inner = loop.controller.loops
+    period = config.dt * config.control_substeps  # T_a [s]
+    x, c, queue = y
+    held, outer_rate = outer(loop.gains, c, _measured(errors_at(0), x), loop.ref, t)
+
+    def attitude_period(j, x, c, queue):
+        command, inner_rate, diagnostics = inner(loop.gains, c, _measured(errors_at(j), x), held)
+        command, queue = _delayed(config, queue, command)
+        applied, _, saturated = actuate(loop, x, command)
+        start = t + jnp.asarray(j, t.dtype) * period
+
+        def substep(i, x):
+            plant = lambda x, s: plant_field(loop, x, command, s)
+            return integrate(plant, x, start + i.astype(t.dtype) * config.dt, config.dt)[0]
+
+        x = jax.lax.fori_loop(0, config.control_substeps, substep, x)
+        return (x, _advanced(c, inner_rate, period), queue), ((applied, saturated), diagnostics)
+
+    carry, logged = attitude_period(0, x, c, queue)
+    x, c, queue = jax.lax.fori_loop(1, config.attitude_steps, lambda j, xcq: attitude_period(j, *xcq)[0], carry)
+    return LoopState(x, _advanced(c, outer_rate, config.step), queue), logged
+
+
+def control_step(loop: ClosedLoop, errors_at, y: LoopState, t):
+    """One step (one control period; a position-loop period when the loops run apart) from ``y`` at
+    ``t`` [s] in the config's mode (module docstring); ``errors_at(j)`` gives the sensor errors
+    (``sensors.Errors``; None: exact) of the step's j-th attitude period (j = 0 but in multi-rate mode).
 
     Returns:
         the next LoopState (not renormalised) and ``((applied Command, saturation flag ()), Diagnostics)``
         at the start of the step.
     """
     if loop.config.mode == "continuous":
-        return _continuous_step(loop, errors, y, t)
-    return _sampled_step(loop, errors, y, t)
+        return _continuous_step(loop, errors_at(0), y, t)
+    if loop.config.attitude_steps > 1:
+        return _multirate_step(loop, errors_at, y, t)
+    return _sampled_step(loop, errors_at(0), y, t)
 
 
 def initial_state(loop: ClosedLoop, x0: PlantState) -> LoopState:

@@ -20,7 +20,10 @@ class SimConfig:
         duration: simulated time [s]; a multiple of the step.
         integrator: ``"rk4"`` or ``"euler"``.
         mode: ``"continuous"`` or ``"sampled"``.
-        control_substeps: plant steps per control period in sampled mode.
+        control_substeps: plant steps per control period in sampled mode (the attitude loop's period
+            when the loops run apart).
+        attitude_steps: attitude-loop periods per position-loop period in sampled mode (1: both loops
+            at every control period; ``closed_loop``'s multi-rate step above 1).
         delay_steps: control periods between a command's computation and its application
             (sampled mode; 0: none).
         mixer_smoothing: width of the smooth rotor mixer (``rotors.mix``; 0: the hard mixer).
@@ -37,6 +40,7 @@ class SimConfig:
     integrator: str = "rk4"
     mode: str = "continuous"
     control_substeps: int = 1
+    attitude_steps: int = 1
     delay_steps: int = 0
     mixer_smoothing: float = 0.0
     log_every: int = 1
@@ -48,8 +52,9 @@ class SimConfig:
 
     @property
     def step(self) -> float:
-        """Length of one logged step (the control period in sampled mode) [s]."""
-        return self.dt * (self.control_substeps if self.mode == "sampled" else 1)
+        """Length of one logged step (in sampled mode the control period, or the position loop's period
+        when the loops run apart) [s]."""
+        return self.dt * (self.control_substeps * self.attitude_steps if self.mode == "sampled" else 1)
 
     @property
     def n_steps(self) -> int:

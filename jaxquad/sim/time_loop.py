@@ -173,9 +173,10 @@ def _step(loop: ClosedLoop, metric: metrics_lib.Metric, y0: LoopState, carry: _C
     """One step of the scan: ``(next carry, record (Trajectory, component form), valid () bool)``."""
     t = k.astype(y0.plant.pos.x.dtype) * loop.config.step
     y_in = where(carry.diverged, y0, carry.y)
-    errors = None if loop.plant.sensors is None else sensors.draw(loop.plant.sensors, k, t.dtype)
+    noise, periods = loop.plant.sensors, loop.config.attitude_steps
+    errors_at = lambda j: None if noise is None else sensors.draw(noise, k * periods + j, t.dtype)
     on_clock, tau = clock(loop, k, t.dtype)
-    y_next, (actuation, diag) = control_step(on_clock, errors, y_in, tau)
+    y_next, (actuation, diag) = control_step(on_clock, errors_at, y_in, tau)
     y_next = _renormalize(y_next)
     sample, record = _record(k, t, y_in, actuation, diag, loop.plant.rotors)
     bad = _diverging(loop.config, y_next, sample.pos_err)
