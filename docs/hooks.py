@@ -50,6 +50,7 @@ API = {
             "tune_warnings",
             "worst_case_study",
             "worst_case_figures",
+            "minimax_study",
             "failures",
             "memory",
             "progress",
@@ -118,6 +119,7 @@ API = {
             "worst_case.problem",
             "worst_case.settings",
             "worst_case.methods",
+            "minimax",
         ],
     ),
     "sim": (
