@@ -12,7 +12,16 @@ from pathlib import Path
 
 from jaxquad.app import failures
 
-__all__ = ["CONFIG_HELP", "add_overwrite", "add_set", "announce_resumable", "dtype_name", "error", "path"]
+__all__ = [
+    "CONFIG_HELP",
+    "add_overwrite",
+    "add_set",
+    "announce_resumable",
+    "dtype_name",
+    "error",
+    "path",
+    "search_printer",
+]
 
 CONFIG_HELP = "scenario TOML file laid over the built-in 'paper' scenario (repeatable: later files over earlier ones)"
 
@@ -59,3 +68,28 @@ def announce_resumable(head: str, args, continuing: bool) -> None:
     print("  compiling (the first iteration includes it) ...", file=sys.stderr)
     resumed = args.argv + ([] if args.resume else ["--resume"])
     failures.note(f"(it continues from its last checkpoint); resume with: jaxquad {shlex.join(resumed)}")
+
+
+def search_printer(line):
+    """A ``progress(search, state, budget)`` callback of a worst-case search on the ``progress.Line``
+    ``line`` (``worst_case_study.run``'s, whose ``search`` is the method; minimax tuning's, which
+    names the search too): the search, the iteration, the best cost so far, the seconds and the ETA
+    against the ``worst_case.Budget`` (of seconds: what is left of it; of iterations: at the rate since
+    the search's first iteration of this run, which also compiles); each search's last line stays."""
+    first: dict = {}
+
+    def report(search: str, state, budget) -> None:
+        start = first.setdefault(search, (state.iteration - 1, state.seconds))
+        done, seconds = state.iteration - start[0], state.seconds - start[1]
+        left = []
+        if budget.seconds is not None:
+            left.append(budget.seconds - state.seconds)
+        if budget.iterations is not None and done > 1:
+            left.append(seconds / (done - 1) * (budget.iterations - state.iteration))
+        eta = f"  ETA={max(min(left), 0.0):.0f} s" if left else ""
+        of = f"/{budget.iterations}" if budget.iterations is not None else ""
+        best = f"{state.cost:.5g}" + (" (diverged)" if state.diverged else "")
+        text = f"  {search}  iteration={state.iteration}{of}  best={best}  elapsed={state.seconds:.1f} s{eta}"
+        line.show(text, last=budget.spent(state.seconds, state.iteration))
+
+    return report

@@ -7,7 +7,16 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, announce_resumable, dtype_name, error, path
+from jaxquad.app.commands import (
+    CONFIG_HELP,
+    add_overwrite,
+    add_set,
+    announce_resumable,
+    dtype_name,
+    error,
+    path,
+    search_printer,
+)
 
 __all__ = ["add_parser", "tune"]
 
@@ -70,22 +79,6 @@ def _tune_printer(iterations: int, line):
             if text not in warned:
                 warned.add(text)
                 line.note(f"    warning: {text}")
-
-    return report
-
-
-def _search_printer(budget, line):
-    """A ``searching(label, method, state)`` callback of minimax tuning (``app.minimax_study``) on the
-    ``progress.Line`` ``line``: which search, its iteration, the worst cost so far and its seconds; its
-    last line (when ``budget``, a ``worst_case.Budget``, is spent) stays."""
-
-    def report(label: str, method: str, state) -> None:
-        worst = f"{state.cost:.5g}" + (" (diverged)" if state.diverged else "")
-        line.show(
-            f"  {label}: worst-case search ({method})  iteration={state.iteration}  worst={worst}  "
-            f"elapsed={state.seconds:.1f} s",
-            last=budget.spent(state.seconds, state.iteration),
-        )
 
     return report
 
@@ -185,7 +178,10 @@ def tune(args) -> int:
     tic = time.perf_counter()
     line = Line()
     try:
-        searching = None if plan.search is None else _search_printer(plan.search.budget, line)
+        searching = None
+        if plan.search is not None:
+            budget, printer = plan.search.budget, search_printer(line)
+            searching = lambda label, method, state: printer(f"{label}: {method}", state, budget)
         report = tune_study.run(
             plan,
             out_dir,

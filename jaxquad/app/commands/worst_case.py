@@ -8,7 +8,16 @@ import sys
 import time
 from pathlib import Path
 
-from jaxquad.app.commands import CONFIG_HELP, add_overwrite, add_set, announce_resumable, dtype_name, error, path
+from jaxquad.app.commands import (
+    CONFIG_HELP,
+    add_overwrite,
+    add_set,
+    announce_resumable,
+    dtype_name,
+    error,
+    path,
+    search_printer,
+)
 
 __all__ = ["add_parser", "worst_case"]
 
@@ -48,30 +57,6 @@ def _toml(value) -> str:
     if isinstance(value, str):
         return json.dumps(value)  # a JSON string is a TOML basic string
     return str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
-
-
-def _printer(line):
-    """A ``progress(method, state, budget)`` callback of ``worst_case_study.run`` on the ``progress.Line``
-    ``line``: the method, the iteration, the best cost so far, the seconds and the ETA against the
-    budget (of seconds: what is left of it; of iterations: at the rate since the first iteration of
-    this run, which also compiles)."""
-    first: dict = {}
-
-    def report(method: str, state, budget) -> None:
-        start = first.setdefault(method, (state.iteration - 1, state.seconds))
-        done, seconds = state.iteration - start[0], state.seconds - start[1]
-        left = []
-        if budget.seconds is not None:
-            left.append(budget.seconds - state.seconds)
-        if budget.iterations is not None and done > 1:
-            left.append(seconds / (done - 1) * (budget.iterations - state.iteration))
-        eta = f"  ETA={max(min(left), 0.0):.0f} s" if left else ""
-        of = f"/{budget.iterations}" if budget.iterations is not None else ""
-        best = f"{state.cost:.5g}" + (" (diverged)" if state.diverged else "")
-        text = f"  {method}  iteration={state.iteration}{of}  best={best}  elapsed={state.seconds:.1f} s{eta}"
-        line.show(text, last=budget.spent(state.seconds, state.iteration))  # each method's last line stays
-
-    return report
 
 
 def _table(summary: dict) -> str:
@@ -144,7 +129,7 @@ def worst_case(args) -> int:
     tic = time.perf_counter()
     line = Line()
     try:
-        summary = worst_case_study.run(plan, out_dir, state, progress=_printer(line))
+        summary = worst_case_study.run(plan, out_dir, state, progress=search_printer(line))
     finally:
         line.end()
     run_dir.finished(out_dir)
