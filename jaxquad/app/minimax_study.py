@@ -116,9 +116,9 @@ def _validated(columns: dict, objective: tune.Objective) -> dict:
     }
 
 
-def summary(plan: tune_config.Plan, state: minimax.State, found: dict, columns: dict) -> dict:
+def summary(plan: tune_config.Plan, state: minimax.State, found: dict, validated: dict) -> dict:
     """``summary.json`` (module docstring) from the rounds' State, the fresh searches ``found``
-    (``{"default": [Found], "tuned": [Found]}``) and the validation studies' ``columns`` (the same keys)."""
+    (``{"default": [Found], "tuned": [Found]}``) and the validation studies' ``_validated`` (the same keys)."""
     search = plan.search
     assert search is not None, "a Plan of tune.adversary.rounds > 0"
     out: dict = {
@@ -132,13 +132,12 @@ def summary(plan: tune_config.Plan, state: minimax.State, found: dict, columns: 
     }
     for label in ("default", "tuned"):
         costs = [f.cost for f in found[label]]
-        validated = _validated(columns[label], plan.problem.objective)
         out[label] = {
             "worst": stats.median(costs),
             "worst_seeds": costs,
             "worst_diverged": sum(f.diverged for f in found[label]),
             "seeds": [search.settings.seed + i for i in range(len(costs))],
-            **{key: value for key, value in validated.items() if key != "costs"},
+            **{key: value for key, value in validated[label].items() if key != "costs"},
         }
     out["worst_ratio"] = out["tuned"]["worst"] / out["default"]["worst"]
     out["mc_median_ratio"] = out["tuned"]["mc_median"] / out["default"]["mc_median"]
@@ -178,8 +177,9 @@ def minimax_figure(result: dict, costs: dict, title: str = ""):
 def write(plan: tune_config.Plan, state: minimax.State, found: dict, columns: dict, out_dir) -> tuple:
     """Write ``summary.json`` and ``minimax.png`` to ``out_dir``; ``(summary, figure path)``."""
     out_dir = Path(out_dir)
-    result = summary(plan, state, found, columns)
+    validated = {label: _validated(columns[label], plan.problem.objective) for label in ("default", "tuned")}
+    result = summary(plan, state, found, validated)
     io.write_json(out_dir / "summary.json", result)
-    costs = {label: _validated(columns[label], plan.problem.objective)["costs"] for label in ("default", "tuned")}
+    costs = {label: validated[label]["costs"] for label in validated}
     figure = plotting.save_figure(minimax_figure(result, costs, plan.scenario.name), out_dir / "minimax.png")
     return result, figure

@@ -15,9 +15,8 @@ multiple of R), round r = 0 … R − 1 from the gains g_0 (the problem's):
    S mod (r+1) fly once more).
 
 g_{r+1} is the round's final iterate (``TuningResult.final``: the start with the lowest training loss;
-a population method's best candidate). Validation, if the problem has it, keeps the best validated
-iterate of each round, but the rounds go on from the final one: the held-out samples do not include
-the worst cases.
+a population method's best candidate). The rounds do not validate: the held-out samples include no
+worst case, so the best validated iterate would not be the one the rounds tune for.
 
 The batch keeps its N + S samples in every round, so each round's programs are those of the round
 before (retraced; the persistent compilation cache, where it is on, compiles them once). A search's
