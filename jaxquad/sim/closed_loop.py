@@ -19,8 +19,9 @@ and one control step in either mode of ``SimConfig``.
   ``control_substeps`` plant steps. Each loop's adaptation advances by forward Euler over its own
   period: the attitude loop's fields (Λ̂) by T_a after each of its updates, the position loop's (ψ̂,
   m̂) by T_p at the period's end, from their rates at its start. A delay of n attitude periods
-  queues the attitude loop's commands as the sampled step queues its own. With A = 1 this is the
-  sampled step, bit for bit. The step logs what acts at the period's start.
+  queues the attitude loop's commands as the sampled step queues its own. With A = 1 it does the
+  sampled step's operations, in a program that XLA fuses otherwise (equal to round-off), so
+  ``control_step`` takes the sampled step itself there. The step logs what acts at the period's start.
 """
 
 from __future__ import annotations
@@ -156,6 +157,18 @@ def _continuous_step(loop: ClosedLoop, errors, y: LoopState, t):
     return y._replace(plant=x, controller=c), aux
 
 
+def _held(loop: ClosedLoop, x: PlantState, command: Command, start) -> PlantState:
+    """``x`` after ``control_substeps`` plant steps from ``start`` [s] with ``command`` held (zero-order hold)."""
+    config = loop.config
+    integrate = INTEGRATORS[config.integrator]
+
+    def substep(i, x):
+        held = lambda x, s: plant_field(loop, x, command, s)
+        return integrate(held, x, start + i.astype(start.dtype) * config.dt, config.dt)[0]
+
+    return jax.lax.fori_loop(0, config.control_substeps, substep, x)
+
+
 def _delayed(config: SimConfig, queue, command) -> tuple:
     """``(command applied, queue)``: with ``delay_steps``, the command of that many periods ago, the new
     one queued; without, ``command`` itself."""
@@ -171,17 +184,11 @@ def _sampled_step(loop: ClosedLoop, errors, y: LoopState, t):
     """One control period: the command (delayed through the queue), held over ``control_substeps``
     plant steps; the controller's state by forward Euler over the period."""
     config = loop.config
-    integrate = INTEGRATORS[config.integrator]
     x, c, queue = y
     command, c_rate, diagnostics = loop.controller.step(loop.gains, c, _measured(errors, x), loop.ref, t)
     command, queue = _delayed(config, queue, command)
     applied, _, saturated = actuate(loop, x, command)  # logged: what acts at the start of the period
-
-    def substep(i, x):
-        held = lambda x, s: plant_field(loop, x, command, s)
-        return integrate(held, x, t + i.astype(t.dtype) * config.dt, config.dt)[0]
-
-    x = jax.lax.fori_loop(0, config.control_substeps, substep, x)
+    x = _held(loop, x, command, t)
     c = jax.tree.map(lambda a, b: a + config.step * b, c, c_rate)
     return LoopState(x, c, queue), ((applied, saturated), diagnostics)
 
@@ -197,7 +204,6 @@ def _multirate_step(loop: ClosedLoop, errors_at, y: LoopState, t):
     """One position-loop period of ``attitude_steps`` attitude-loop periods (module docstring);
     ``errors_at(j)``: the sensor errors of attitude period j of this step (None: exact)."""
     config = loop.config
-    integrate = INTEGRATORS[config.integrator]
     outer, inner = loop.controller.loops
     period = config.dt * config.control_substeps  # T_a [s]
     x, c, queue = y
@@ -207,13 +213,7 @@ def _multirate_step(loop: ClosedLoop, errors_at, y: LoopState, t):
         command, inner_rate, diagnostics = inner(loop.gains, c, _measured(errors_at(j), x), held)
         command, queue = _delayed(config, queue, command)
         applied, _, saturated = actuate(loop, x, command)
-        start = t + jnp.asarray(j, t.dtype) * period
-
-        def substep(i, x):
-            plant = lambda x, s: plant_field(loop, x, command, s)
-            return integrate(plant, x, start + i.astype(t.dtype) * config.dt, config.dt)[0]
-
-        x = jax.lax.fori_loop(0, config.control_substeps, substep, x)
+        x = _held(loop, x, command, t + jnp.asarray(j, t.dtype) * period)
         return (x, _advanced(c, inner_rate, period), queue), ((applied, saturated), diagnostics)
 
     carry, logged = attitude_period(0, x, c, queue)

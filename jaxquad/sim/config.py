@@ -24,8 +24,8 @@ class SimConfig:
             when the loops run apart).
         attitude_steps: attitude-loop periods per position-loop period in sampled mode (1: both loops
             at every control period; ``closed_loop``'s multi-rate step above 1).
-        delay_steps: control periods between a command's computation and its application
-            (sampled mode; 0: none).
+        delay_steps: control periods (attitude-loop periods when the loops run apart) between a
+            command's computation and its application (sampled mode; 0: none).
         mixer_smoothing: width of the smooth rotor mixer (``rotors.mix``; 0: the hard mixer).
         log_every: record every k-th step in the trajectory; 0 records none (metrics only).
         metrics_window: length of the final evaluation window [s].
