@@ -312,6 +312,19 @@ def test_overwrite_removes_every_file_of_the_earlier_run_and_orphans_go(tmp_path
     assert marker == {"command": "simulate", "jaxquad_version": __version__, "settings": _settings(), "complete": False}
 
 
+def test_a_directory_holding_only_another_processs_temporary_file_is_empty(tmp_path):
+    """Processes started side by side on one --out (a distributed study) each probe it for writing: one
+    may see the other's probe file, which is no earlier run."""
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / ".jaxquad-probe.a1b2c3.tmp").write_text("")
+    assert run_dir.prepare(folder, "--out", "simulate", _settings()) is False
+    (folder / "notes.txt").write_text("mine")
+    (folder / "run.json").unlink()
+    with pytest.raises(run_dir.RunDirError, match="holds files of no jaxquad run"):
+        run_dir.prepare(folder, "--out", "simulate", _settings())
+
+
 def test_an_unfinished_run_without_results_does_not_block_a_changed_rerun(tmp_path):
     folder = _earlier_run(tmp_path / "run", command="montecarlo", complete=False, files=("study.json",))
     study = {"resume": True, "progress": ("chunks",)}

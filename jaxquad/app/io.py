@@ -24,6 +24,7 @@ __all__ = [
     "available",
     "number",
     "remove_orphans",
+    "temporary",
     "to_jsonable",
     "write_csv",
     "write_json",
@@ -61,6 +62,13 @@ def atomic_path(path):
         if isinstance(err, OSError) and not isinstance(err, WriteError):
             raise WriteError(err.errno, err.strerror, str(path)) from err
         raise
+
+
+def temporary(path) -> bool:
+    """Whether ``path`` is named as a temporary file of an atomic write (``.NAME.XXXXXXXX.tmp``) or of a
+    probe of a folder's writability: what no run keeps, and another process may hold for a moment."""
+    name = Path(path).name
+    return name.startswith(".") and name.endswith(_TEMPORARY)
 
 
 def remove_orphans(folder) -> list:

@@ -148,7 +148,7 @@ def _verdict(out: Path, option: str, command: str, settings, *, overwrite, resum
     if out.exists() and not out.is_dir():
         raise RunDirError(f"{shown}: is a file, not a directory; choose another {option}")
     _check_writable(out, shown, option)
-    if not out.is_dir() or not any(out.iterdir()):
+    if not out.is_dir() or all(io.temporary(p) for p in out.iterdir()):  # another process's probe: empty
         return "start"
     if _tracked(out):
         raise RunDirError(f"{shown}: holds files that git tracks (committed results); pass --out to write elsewhere")
