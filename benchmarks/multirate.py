@@ -5,8 +5,8 @@
 The ``crazyflie`` preset (RK4 at 1 kHz, its delay and sensor noise, 30 s, float32), a batch of
 ``--samples`` perturbed samples (``benchmarks/simulate.py``'s), flown in one process:
 
-* ``sampled``: today's sampled mode, both loops every 2 ms (``integration.control_dt = 0.002``);
-* ``multirate``: the position loop at 100 Hz, the attitude loop at 500 Hz
+* ``sampled``: the single-rate sampled mode, both loops every 2 ms (``integration.rates.position = 500``);
+* ``multirate``: the preset's own rates, the position loop at 100 Hz, the attitude loop at 500 Hz
   (``integration.rates.position = 100``).
 
 Each is compiled first, then timed in turn ``--repeats`` times (the two meet the same machine); the
@@ -26,7 +26,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from simulate import _environment, _loadavg, _perturbed_batch
 
-CASES = {"sampled": {}, "multirate": {"integration.rates.position": 100.0}}
+CASES = {"sampled": {"integration.rates.position": 500.0}, "multirate": {"integration.rates.position": 100.0}}
 
 
 def main(argv=None) -> int:

@@ -19,13 +19,15 @@ from jaxquad.sim import closed_loop
 from jaxquad.sim.integrators import rk4_step
 from jaxquad.sim.rollout import rollout
 
-# The crazyflie preset (sampled at 500 Hz over a 1 kHz plant, a one-period delay, sensor noise) for 0.2 s.
+# The crazyflie preset (its position loop at 100 Hz, attitude loop at 500 Hz, over a 1 kHz plant; a
+# one-period delay, sensor noise) for 0.2 s; lee434 flies both loops at 500 Hz with no [integration.rates].
 SHORT = {"integration.duration": 0.2, "metrics.window": 0.1, "metrics.settle_time": 0.1, "output.trajectory": True}
+SINGLE = {"position": 500.0}  # crazyflie's position loop at its attitude rate
 
 
-def _setup(**rates):
+def _setup(preset="crazyflie", **rates):
     changes = {**SHORT, **{f"integration.rates.{name}": value for name, value in rates.items()}}
-    return scenario_lib.build(jq.load(["crazyflie"]).with_(changes), jnp.float64)
+    return scenario_lib.build(jq.load([preset]).with_(changes), jnp.float64)
 
 
 def _run(setup):
@@ -36,7 +38,7 @@ def test_the_nested_step_of_one_attitude_period_is_the_sampled_step_to_round_off
     """The same operations in another program: XLA fuses the two differently, and a few values differ
     in their last bit (measured: at most 3e-16 relative over 40 periods). The scenario of equal rates
     flies the sampled step itself (below), bit for bit."""
-    setup = _setup()
+    setup = _setup(**SINGLE)
     assert setup.config.attitude_steps == 1 and setup.config.delay_steps == 1 and setup.plant.sensors is not None
     loop = closed_loop.ClosedLoop(setup.controller, setup.config, setup.gains, setup.plant, setup.reference)
     noise = lambda k: lambda j: sensors.draw(setup.plant.sensors, k + j, jnp.float64)
@@ -57,7 +59,9 @@ def test_the_nested_step_of_one_attitude_period_is_the_sampled_step_to_round_off
 
 
 def test_equal_rates_fly_the_sampled_run_bit_for_bit():
-    given, default = _run(_setup(position=500.0, attitude=500.0)), _run(_setup())
+    """lee434 has no [integration.rates]: its sampled mode as it was before the rates existed."""
+    given, default = _run(_setup("lee434", position=500.0, attitude=500.0)), _run(_setup("lee434"))
+    assert np.shape(given.trajectory.pos) == np.shape(default.trajectory.pos) == (100, 3)
     for a, b in zip(jax.tree.leaves(given), jax.tree.leaves(default), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
@@ -118,7 +122,7 @@ def test_the_rollout_at_100_and_500_hz_is_the_loop_written_out():
         want = np.ravel(jax.tree.leaves(getattr(final, name)))
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
     # and the rates matter: the run differs from the single-rate one
-    single = _run(_setup())
+    single = _run(_setup(**SINGLE))
     assert float(single.metrics.pos_rms) != float(result.metrics.pos_rms)
 
 

@@ -1,6 +1,9 @@
 """Every library scenario and every control law give, in float64, the metrics stored from an
 earlier verified run bit for bit (``data/stored_metrics_float64.json``: 2 s of each scenario's own
-run; float.hex values).
+run; float.hex values). A case may add overrides of its own: ``crazyflie+single_rate`` is the
+``crazyflie`` preset as it flew before it took its firmware's loop rates (both loops at 500 Hz), with
+the values stored then; ``crazyflie`` itself (position 100 Hz, attitude 500 Hz) was stored when it
+took them, from the multi-rate loop that ``test_multirate.py`` checks against a written-out loop.
 
 The stored run compiled with XLA's default settings and took the feed-forward by nested jvps, which
 stays the oracle (``controller.position.feedforward = 'nested_jvp'``); the bit-for-bit check runs the
@@ -49,7 +52,8 @@ def run_case(case: str, feedforward: str) -> dict[str, list[float]]:
     """The metrics of ``case`` (a key of the stored file) in float64, under the stored names."""
     stored = STORED["cases"][case]
     kind = stored["kind"]
-    overrides = STORED["overrides"] + [feedforward] + ([f"controller.kind='{kind}'"] if kind else [])
+    overrides = STORED["overrides"] + stored.get("overrides", []) + [feedforward]
+    overrides += [f"controller.kind='{kind}'"] if kind else []
     setup = scenario.build(scenario.load([stored["config"]], overrides), jnp.float64)
     _, metrics = compare.own_run(setup, setup.config.log_every)
     return {

@@ -2,10 +2,11 @@
 control and its delay, and the validation of their scenario keys.
 
 The presets (``jaxquad/config/scenarios/crazyflie.toml``, ``lee434.toml``) are flown for a short horizon in
-their own loop (500 Hz controller, one-period delay, measurement noise, rotor limits). The three
-cases of each (hover, its figure-8, the figure-8 at ``FAST`` times the rate) are flown by one compiled
-rollout, under the loosest divergence bounds of the two presets; each preset's own bounds
-are then checked on the logged trajectory.
+their own loop (crazyflie's position loop at 100 Hz and attitude loop at 500 Hz, lee434's both at
+500 Hz; a one-period delay, measurement noise, rotor limits). The three cases of each (hover, its
+figure-8, the figure-8 at ``FAST`` times the rate) are flown by one compiled rollout per preset, under
+the loosest divergence bounds of the two presets; each preset's own bounds are then checked on the
+logged trajectory.
 """
 
 import dataclasses
@@ -18,7 +19,7 @@ import pytest
 
 from jaxquad import trajectories
 from jaxquad.config import laws, scenario
-from jaxquad.controllers.base import Controller, Diagnostics
+from jaxquad.controllers.base import Controller, Diagnostics, Loops
 from jaxquad.math import quaternion as quat
 from jaxquad.math.vector import Vector3
 from jaxquad.plant import rotors, truth_model
@@ -72,27 +73,31 @@ OPTION_KEYS = {
 def _law_with_the_vehicle_in_its_gains(loaded) -> Controller:
     """The scenario's law (``laws.LAWS``, its static options from ``loaded``) with the nominal vehicle
     passed as data, in gains ``(vehicle, gains)``: presets of different m0, J0, g share one compiled
-    rollout."""
+    rollout (per loop: the loops apart too)."""
     law = laws.LAWS[loaded.controller.kind]
     build = lambda vehicle: law.build(loaded.section, vehicle, F64)[0]
     return Controller(
-        init=lambda g: build(g[0]).init(g[1]), step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t)
+        init=lambda g: build(g[0]).init(g[1]),
+        step=lambda g, state, x, ref, t: build(g[0]).step(g[1], state, x, ref, t),
+        loops=Loops(
+            outer=lambda g, state, x, ref, t: build(g[0]).loops.outer(g[1], state, x, ref, t),
+            inner=lambda g, state, x, held: build(g[0]).loops.inner(g[1], state, x, held),
+        ),
     )
 
 
 @pytest.fixture(scope="module")
 def flights(presets):
     """``{(preset, case): (trajectory as NumPy arrays, metrics as NumPy arrays)}`` over ``HORIZON``:
-    the six cases flown by one compiled rollout."""
+    the six cases, flown by one compiled rollout per loop (the presets' rates differ)."""
     docs = [doc for doc, _ in presets.values()]
     configs = [setup.config for _, setup in presets.values()]
-    loop = {(c.dt, c.control_substeps, c.delay_steps, c.mode, c.integrator, c.mixer_smoothing) for c in configs}
-    assert len(loop) == 1  # both presets fly the same loop: one compiled rollout
+    loop = {(c.dt, c.delay_steps, c.mode, c.integrator, c.mixer_smoothing) for c in configs}
+    assert len(loop) == 1  # the presets fly the same plant step, delay and mixer
     for section, keys in OPTION_KEYS.items():  # and the same law with the same static options
         assert len({tuple(doc.section(section).value(k) for k in keys) for doc in docs}) == 1
     assert len({doc.controller.kind for doc in docs}) == 1
-    config = dataclasses.replace(
-        configs[0],
+    bounds = dict(
         duration=HORIZON,
         log_every=1,
         metrics_window=1.0,
@@ -101,13 +106,17 @@ def flights(presets):
         max_speed=max(c.max_speed for c in configs),
         max_rate=max(c.max_rate for c in configs),
     )
-    sim = Simulator(_law_with_the_vehicle_in_its_gains(docs[0]), config)
+    law = _law_with_the_vehicle_in_its_gains(docs[0])
+    sims = {}  # (control_substeps, attitude_steps) -> Simulator
     out = {}
     for name, (doc, setup) in presets.items():
+        rates = (setup.config.control_substeps, setup.config.attitude_steps)
+        if rates not in sims:
+            sims[rates] = Simulator(law, dataclasses.replace(setup.config, **bounds))
         for case, (ref, x0) in _cases(doc, setup).items():
-            result = sim.run((setup.plant.vehicle, setup.gains), setup.plant, ref, x0)
+            result = sims[rates].run((setup.plant.vehicle, setup.gains), setup.plant, ref, x0)
             out[name, case] = (named_arrays(result.trajectory), named_arrays(result.metrics))
-    assert sim.compilations == 1
+    assert [sim.compilations for sim in sims.values()] == [1] * len(sims)
     return out
 
 
@@ -235,7 +244,14 @@ def test_rotor_speeds_follow_the_motor_time_constant(presets):
     vehicle, model = setup.plant.vehicle, setup.plant.rotors
     tau = float(model.time_constant)
     config = dataclasses.replace(
-        setup.config, duration=0.3, log_every=1, delay_steps=0, max_position_error=1e6, max_speed=1e6, max_rate=1e6
+        setup.config,
+        duration=0.3,
+        log_every=1,
+        delay_steps=0,
+        attitude_steps=1,  # the open-loop law has no loops apart
+        max_position_error=1e6,
+        max_speed=1e6,
+        max_rate=1e6,
     )
     hover = float(rotors.hover_speed(model, vehicle.mass, vehicle.gravity))
     w0 = hover * np.array([0.5, 1.3, 0.8, 1.1])

@@ -37,6 +37,7 @@ STAGING = Path("runs/regenerate")  # where each command writes, relative to ROOT
 _JAXQUAD = [sys.executable, "-m", "jaxquad.app.cli"]
 _PAPER = ["--config", "tuning/paper/tune.toml"]
 _BASELINE = [*_PAPER, "--config", "tuning/baselines/tune.toml", "--set"]
+_CRAZYFLIE = ["--config", "crazyflie", "--config", "tuning/crazyflie/tune.toml"]
 _COMPARE_OPTIMIZERS = [sys.executable, "tuning/compare_optimizers.py"]
 _VALIDATION_64 = ["--set", "tune.validation.samples=64"]
 
@@ -45,7 +46,8 @@ STUDIES = {
     "paper": [*_JAXQUAD, "tune", *_PAPER],
     "robust": [*_JAXQUAD, "tune", *_PAPER, "--config", "tuning/robust/tune.toml"],
     "minimax": [*_JAXQUAD, "tune", *_PAPER, "--config", "tuning/minimax/tune.toml"],
-    "crazyflie": [*_JAXQUAD, "tune", "--config", "crazyflie", "--config", "tuning/crazyflie/tune.toml"],
+    "crazyflie": [*_JAXQUAD, "tune", *_CRAZYFLIE],
+    "crazyflie-single-rate": [*_JAXQUAD, "tune", *_CRAZYFLIE, "--config", "tuning/crazyflie/single-rate.toml"],
     "lee434": [*_JAXQUAD, "tune", "--config", "lee434", "--config", "tuning/lee434/tune.toml"],
     "baselines/euler_fts": [*_JAXQUAD, "tune", *_BASELINE, "controller.kind=euler_fts", "--no-evaluate"],
     "baselines/se3": [*_JAXQUAD, "tune", *_BASELINE, "controller.kind=se3", "--no-evaluate"],

@@ -233,6 +233,11 @@ def control_step(loop: ClosedLoop, errors_at, y: LoopState, t):
     if loop.config.mode == "continuous":
         return _continuous_step(loop, errors_at(0), y, t)
     if loop.config.attitude_steps > 1:
+        if loop.controller.loops is None:
+            raise ValueError(
+                f"SimConfig.attitude_steps = {loop.config.attitude_steps}: the loops run apart only for a "
+                "controller with Controller.loops (a cascade law); this one has none (attitude_steps = 1 runs it)"
+            )
         return _multirate_step(loop, errors_at, y, t)
     return _sampled_step(loop, errors_at(0), y, t)
 
