@@ -128,6 +128,7 @@ API = {
             "rollout",
             "config",
             "closed_loop",
+            "open_loop",
             "time_loop",
             "simulator",
             "blocks",

@@ -104,7 +104,14 @@ def _rotors(given: Section, dtype) -> rotors.Rotors | None:
     if given.kind == "none":
         return None
     layout = rotors.x_layout if given.kind == "x" else rotors.plus_layout
-    return layout(given.arm_length, given.k_f, given.k_m, given.time_constant, given.speed_min, given.speed_max, dtype)
+    terms = {name: getattr(given, name) for name in ("k_f_linear", "k_m_linear", "inertia")}
+    terms = {name: value or None for name, value in terms.items()}  # a term of size 0 is left out
+    drag = np.broadcast_to(np.asarray(given.drag, dtype=np.float64), (3,))
+    terms["drag"] = drag if drag.any() else None
+    terms.update(rise=given.rise, fall=given.fall)
+    return layout(
+        given.arm_length, given.k_f, given.k_m, given.time_constant, given.speed_min, given.speed_max, dtype, **terms
+    )
 
 
 def _plant(scenario: Scenario, vehicle: Vehicle, dtype) -> Plant:

@@ -96,6 +96,33 @@ _ROTOR_KEYS = {
     "time_constant": positive(0.02, "s", "first-order motor time constant"),
     "speed_min": nonnegative("float", 0.0, "rad/s", "lowest rotor speed"),
     "speed_max": positive(1000.0, "rad/s", "highest rotor speed (> speed_min)"),
+    "k_f_linear": Key(
+        "float", 0.0, "N/(rad/s)", "linear term of the thrust curve f = k_f w^2 + k_f_linear w (0: none)"
+    ),
+    "k_m_linear": Key(
+        "float", 0.0, "N m/(rad/s)", "linear term of the drag-torque curve k_m w^2 + k_m_linear w (0: none)"
+    ),
+    "rise": Key(
+        "vec2",
+        None,
+        "1/s, 1/rad",
+        "motor speeding up (w_c > w): (a, b) of dw/dt = a (w_c - w) + b (w_c^2 - w^2); with fall, in place of "
+        "time_constant (default: none, the first-order motor)",
+        low=0.0,
+        open_low=False,
+    ),
+    "fall": Key(
+        "vec2",
+        None,
+        "1/s, 1/rad",
+        "motor slowing down (w_c <= w): (a, b) of the same law; given with rise",
+        low=0.0,
+        open_low=False,
+    ),
+    "inertia": nonnegative(
+        "float", 0.0, "kg m^2", "inertia of one rotor about its axis: its gyroscopic and spin-up torques (0: none)"
+    ),
+    "drag": nonnegative("vec3", 0.0, "N/(m/s)", "linear drag per body axis, f = -R diag(drag) R^T v (0: none)"),
     "smoothing": nonnegative(
         "float",
         dataclass_defaults(SimConfig)["mixer_smoothing"],

@@ -180,16 +180,29 @@ def _check_rotors(scenario: Scenario) -> None:
             f"vehicle.rotors.speed_max = {shown(given.speed_max)}: expected > vehicle.rotors.speed_min "
             f"= {shown(given.speed_min)}"
         )
+    for name, other in (("rise", "fall"), ("fall", "rise")):
+        law = getattr(given, name)
+        if law is not None and getattr(given, other) is None:
+            raise ScenarioError(f"vehicle.rotors.{name} = {shown(law)}: expected vehicle.rotors.{other} with it")
+        if law is not None and not any(law):
+            raise ScenarioError(f"vehicle.rotors.{name} = {shown(law)}: expected a positive coefficient")
+    thrust = lambda w: given.k_f * float(w) * w + given.k_f_linear * w  # inf, not OverflowError, at 1e300
+    pushing = max(0.0, -given.k_f_linear / given.k_f)  # the thrust curve is negative below it
+    if given.speed_min < pushing:
+        raise ScenarioError(
+            f"vehicle.rotors.speed_min = {shown(given.speed_min)}: expected >= -k_f_linear/k_f = "
+            f"{pushing:.6g} rad/s, below which the thrust curve k_f w^2 + k_f_linear w is negative"
+        )
     vehicle, mass = scenario.vehicle, scenario.truth.mass
     growth = {"sinusoid": lambda: abs(mass.amplitude), "step": lambda: mass.size, "knots": lambda: max(mass.values)}
     growth = growth.get(mass.kind, lambda: 0.0)()
     weight = vehicle.mass * (1.0 + max(0.0, growth)) * vehicle.gravity
-    lift = 4.0 * given.k_f * float(given.speed_max) * given.speed_max  # inf, not OverflowError, at 1e300
+    lift = 4.0 * thrust(given.speed_max)
     if lift <= weight:
         raise ScenarioError(
-            f"vehicle.rotors.speed_max = {shown(given.speed_max)}: the rotors' most thrust, 4 k_f "
-            f"speed_max^2 = {lift:.4g} N, must exceed the heaviest weight of [truth.mass], "
-            f"{weight:.4g} N"
+            f"vehicle.rotors.speed_max = {shown(given.speed_max)}: the rotors' most thrust, 4 (k_f "
+            f"speed_max^2 + k_f_linear speed_max) = {lift:.4g} N, must exceed the heaviest weight of "
+            f"[truth.mass], {weight:.4g} N"
         )
 
 

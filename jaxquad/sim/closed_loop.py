@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad.math.vector import Vector3
 from jaxquad.plant import disturbances, rotors, sensors
 from jaxquad.plant.disturbances import Disturbance
 from jaxquad.plant.dynamics import Command, PlantState, plant_derivative, saturate
@@ -52,6 +53,7 @@ __all__ = [
     "control_step",
     "initial_state",
     "plant_field",
+    "vehicle_field",
 ]
 
 
@@ -114,24 +116,32 @@ def actuate(loop: ClosedLoop, x: PlantState, command: Command):
         applied, saturated = saturate(command, plant.vehicle.max_thrust, plant.vehicle.max_torque)
         return applied, None, saturated
     speeds_command, saturated = rotors.mix(plant.rotors, command, loop.config.mixer_smoothing)
-    return (
-        rotors.wrench(plant.rotors, x.rotor_speed),
-        rotors.motor_rate(plant.rotors, x.rotor_speed, speeds_command),
-        saturated,
-    )
+    applied, rotor_rate = rotors.actuation(plant.rotors, x, speeds_command)
+    return applied, rotor_rate, saturated
+
+
+def vehicle_field(plant: Plant, x: PlantState, applied: Command, rotor_rate, t) -> PlantState:
+    """The true plant's ``ẋ`` (PlantState of rates) at time ``t`` [s] of the run with ``applied`` acting
+    (thrust () [N], torque Vector3 {B} [N m]) and the rotor speeds' rate ``rotor_rate`` ((4,) [rad/s²];
+    None without a rotor model): the true m(t), J(t), J̇(t), the disturbance's force and torque, and
+    the rotors' drag where they have one."""
+    vehicle = plant.vehicle
+    mass, inertia, inertia_rate = true_parameters(plant.truth, vehicle.mass, vehicle.inertia, t)
+    external = None if plant.disturbance is None else disturbances.at(plant.disturbance, t)
+    if plant.rotors is not None and plant.rotors.drag is not None:
+        drag = rotors.drag_force(plant.rotors, x.quat, x.vel)
+        external = (drag, Vector3.full(0.0, drag.x.dtype)) if external is None else (external[0] + drag, external[1])
+    rate = plant_derivative(x, applied, mass, inertia, inertia_rate, vehicle.gravity, external)
+    return rate._replace(rotor_speed=rotor_rate)
 
 
 def plant_field(loop: ClosedLoop, x: PlantState, command: Command, t):
     """The true plant's ``ẋ`` (PlantState of rates) under ``command`` at time ``t`` [s] of the loop's
-    clock (the run's time ``epoch + t``), with the actuation ``(applied Command, saturation flag ())``
-    as aux: the true m(t), J(t), J̇(t), the disturbance's force and torque, and the rotor speeds' rate."""
-    vehicle = loop.plant.vehicle
+    clock (the run's time ``epoch + t``; ``vehicle_field``), with the actuation ``(applied Command,
+    saturation flag ())`` as aux."""
     t = t if loop.epoch is None else loop.epoch + t
     applied, rotor_rate, saturated = actuate(loop, x, command)
-    mass, inertia, inertia_rate = true_parameters(loop.plant.truth, vehicle.mass, vehicle.inertia, t)
-    external = None if loop.plant.disturbance is None else disturbances.at(loop.plant.disturbance, t)
-    rate = plant_derivative(x, applied, mass, inertia, inertia_rate, vehicle.gravity, external)
-    return rate._replace(rotor_speed=rotor_rate), (applied, saturated)
+    return vehicle_field(loop.plant, x, applied, rotor_rate, t), (applied, saturated)
 
 
 def _measured(errors, x: PlantState) -> PlantState:
