@@ -37,13 +37,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import crazyflow_env
 from montecarlo import measure_study, numpy_rate, run_json
 from simulate import _best_of, _environment, _loadavg, _log
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
-CRAZYFLOW = "crazyflow==0.4.0"
-CRAZYFLOW_VENV = HERE / ".venv-crazyflow"
 DEVICES = 2
 DT = 1e-3
 REPEATS = 3  # timed calls per measurement, after the one that compiles; the best counts
@@ -113,19 +112,6 @@ def worker(entry: str, batch: int, steps: int) -> dict:
     return {**measured, "devices": jax.device_count(), "jax_version": jax.__version__, "dtype": "float32"}
 
 
-def crazyflow_python() -> Path:
-    """The Python of crazyflow's virtual environment, made anew with ``CRAZYFLOW`` installed unless an
-    earlier run completed that install (its requirement is then in ``requirement.txt`` there)."""
-    python = CRAZYFLOW_VENV / "bin" / "python"
-    done = CRAZYFLOW_VENV / "requirement.txt"
-    if not done.exists() or done.read_text() != CRAZYFLOW:
-        _log(f"[crazyflow] making {CRAZYFLOW_VENV} with {CRAZYFLOW} ...")
-        subprocess.run([sys.executable, "-m", "venv", "--clear", str(CRAZYFLOW_VENV)], check=True)
-        subprocess.run([str(python), "-m", "pip", "install", "--quiet", CRAZYFLOW], check=True)
-        done.write_text(CRAZYFLOW)
-    return python
-
-
 def run_entry(entry: str, batch: int, steps: int) -> dict:
     """One entry of the table at one batch size, in its own subprocess (numpy: in this process)."""
     how = ENTRIES[entry][0]
@@ -137,12 +123,12 @@ def run_entry(entry: str, batch: int, steps: int) -> dict:
     sizes = ["--batch", str(batch), "--steps", str(steps)]
     if how == "crazyflow":
         try:
-            python = crazyflow_python()
+            python = crazyflow_env.python(_log)
         except (OSError, subprocess.CalledProcessError) as err:
             return {**label, "error": f"could not make crazyflow's environment: {err}"}
         # in its environment's folder, where MuJoCo writes its log
         cmd = [str(python), str(HERE / "crazyflow_peer.py"), *sizes, "--dt", repr(DT), "--repeats", str(REPEATS)]
-        return {**label, **run_json(cmd, DEVICES, label, cwd=CRAZYFLOW_VENV)}
+        return {**label, **run_json(cmd, DEVICES, label, cwd=crazyflow_env.VENV)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", entry, *sizes]
     return {**label, **run_json(cmd, DEVICES, label)}
 
