@@ -1,9 +1,12 @@
 """Multi-rate sampled-data control (``integration.rates``): the nested step at one attitude period per
-position period is the sampled step bit for bit, a scenario of equal rates flies today's sampled run
+position period is the sampled step to round-off, a scenario of equal rates flies the sampled run
 bit for bit, the rollout at 100/500 Hz against a loop written out step by step, its gradient against
-central differences in both modes, and bad rates refused in one line before anything is traced."""
+central differences in both modes, bad rates refused in one line before anything is traced, and
+Monte Carlo, ``compare`` and ``tune`` taking the multi-rate preset unchanged."""
 
 import dataclasses
+import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -12,11 +15,14 @@ import pytest
 from test_cli_worst_case import COMPILE_EVENTS, _main
 
 import jaxquad as jq
+from jaxquad.app import cli, study_dir
 from jaxquad.config import scenario as scenario_lib
+from jaxquad.config import study_plan
 from jaxquad.math import quaternion as quat
 from jaxquad.plant import sensors
 from jaxquad.sim import closed_loop
 from jaxquad.sim.integrators import rk4_step
+from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import rollout
 
 # The crazyflie preset (its position loop at 100 Hz, attitude loop at 500 Hz, over a 1 kHz plant; a
@@ -195,3 +201,47 @@ def test_the_multi_rate_config_is_what_the_rates_say():
     config = _setup(position=100.0).config
     assert dataclasses.astuple(config)[:6] == (0.001, 0.2, "rk4", "sampled", 2, 5)
     assert config.n_steps == 20 and config.delay_steps == 1
+
+
+def test_a_monte_carlo_study_at_100_and_500_hz_is_its_samples_flown_one_by_one():
+    """Monte Carlo takes the multi-rate preset unchanged: each sample of the batched study, flown alone."""
+    changes = {**SHORT, "montecarlo.samples": 3, "montecarlo.record_every": 0.1, "output.trajectory": False}
+    loaded = jq.load(["crazyflie"]).with_(changes)
+    result = study_dir.run(loaded, None, jnp.float64, figures=False)
+    setup = scenario_lib.build(loaded, jnp.float64)
+    assert setup.config.attitude_steps == 5
+    simulator = jq.Simulator(setup.controller, dataclasses.replace(setup.config, log_every=0))
+    for k in range(3):
+        one = study_plan.sample_setup(loaded, setup, k)
+        metrics = simulator.run(one.gains, one.plant, one.reference, one.x0).metrics
+        for name, value in named_arrays(metrics).items():
+            np.testing.assert_allclose(value, result.columns[name][k], rtol=0, atol=1e-12, err_msg=f"{k}: {name}")
+    assert len(set(np.round(result.columns["pos_rms"], 12))) == 3  # the samples differ
+
+
+@pytest.mark.slow
+def test_compare_and_tune_take_the_multi_rate_preset_unchanged(tmp_path):
+    """``jaxquad compare`` and ``jaxquad tune`` on the preset at 100/500 Hz, cut short: both finish, the
+    tuning at the rates it was given (its run.json), and the compared rows fly the multi-rate loop
+    (slow: 2.5 min, most of it compiling the multi-rate gradient and the validation studies)."""
+    short = ["--set", "integration.duration=1.0", "--set", "metrics.window=0.5", "--set", "metrics.settle_time=0.5"]
+    tune = [
+        *("--set", "tune.iterations=2", "--set", "tune.validate_every=2", "--set", "tune.checkpoint_every=2"),
+        *("--set", "tune.train.samples=2", "--set", "tune.train.duration=0.5", "--set", "tune.validation.samples=2"),
+    ]
+    argv = ["tune", "--config", "crazyflie", "--config", "tuning/crazyflie/tune.toml", *short, *tune]
+    assert cli.main([*argv, "--out", str(tmp_path / "tune")]) == 0
+    run = json.loads((tmp_path / "tune" / "run.json").read_text())
+    assert run["settings"]["integration.rates.position"] == 100.0
+    report = json.loads((tmp_path / "tune" / "report.json").read_text())
+    assert report["validation"]["tuned_flown"]["diverged"] == 0
+    preset = (Path(jq.__file__).parent / "config" / "scenarios" / "crazyflie.toml").read_text()
+    for key, value in (("duration = 30.0", "duration = 1.0"), ("window = 10.0", "window = 0.5")):
+        assert key in preset
+        preset = preset.replace(key, value)
+    (tmp_path / "crazyflie_1s.toml").write_text(preset.replace("settle_time = 5.0", "settle_time = 0.5"))
+    compared = ["compare", "--controllers", "qabc_qasmc", "euler_fts", "--samples", "2"]
+    compared += ["--scenarios", str(tmp_path / "crazyflie_1s.toml"), "--out", str(tmp_path / "compare")]
+    assert cli.main(compared) == 0
+    rows = json.loads((tmp_path / "compare" / "comparison.json").read_text())
+    assert "qabc_qasmc" in json.dumps(rows) and "euler_fts" in json.dumps(rows)

@@ -48,6 +48,8 @@ STUDIES = {
     "minimax": [*_JAXQUAD, "tune", *_PAPER, "--config", "tuning/minimax/tune.toml"],
     "crazyflie": [*_JAXQUAD, "tune", *_CRAZYFLIE],
     "crazyflie-single-rate": [*_JAXQUAD, "tune", *_CRAZYFLIE, "--config", "tuning/crazyflie/single-rate.toml"],
+    "crazyflie-position-10hz": [*_JAXQUAD, "tune", *_CRAZYFLIE, "--config", "tuning/crazyflie/position-10hz.toml"],
+    "crazyflie-rates": [sys.executable, "tuning/crazyflie/rates.py"],
     "lee434": [*_JAXQUAD, "tune", "--config", "lee434", "--config", "tuning/lee434/tune.toml"],
     "baselines/euler_fts": [*_JAXQUAD, "tune", *_BASELINE, "controller.kind=euler_fts", "--no-evaluate"],
     "baselines/se3": [*_JAXQUAD, "tune", *_BASELINE, "controller.kind=se3", "--no-evaluate"],
@@ -63,7 +65,7 @@ STUDIES = {
 
 def command(name: str) -> list:
     """The command that writes study ``name`` into its staging directory (continuing an earlier start)."""
-    resume = ["--resume"] if STUDIES[name][len(_JAXQUAD)] == "tune" else []
+    resume = ["--resume"] if STUDIES[name][len(_JAXQUAD) : len(_JAXQUAD) + 1] == ["tune"] else []
     return [*STUDIES[name], "--out", str(STAGING / name), *resume]
 
 
