@@ -1,12 +1,12 @@
-"""Real-vehicle features: the Crazyflie and Lee presets fly, rotor saturation, motor lag, sampled-data
-control and its delay, and the validation of their scenario keys.
+"""Real-vehicle features: the Crazyflie, cf2x and Lee presets fly, rotor saturation, motor lag,
+sampled-data control and its delay, and the validation of their scenario keys.
 
-The presets (``jaxquad/config/scenarios/crazyflie.toml``, ``lee434.toml``) are flown for a short horizon in
-their own loop (crazyflie's position loop at 100 Hz and attitude loop at 500 Hz, lee434's both at
-500 Hz; a one-period delay, measurement noise, rotor limits). The three cases of each (hover, its
-figure-8, the figure-8 at ``FAST`` times the rate) are flown by one compiled rollout per preset, under
-the loosest divergence bounds of the two presets; each preset's own bounds are then checked on the
-logged trajectory.
+The presets (``jaxquad/config/scenarios/crazyflie.toml``, ``cf2x.toml``, ``lee434.toml``) are flown for
+a short horizon in their own loop (the Crazyflies' position loop at 100 Hz and attitude loop at
+500 Hz, lee434's both at 500 Hz; a one-period delay, measurement noise, rotor limits). The three cases
+of each (hover, its figure-8, the figure-8 at ``FAST`` times the rate) are flown by one compiled
+rollout per loop and rotor model, under the loosest divergence bounds of the presets; each preset's
+own bounds are then checked on the logged trajectory.
 """
 
 import dataclasses
@@ -28,10 +28,10 @@ from jaxquad.sim.metrics import named_arrays
 from jaxquad.sim.rollout import Plant, Simulator
 
 F64 = jnp.float64
-PRESETS = ("crazyflie", "lee434")
+PRESETS = ("crazyflie", "cf2x", "lee434")
 HORIZON = 4.0  # [s] of the preset runs
 FAST = 3.0  # the saturating case flies the preset's figure-8 at this multiple of its angular rate
-TRACKING_BOUND = {"crazyflie": 0.05, "lee434": 0.1}  # [m] on ||p - p_d|| over the last second
+TRACKING_BOUND = {"crazyflie": 0.05, "cf2x": 0.3, "lee434": 0.1}  # [m] on ||p - p_d|| over the last second
 
 
 def _stack(items):
@@ -89,7 +89,8 @@ def _law_with_the_vehicle_in_its_gains(loaded) -> Controller:
 @pytest.fixture(scope="module")
 def flights(presets):
     """``{(preset, case): (trajectory as NumPy arrays, metrics as NumPy arrays)}`` over ``HORIZON``:
-    the six cases, flown by one compiled rollout per loop (the presets' rates differ)."""
+    the nine cases, flown by one compiled rollout per loop and rotor model (the presets' rates and
+    rotor terms differ)."""
     docs = [doc for doc, _ in presets.values()]
     configs = [setup.config for _, setup in presets.values()]
     loop = {(c.dt, c.delay_steps, c.mode, c.integrator, c.mixer_smoothing) for c in configs}
@@ -107,10 +108,10 @@ def flights(presets):
         max_rate=max(c.max_rate for c in configs),
     )
     law = _law_with_the_vehicle_in_its_gains(docs[0])
-    sims = {}  # (control_substeps, attitude_steps) -> Simulator
+    sims = {}  # (control_substeps, attitude_steps, the rotor model's terms) -> Simulator
     out = {}
     for name, (doc, setup) in presets.items():
-        rates = (setup.config.control_substeps, setup.config.attitude_steps)
+        rates = (setup.config.control_substeps, setup.config.attitude_steps, jax.tree.structure(setup.plant.rotors))
         if rates not in sims:
             sims[rates] = Simulator(law, dataclasses.replace(setup.config, **bounds))
         for case, (ref, x0) in _cases(doc, setup).items():
