@@ -12,6 +12,7 @@ import pytest
 
 from jaxquad.config import compare_plan as compare
 from jaxquad.config import laws, scenario
+from jaxquad.config.keys import ScenarioError
 from jaxquad.sim.metrics import Metrics
 from jaxquad.studies import compare as compare_study
 from jaxquad.studies import statistics
@@ -84,9 +85,21 @@ def test_the_default_comparison_flies_every_law_on_each_default_scenario():
 
 
 def test_library_scenarios_load_under_every_law():
+    """... and where a scenario runs its loops apart (the Crazyflies, position 100 Hz, attitude 500 Hz),
+    a law without loops apart (se3, pid) is refused in one line and loads at one rate."""
+    refused = []
     for name in scenario.builtin_names():
         for kind in laws.LAWS:
-            assert scenario.load([name], [f"controller.kind='{kind}'"]).controller.kind == kind
+            override = f"controller.kind='{kind}'"
+            try:
+                loaded = scenario.load([name], [override])
+            except ScenarioError as err:
+                assert str(err).startswith("integration.rates.position = 100.0: controller.kind = "), str(err)
+                assert "has no position and attitude loops apart" in str(err) and "\n" not in str(err)
+                refused.append((name, kind))
+                loaded = scenario.load([name], [override, "integration.rates.position=500.0"])
+            assert loaded.controller.kind == kind
+    assert sorted(refused) == [(name, kind) for name in ("cf2x", "crazyflie") for kind in ("pid", "se3")]
 
 
 @pytest.mark.slow
