@@ -2,9 +2,10 @@
 and one control step in either mode of ``SimConfig``.
 
 * Actuation: a vehicle with a rotor model (``Plant.rotors``) turns the command into rotor-speed
-  commands by the mixer (``rotors.mix``); the rotor speeds follow them with the motor time constant
-  and give the thrust and torque that act. Otherwise the command's thrust and torque act directly,
-  clipped to the vehicle's limits.
+  commands by the mixer (``rotors.mix``); the rotor speeds follow them by the motor law
+  (``rotors.motor_rate``) and give the thrust and torque that act (``rotors.actuation``, with the
+  rotors' inertia and drag where the model has them: ``vehicle_field``). Otherwise the command's
+  thrust and torque act directly, clipped to the vehicle's limits.
 * ``"continuous"`` (the paper's): plant and controller state form one ODE, ``closed_loop_field``,
   integrated with the chosen method; the controller is evaluated at every stage.
 * ``"sampled"``: the controller runs every ``control_substeps`` plant steps; its command is held
