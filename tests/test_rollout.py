@@ -119,7 +119,8 @@ def test_diverging_sample_is_flagged_frozen_and_isolated(paper_setup):
     assert before.sum() > 0
     for name, values in named_arrays(traj).items():
         assert np.all(np.isfinite(values[before])), name
-    assert all(np.all(np.isfinite(np.asarray(v))) for v in bad.metrics[:-1])
+    for name, value in named_arrays(bad.metrics).items():
+        assert np.all(np.isfinite(value)), name
     both = jax.tree.map(lambda a, b: jnp.stack([a, b]), broken.gains, paper_setup.gains)
     batch = sim.run_batch(both, broken.plant, broken.reference, broken.x0)
     good = sim.run(paper_setup.gains, broken.plant, broken.reference, broken.x0)
