@@ -1,6 +1,6 @@
 """crazyflow's cf2x_L250 flown open loop on given rotor commands, for ``tests/test_crazyflow.py`` (its own venv).
 
-    benchmarks/.venv-crazyflow/bin/python benchmarks/crazyflow_dynamics.py IN.npz OUT.npz
+    VENV/bin/python benchmarks/crazyflow_dynamics.py IN.npz OUT.npz      (VENV: crazyflow_env.VENV)
 
 Runs in crazyflow's virtual environment (``crazyflow_env.python()`` makes it), in float64, and imports
 only crazyflow, JAX and NumPy. ``IN.npz`` holds crazyflow's state at t = 0 in its own frames and units

@@ -1,9 +1,12 @@
-"""crazyflow's own virtual environment, ``benchmarks/.venv-crazyflow``: crazyflow pins another jax than
-jaxquad, so its scripts (``crazyflow_peer.py``, ``crazyflow_dynamics.py``) run there, in a subprocess.
-Made from the package registry on first use (about 40 s); standard library only."""
+"""crazyflow's own virtual environment: crazyflow pins another jax than jaxquad, so its scripts
+(``crazyflow_peer.py``, ``crazyflow_dynamics.py``) run there, in a subprocess. Made from the package
+registry on first use (40–80 s) in the user's cache, ``$XDG_CACHE_HOME/jaxquad/venv-crazyflow-0.4.0``
+(``~/.cache`` without it; ``JAXQUAD_CRAZYFLOW_VENV`` names another folder), so that every clone and
+every CI run on a machine shares one; standard library only."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +14,8 @@ from pathlib import Path
 __all__ = ["REQUIREMENT", "VENV", "python"]
 
 REQUIREMENT = "crazyflow==0.4.0"
-VENV = Path(__file__).resolve().parent / ".venv-crazyflow"
+_CACHE = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+VENV = Path(os.environ.get("JAXQUAD_CRAZYFLOW_VENV") or _CACHE / "jaxquad" / "venv-crazyflow-0.4.0")
 
 
 def python(log=lambda line: print(line, file=sys.stderr)) -> Path:

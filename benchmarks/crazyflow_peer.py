@@ -1,6 +1,6 @@
 """crazyflow flying its own controller on a figure-8, for the throughput benchmark (its own venv).
 
-    benchmarks/.venv-crazyflow/bin/python benchmarks/crazyflow_peer.py --batch B --steps N --repeats R [--dt 1e-3]
+    VENV/bin/python benchmarks/crazyflow_peer.py --batch B --steps N --repeats R [--dt 1e-3]  (crazyflow_env.VENV)
 
 Runs in crazyflow's virtual environment (``throughput.py`` makes it on first use), not jaxquad's: it
 imports only crazyflow, JAX, NumPy and the benchmarks' timing helper (``simulate._best_of``, standard

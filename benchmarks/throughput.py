@@ -14,8 +14,8 @@ over 2 host devices (``--xla_force_host_platform_device_count=2``, with jaxquad'
 * ceiling, every stage / held: ``ceiling.py``, a PD loop written only for speed, with the controller
   at every RK4 stage and once per step;
 * crazyflow: ``crazyflow_peer.py``, crazyflow's own cascade and first-principles dynamics, in its own
-  virtual environment (``benchmarks/.venv-crazyflow``, made from the package registry on first use,
-  since crazyflow pins another jax);
+  virtual environment (``crazyflow_env.VENV``, made from the package registry on first use, since
+  crazyflow pins another jax);
 * numpy: ``numpy_loop.py`` (jaxquad's laws in plain NumPy) vectorised over the batch, float64, one
   process, fewer steps.
 

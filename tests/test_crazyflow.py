@@ -1,7 +1,7 @@
 """The ``cf2x`` preset's plant against crazyflow's own dynamics of its cf2x_L250, on the same open-loop
 rotor commands over 2 s (``benchmarks/crazyflow_dynamics.py``, run in crazyflow's own virtual
-environment, which ``benchmarks/crazyflow_env.py`` makes on first use; skipped, with the reason, only
-where it cannot be made).
+environment, which ``benchmarks/crazyflow_env.py`` makes on first use in the user's cache; skipped,
+with the reason, only where it cannot be made).
 
 The commands sweep each rotor around 1.01 times the hover speed (±0.4 %, 1.3–2.9 Hz, so every motor
 speeds up and slows down and the vehicle climbs, rolls, pitches and yaws: up to 26° of tilt and 3 m/s
