@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -76,23 +77,31 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "tuning/results/crazyflie-rates")
     args = parser.parse_args(argv)
-    sys.path.insert(0, str(ROOT))
     from jaxquad.app import io
     from jaxquad.sim import xla_flags
 
     xla_flags.configure()
-    cells = {}
+    cells: dict = {}
+    total, tic = len(GAINS) * len(RATES), time.perf_counter()
     for gains, path in GAINS.items():
         cells[gains] = {}
         for label, rate in RATES.items():
-            print(f"[rates] {gains} gains at {label} Hz ...", file=sys.stderr, flush=True)
+            done, elapsed = sum(map(len, cells.values())), time.perf_counter() - tic
+            eta = f", ETA {elapsed / done * (total - done):.0f} s" if done else ""
+            print(f"[rates] {done + 1}/{total}: {gains} gains at {label} Hz ({elapsed:.0f} s{eta})", file=sys.stderr)
             cells[gains][label] = cell(path, rate)
     for gains, rate in TUNED_AT.items():  # the tuning run's own validation, reproduced
         report = json.loads((ROOT / GAINS[gains]).with_name("report.json").read_text())
         own = report["validation"]["tuned_flown"]
         label = next(k for k, v in RATES.items() if v == rate)
         for name in ("pos_rms", "pos_rms_window"):
-            assert abs(cells[gains][label][name] - own[name]) <= 1e-6 * own[name], (gains, name)
+            if abs(cells[gains][label][name] - own[name]) > 1e-6 * own[name]:
+                print(
+                    f"rates.py: error: {gains} gains at {label} Hz: {name} = {cells[gains][label][name]:.7g}, "
+                    f"but their tuning run's validation (report.json) gave {own[name]:.7g}",
+                    file=sys.stderr,
+                )
+                return 1
     args.out.mkdir(parents=True, exist_ok=True)
     io.write_json(args.out / "rates.json", {"gains": GAINS, "rates": RATES, "cells": cells})
     markdown = table(cells)
